@@ -1,0 +1,29 @@
+# Hyp2Former: the README's two commands are `make demo` and `make test`.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+export DETECTRON2_DATASETS ?= $(CURDIR)/datasets
+
+.PHONY: setup demo demo-train test lint bench clean-data
+
+setup:  ## create .venv/ and install everything (idempotent: seconds when up to date)
+	$(PYTHON) tools/setup_env.py --venv $(VENV)
+
+demo: setup  ## evaluate the model zoo on shapes_ow val_closed and draw it -> output/demo/
+	$(PY) -W ignore tools/run_demo.py --output output/demo
+
+demo-train: setup  ## a ~15 min CPU training run, then its loss / PQ curve
+	$(PY) -W ignore tools/train_net.py --config-file configs/shapes_ow/demo_train.yaml
+	$(PY) tools/plot_training.py output/shapes_ow/demo_train
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+test: setup lint  ## ruff + the whole pytest suite (CPU)
+	$(PY) -m pytest -q tests
+
+bench: setup  ## benchmarks (tables on stdout, JSON beside)
+	$(PY) benchmarks/bench_train_step.py --json output/bench/train_step.json
+
+clean-data:
+	rm -rf $(DETECTRON2_DATASETS)/shapes_ow $(DETECTRON2_DATASETS)/shapes_ow.tmp

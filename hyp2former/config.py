@@ -1,0 +1,148 @@
+"""Config keys of Hyp2Former.
+
+``add_hyp2former_config(cfg)`` adds every key the project reads. Keys that mean the same thing
+as in Mask2Former keep Mask2Former's names (``MODEL.MASK_FORMER.*``, ``MODEL.SEM_SEG_HEAD.*``,
+``INPUT.*``, ``SOLVER.*``); everything new sits under ``MODEL.HYP2FORMER.*``.
+
+The function only *adds missing* keys: it never replaces an existing node or value, so it can
+be called after Mask2Former's own ``add_maskformer2_config`` (or twice) and both keep working.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from detectron2.config import CfgNode as CN
+
+__all__ = ["add_hyp2former_config", "load_config", "UnknownConfigKeyError"]
+
+
+class UnknownConfigKeyError(KeyError):
+    """A config file or override names a key that no config function added."""
+
+    def __str__(self) -> str:  # KeyError's str() would quote the whole message
+        return str(self.args[0])
+
+
+def _setdefault(node: CN, key: str, value: Any, comment: str = "") -> None:
+    """Set ``node[key] = value`` unless the key exists. ``comment`` documents the key."""
+    del comment  # documentation only; kept beside each key for readers of this file
+    if key not in node:
+        node[key] = value
+
+
+def _subnode(node: CN, key: str) -> CN:
+    if key not in node:
+        node[key] = CN()
+    return node[key]
+
+
+def add_hyp2former_config(cfg: CN) -> CN:
+    """Add Hyp2Former's keys (and the Mask2Former keys it reuses) to ``cfg`` in place.
+
+    Returns ``cfg`` for chaining. Existing keys are left untouched.
+    """
+    d = _setdefault
+
+    # ---------------------------------------------------------------- INPUT
+    inp = cfg.INPUT
+    d(inp, "DATASET_MAPPER_NAME", "PanopticDatasetMapper", "name in HYP2FORMER_MAPPER_REGISTRY")
+    d(inp, "IMAGE_SIZE", 1024, "side of the square crop of large-scale jitter, px")
+    d(inp, "MIN_SCALE", 0.1, "LSJ: smallest resize factor of IMAGE_SIZE")
+    d(inp, "MAX_SCALE", 2.0, "LSJ: largest resize factor of IMAGE_SIZE")
+    d(inp, "COLOR_AUG_SSD", False, "photometric augmentation (SSD-style)")
+    d(inp, "SIZE_DIVISIBILITY", -1, "pad train images to a multiple; -1 = use the model's")
+    _subnode(inp, "CROP")
+    d(inp.CROP, "SINGLE_CATEGORY_MAX_AREA", 1.0, "max share of one class in a crop")
+
+    # ---------------------------------------------------------------- SOLVER
+    sol = cfg.SOLVER
+    d(sol, "OPTIMIZER", "ADAMW", "ADAMW or SGD")
+    d(sol, "BACKBONE_MULTIPLIER", 0.1, "lr multiplier of the backbone")
+    d(sol, "WEIGHT_DECAY_EMBED", 0.0, "weight decay of nn.Embedding weights (queries)")
+    # SOLVER.CLIP_GRADIENTS.* exists in detectron2; Mask2Former uses CLIP_TYPE full_model.
+
+    # ---------------------------------------------------------------- MASK_FORMER
+    mf = _subnode(cfg.MODEL, "MASK_FORMER")
+    d(mf, "TRANSFORMER_DECODER_NAME", "H2FMaskedTransformerDecoder", "decoder registry name")
+    d(mf, "TRANSFORMER_IN_FEATURE", "multi_scale_pixel_decoder", "decoder input")
+    d(mf, "DEEP_SUPERVISION", True, "losses on every decoder stage")
+    d(mf, "NO_OBJECT_WEIGHT", 0.1, "CE weight of the no-object class")
+    d(mf, "CLASS_WEIGHT", 2.0, "weight of the classification loss (and matching cost)")
+    d(mf, "DICE_WEIGHT", 5.0, "weight of the dice loss (and matching cost)")
+    d(mf, "MASK_WEIGHT", 5.0, "weight of the sigmoid BCE mask loss (and matching cost)")
+    d(mf, "NHEADS", 8, "attention heads in the transformer decoder")
+    d(mf, "DROPOUT", 0.0, "dropout in the transformer decoder")
+    d(mf, "DIM_FEEDFORWARD", 2048, "FFN width of the transformer decoder")
+    d(mf, "ENC_LAYERS", 0, "unused (kept for Mask2Former config compatibility)")
+    d(mf, "DEC_LAYERS", 10, "decoder layers + 1 (the prediction on the learnable queries)")
+    d(mf, "PRE_NORM", False, "pre-norm transformer layers")
+    d(mf, "HIDDEN_DIM", 256, "query / decoder width")
+    d(mf, "NUM_OBJECT_QUERIES", 100, "Q, number of queries")
+    d(mf, "ENFORCE_INPUT_PROJ", False, "always add a 1x1 projection on decoder inputs")
+    d(mf, "SIZE_DIVISIBILITY", 32, "pad images to a multiple of this, px")
+    d(mf, "TRAIN_NUM_POINTS", 112 * 112, "points sampled per mask for the mask losses")
+    d(mf, "OVERSAMPLE_RATIO", 3.0, "uncertainty sampling: candidates per point")
+    d(mf, "IMPORTANCE_SAMPLE_RATIO", 0.75, "uncertainty sampling: share of uncertain points")
+    t = _subnode(mf, "TEST")
+    d(t, "SEMANTIC_ON", False, "also return sem_seg")
+    d(t, "INSTANCE_ON", False, "also return instances")
+    d(t, "PANOPTIC_ON", True, "return panoptic_seg")
+    d(t, "OBJECT_MASK_THRESHOLD", 0.8, "min class score of a kept known query")
+    d(t, "OVERLAP_THRESHOLD", 0.8, "min kept area / original area of a segment")
+    d(t, "SEM_SEG_POSTPROCESSING_BEFORE_INFERENCE", False, "unused, Mask2Former compat")
+
+    # ---------------------------------------------------------------- SEM_SEG_HEAD
+    ssh = cfg.MODEL.SEM_SEG_HEAD
+    d(ssh, "MASK_DIM", 256, "channels of the per-pixel mask embedding")
+    d(ssh, "TRANSFORMER_ENC_LAYERS", 6, "deformable encoder layers in the pixel decoder")
+    d(ssh, "PIXEL_DECODER_NAME", "H2FMSDeformAttnPixelDecoder", "pixel decoder registry name")
+    d(ssh, "DEFORMABLE_TRANSFORMER_ENCODER_IN_FEATURES", ["res3", "res4", "res5"], "levels")
+    d(ssh, "DEFORMABLE_TRANSFORMER_ENCODER_N_POINTS", 4, "sampling points per level/head")
+    d(ssh, "DEFORMABLE_TRANSFORMER_ENCODER_N_HEADS", 8, "deformable attention heads")
+    d(ssh, "DEFORMABLE_TRANSFORMER_ENCODER_DIM_FEEDFORWARD", 1024, "encoder FFN width")
+    d(ssh, "DEFORMABLE_ATTENTION_BACKEND", "pytorch", "deformable attention kernel")
+
+    # ---------------------------------------------------------------- MOBILENET (backbone)
+    mnv2 = _subnode(cfg.MODEL, "MOBILENET_V2")
+    d(mnv2, "OUT_FEATURES", ["res2", "res3", "res4", "res5"], "stages returned")
+    d(mnv2, "FREEZE_AT", 0, "freeze the stem and the first N stages (0 = train all)")
+    d(mnv2, "NORM", "FrozenBN", "BN, FrozenBN or SyncBN")
+    d(mnv2, "PRETRAINED", "", "'' or 'fdet-offline' (ImageNet weights shipped on PyPI)")
+
+    # ---------------------------------------------------------------- HYP2FORMER
+    _subnode(cfg.MODEL, "HYP2FORMER")  # hyperbolic parts and unknown mining add keys here
+    return cfg
+
+
+def load_config(config_file: str, opts: list[str] | None = None) -> CN:
+    """Build a cfg with every Hyp2Former key, merge ``config_file`` then ``opts``.
+
+    Raises:
+        UnknownConfigKeyError: a key in the file or ``opts`` does not exist; the message
+            says to call ``add_hyp2former_config`` when building the cfg by hand.
+    """
+    from detectron2.config import get_cfg
+
+    cfg = add_hyp2former_config(get_cfg())
+    merge_into(cfg, config_file, opts or [])
+    return cfg
+
+
+def merge_into(cfg: CN, config_file: str | None, opts: list[str]) -> None:
+    """Merge a file and overrides into ``cfg``, explaining unknown keys."""
+    try:
+        if config_file:
+            cfg.merge_from_file(config_file)
+        if opts:
+            cfg.merge_from_list(opts)
+    except (KeyError, AssertionError) as e:
+        # yacs raises KeyError for unknown keys in files, AssertionError in merge_from_list.
+        if isinstance(e, AssertionError) and "Non-existent key" not in str(e):
+            raise
+        raise UnknownConfigKeyError(
+            f"{e.args[0] if e.args else e} (in {config_file or 'opts'}). Hyp2Former keys "
+            "exist only after `add_hyp2former_config(cfg)`: build the cfg with "
+            "`hyp2former.add_hyp2former_config(get_cfg())` or `hyp2former.load_config(...)`, "
+            "and check the key's spelling."
+        ) from e

@@ -1,0 +1,34 @@
+"""Datasets and mappers. Importing this module registers the built-in datasets (lazily)."""
+
+from .dataset_mapper import (
+    HYP2FORMER_MAPPER_REGISTRY,
+    ImageDecodeError,
+    PanopticDatasetMapper,
+    build_mapper,
+)
+from .panoptic import (
+    DatasetMissingError,
+    datasets_root,
+    load_panoptic_json,
+    panoptic_metadata,
+    register_panoptic_dataset,
+)
+from .shapes_ow.generator import ShapesOWSpec, generate_shapes_ow
+from .shapes_ow.register import register_shapes_ow
+
+register_shapes_ow()
+
+__all__ = [
+    "HYP2FORMER_MAPPER_REGISTRY",
+    "DatasetMissingError",
+    "ImageDecodeError",
+    "PanopticDatasetMapper",
+    "ShapesOWSpec",
+    "build_mapper",
+    "datasets_root",
+    "generate_shapes_ow",
+    "load_panoptic_json",
+    "panoptic_metadata",
+    "register_panoptic_dataset",
+    "register_shapes_ow",
+]

@@ -1,0 +1,192 @@
+"""COCO-panoptic-format datasets: loading, metadata and registration.
+
+Every panoptic dataset of the project (``shapes_ow``, COCO, the Lost&Found conversion) is a
+folder of images, a folder of panoptic PNGs and a JSON in COCO panoptic format, and goes
+through :func:`register_panoptic_dataset`.
+
+Contiguous ids: known classes take ``0..K-1`` in the order of the category list (things and
+stuff interleaved as listed); ``K`` is the model's no-object index; the ``unknown`` class, if the
+dataset has one, takes ``K + 1``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Callable
+
+from detectron2.data import DatasetCatalog, MetadataCatalog
+
+__all__ = [
+    "DatasetMissingError",
+    "datasets_root",
+    "panoptic_metadata",
+    "load_panoptic_json",
+    "register_panoptic_dataset",
+]
+
+UNKNOWN_COLOR = (255, 0, 0)  # red, as in the paper's figures
+
+
+class DatasetMissingError(FileNotFoundError):
+    """A registered dataset's files are not where the registration expects them."""
+
+
+def datasets_root() -> Path:
+    """``$DETECTRON2_DATASETS`` (default ``./datasets``)."""
+    return Path(os.environ.get("DETECTRON2_DATASETS", "datasets"))
+
+
+def panoptic_metadata(categories: list[dict], unknown: dict | None = None) -> dict:
+    """Metadata for a list of COCO panoptic categories (``id``, ``name``, ``isthing``, ``color``).
+
+    ``unknown`` (same fields) adds the open-set ``unknown`` thing class at contiguous id
+    ``K + 1``. The returned dict follows detectron2's panoptic conventions (``thing_*`` and
+    ``stuff_*`` maps into one contiguous space; ``stuff_classes`` lists every class by
+    contiguous id) plus ``known_classes`` (all known), ``thing_ids`` (contiguous) and the
+    ``unknown_*`` keys.
+    """
+    known = [c for c in categories if unknown is None or c["id"] != unknown["id"]]
+    ids = [c["id"] for c in known]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"duplicate category ids in {ids}")
+    thing_map = {c["id"]: i for i, c in enumerate(known) if c["isthing"]}
+    stuff_map = {c["id"]: i for i, c in enumerate(known) if not c["isthing"]}
+    names = [c["name"] for c in known]
+    colors = [tuple(c.get("color", (128, 128, 128))) for c in known]
+    meta = {
+        "known_classes": names,
+        "thing_ids": sorted(thing_map.values()),
+        "thing_dataset_id_to_contiguous_id": thing_map,
+        "stuff_dataset_id_to_contiguous_id": stuff_map,
+        # detectron2's Visualizer indexes both lists by contiguous id.
+        "thing_classes": list(names),
+        "thing_colors": list(colors),
+        "stuff_classes": list(names),
+        "stuff_colors": list(colors),
+        "label_divisor": 1000,
+        "ignore_label": 255,
+    }
+    if unknown is not None:
+        k = len(known)
+        meta.update(
+            {
+                "unknown_dataset_id": unknown["id"],
+                "unknown_contiguous_id": k + 1,
+                "unknown_color": tuple(unknown.get("color", UNKNOWN_COLOR)),
+            }
+        )
+        # Slot K is the model's no-object index; slot K+1 is `unknown`.
+        for lst, val in (("thing_classes", "unknown"), ("stuff_classes", "unknown")):
+            meta[lst] = meta[lst] + ["no-object", val]
+        for lst in ("thing_colors", "stuff_colors"):
+            meta[lst] = meta[lst] + [(0, 0, 0), meta["unknown_color"]]
+    return meta
+
+
+def _missing(what: str, path: Path, name: str, layout: str) -> DatasetMissingError:
+    return DatasetMissingError(
+        f"dataset '{name}': {what} not found at '{path}'. Expected layout under "
+        f"$DETECTRON2_DATASETS (now '{datasets_root()}'):\n{layout}\nSet DETECTRON2_DATASETS to "
+        "the folder that holds it, or prepare the data as the README says."
+    )
+
+
+def load_panoptic_json(
+    json_file: str | os.PathLike,
+    image_root: str | os.PathLike,
+    panoptic_root: str | os.PathLike,
+    meta: dict,
+    name: str = "",
+    layout: str = "",
+) -> list[dict]:
+    """Read a COCO panoptic JSON into detectron2 dataset dicts.
+
+    Each record has ``file_name``, ``image_id``, ``height``, ``width``, ``pan_seg_file_name``
+    and ``segments_info`` (``id``, contiguous ``category_id``, ``isthing``, ``iscrowd``, ``area``
+    and, where the JSON has it, ``original_category_id``).
+
+    Raises:
+        DatasetMissingError: a folder or the JSON is absent (message names the path,
+            the expected layout and ``DETECTRON2_DATASETS``).
+        KeyError: a segment's category is neither known nor ``unknown``.
+    """
+    json_file, image_root, panoptic_root = Path(json_file), Path(image_root), Path(panoptic_root)
+    for what, p in (("image folder", image_root), ("panoptic PNG folder", panoptic_root)):
+        if not p.is_dir():
+            raise _missing(what, p, name, layout)
+    if not json_file.is_file():
+        raise _missing("panoptic JSON", json_file, name, layout)
+    with open(json_file) as f:
+        data = json.load(f)
+    images = {img["id"]: img for img in data["images"]}
+    contiguous = {**meta["thing_dataset_id_to_contiguous_id"], **meta["stuff_dataset_id_to_contiguous_id"]}
+    things = set(meta["thing_dataset_id_to_contiguous_id"])
+    unknown_id = meta.get("unknown_dataset_id")
+    records = []
+    for ann in data["annotations"]:
+        img = images[ann["image_id"]]
+        segs = []
+        for s in ann["segments_info"]:
+            cat = s["category_id"]
+            if cat == unknown_id and unknown_id is not None:
+                cid, isthing = meta["unknown_contiguous_id"], True
+            elif cat in contiguous:
+                cid, isthing = contiguous[cat], cat in things
+            else:
+                raise KeyError(
+                    f"{json_file}: image {ann['image_id']} segment {s['id']} has category "
+                    f"{cat}, which is not in the dataset's categories"
+                )
+            seg = {"id": s["id"], "category_id": cid, "isthing": isthing,
+                   "iscrowd": s.get("iscrowd", 0), "area": s.get("area", 0)}
+            if "original_category_id" in s:
+                seg["original_category_id"] = s["original_category_id"]
+            segs.append(seg)
+        records.append(
+            {
+                "file_name": str(image_root / img["file_name"]),
+                "image_id": ann["image_id"],
+                "height": img["height"],
+                "width": img["width"],
+                "pan_seg_file_name": str(panoptic_root / ann["file_name"]),
+                "segments_info": segs,
+            }
+        )
+    return records
+
+
+def register_panoptic_dataset(
+    name: str,
+    meta: dict,
+    image_root: str | os.PathLike,
+    panoptic_root: str | os.PathLike,
+    json_file: str | os.PathLike,
+    *,
+    prepare: Callable[[], None] | None = None,
+    layout: str = "",
+    evaluator_type: str = "hyp2former_panoptic",
+) -> None:
+    """Register ``name`` lazily: nothing is read until the dataset is used.
+
+    Args:
+        meta: from :func:`panoptic_metadata` (plus e.g. ``hierarchy``).
+        prepare: called before loading (e.g. generating ``shapes_ow`` on first use).
+        layout: text of the expected folder layout, for the missing-data error.
+        evaluator_type: key in ``HYP2FORMER_EVALUATOR_REGISTRY`` chosen by the trainer.
+    """
+
+    def load() -> list[dict]:
+        if prepare is not None:
+            prepare()
+        return load_panoptic_json(json_file, image_root, panoptic_root, meta, name, layout)
+
+    DatasetCatalog.register(name, load)
+    MetadataCatalog.get(name).set(
+        image_root=str(image_root),
+        panoptic_root=str(panoptic_root),
+        panoptic_json=str(json_file),
+        evaluator_type=evaluator_type,
+        **meta,
+    )

@@ -1,0 +1,153 @@
+"""Set criterion: Hungarian matching, then CE + point-sampled BCE + dice, at every stage.
+
+Extra per-stage losses (Hyp2Former's ``L_hyp``) plug in through ``extra_losses``: callables
+``f(stage_outputs, targets, indices, num_masks) -> dict[str, Tensor]`` whose keys must appear in
+``weight_dict``. They see the same matching as the built-in losses.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+import torch.nn.functional as F
+from detectron2.projects.point_rend.point_features import (
+    get_uncertain_point_coords_with_randomness,
+    point_sample,
+)
+from detectron2.utils.comm import get_world_size
+from torch import Tensor, nn
+
+from .matcher import HungarianMatcher
+
+__all__ = ["SetCriterion", "dice_loss", "sigmoid_ce_loss", "calculate_uncertainty"]
+
+ExtraLoss = Callable[[dict, list, list, float], dict]
+
+
+def dice_loss(inputs: Tensor, targets: Tensor, num_masks: float) -> Tensor:
+    """Dice loss summed over masks / ``num_masks``. ``inputs`` logits ``[N, P]``."""
+    inputs = inputs.sigmoid()
+    numerator = 2 * (inputs * targets).sum(-1)
+    denominator = inputs.sum(-1) + targets.sum(-1)
+    return (1 - (numerator + 1) / (denominator + 1)).sum() / num_masks
+
+
+def sigmoid_ce_loss(inputs: Tensor, targets: Tensor, num_masks: float) -> Tensor:
+    """Per-point BCE averaged over points, summed over masks / ``num_masks``."""
+    loss = F.binary_cross_entropy_with_logits(inputs, targets, reduction="none")
+    return loss.mean(1).sum() / num_masks
+
+
+def calculate_uncertainty(logits: Tensor) -> Tensor:
+    """``[R, 1, ...]`` logits -> uncertainty ``-|logit|`` (highest at the decision boundary)."""
+    return -logits.abs()
+
+
+def _src_perm(indices: list[tuple[Tensor, Tensor]]) -> tuple[Tensor, Tensor]:
+    batch = torch.cat([torch.full_like(src, i) for i, (src, _) in enumerate(indices)])
+    src = torch.cat([src for src, _ in indices])
+    return batch, src
+
+
+class SetCriterion(nn.Module):
+    """Mask2Former's losses.
+
+    Args:
+        num_classes: ``K`` (the no-object class is index ``K``).
+        matcher: the assignment module.
+        weight_dict: loss name -> weight, including the ``_i`` copies for aux stages.
+        eos_coef: CE weight of the no-object class.
+        num_points, oversample_ratio, importance_sample_ratio: uncertainty point sampling.
+        extra_losses: more per-stage losses (see module docstring).
+    """
+
+    def __init__(
+        self,
+        num_classes: int,
+        matcher: HungarianMatcher,
+        weight_dict: dict[str, float],
+        eos_coef: float,
+        num_points: int,
+        oversample_ratio: float,
+        importance_sample_ratio: float,
+        extra_losses: dict[str, ExtraLoss] | None = None,
+    ) -> None:
+        super().__init__()
+        if not 0.0 <= importance_sample_ratio <= 1.0:
+            raise ValueError(f"importance_sample_ratio must be in [0, 1], got {importance_sample_ratio}")
+        if oversample_ratio < 1.0:
+            raise ValueError(f"oversample_ratio must be >= 1, got {oversample_ratio}")
+        self.num_classes = num_classes
+        self.matcher = matcher
+        self.weight_dict = weight_dict
+        self.num_points = num_points
+        self.oversample_ratio = oversample_ratio
+        self.importance_sample_ratio = importance_sample_ratio
+        self.extra_losses = dict(extra_losses or {})
+        empty_weight = torch.ones(num_classes + 1)
+        empty_weight[-1] = eos_coef
+        self.register_buffer("empty_weight", empty_weight)
+
+    def loss_labels(self, outputs: dict, targets: list[dict], indices, num_masks: float) -> dict:
+        logits = outputs["pred_logits"].float()  # [B, Q, K+1]
+        target_classes = torch.full(
+            logits.shape[:2], self.num_classes, dtype=torch.long, device=logits.device
+        )
+        batch, src = _src_perm(indices)
+        matched = torch.cat([t["labels"][j] for t, (_, j) in zip(targets, indices)])
+        target_classes[batch, src] = matched.to(logits.device)
+        loss = F.cross_entropy(logits.transpose(1, 2), target_classes, self.empty_weight)
+        return {"loss_ce": loss}
+
+    def loss_masks(self, outputs: dict, targets: list[dict], indices, num_masks: float) -> dict:
+        batch, src = _src_perm(indices)
+        src_masks = outputs["pred_masks"][batch, src]  # [N, H, W]
+        if src_masks.shape[0] == 0:
+            zero = outputs["pred_masks"].sum() * 0.0
+            return {"loss_mask": zero, "loss_dice": zero}
+        tgt_masks = torch.cat([t["masks"][j] for t, (_, j) in zip(targets, indices)])
+        src_masks = src_masks[:, None].float()
+        tgt_masks = tgt_masks[:, None].to(src_masks)
+        with torch.no_grad():
+            coords = get_uncertain_point_coords_with_randomness(
+                src_masks, calculate_uncertainty, self.num_points,
+                self.oversample_ratio, self.importance_sample_ratio,
+            )
+            tgt_pts = point_sample(tgt_masks, coords, align_corners=False).squeeze(1)
+        src_pts = point_sample(src_masks, coords, align_corners=False).squeeze(1)
+        return {
+            "loss_mask": sigmoid_ce_loss(src_pts, tgt_pts, num_masks),
+            "loss_dice": dice_loss(src_pts, tgt_pts, num_masks),
+        }
+
+    def _stage_losses(self, stage: dict, targets: list[dict], num_masks: float) -> dict:
+        indices = self.matcher(stage, targets)
+        losses = {}
+        losses.update(self.loss_labels(stage, targets, indices, num_masks))
+        losses.update(self.loss_masks(stage, targets, indices, num_masks))
+        for fn in self.extra_losses.values():
+            losses.update(fn(stage, targets, indices, num_masks))
+        return losses
+
+    def forward(self, outputs: dict, targets: list[dict]) -> dict[str, Tensor]:
+        """
+        Args:
+            outputs: the decoder's dict (``pred_logits``, ``pred_masks``, ``aux_outputs``…).
+            targets: per image ``labels [M]`` and ``masks [M, H, W]``.
+
+        Returns:
+            Unweighted losses; aux stage ``i`` has keys suffixed ``_i``.
+        """
+        num_masks = float(sum(len(t["labels"]) for t in targets))
+        num_masks_t = torch.as_tensor([num_masks], device=outputs["pred_logits"].device)
+        if get_world_size() > 1:
+            torch.distributed.all_reduce(num_masks_t)
+        num_masks = max(num_masks_t.item() / get_world_size(), 1.0)
+        final = {k: v for k, v in outputs.items() if k != "aux_outputs"}
+        losses = self._stage_losses(final, targets, num_masks)
+        for i, aux in enumerate(outputs.get("aux_outputs", [])):
+            losses.update(
+                {f"{k}_{i}": v for k, v in self._stage_losses(aux, targets, num_masks).items()}
+            )
+        return losses

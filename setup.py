@@ -1,0 +1,54 @@
+#!/usr/bin/env python
+"""Hyp2Former: hierarchy-aware hyperbolic embeddings for open-set panoptic segmentation.
+
+Pinned versions live in ``requirements/pins.txt`` (the one place); ``tools/setup_env.py``
+installs them. ``install_requires`` names the runtime packages without pins so that an
+existing environment with its own torch/detectron2 build is never downgraded. detectron2 is
+not on PyPI under its own name and is therefore not listed (see the README).
+"""
+
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+ROOT = Path(__file__).resolve().parent
+
+
+def version() -> str:
+    for line in (ROOT / "hyp2former" / "__init__.py").read_text().splitlines():
+        if line.startswith("__version__"):
+            return line.split("=")[1].strip().strip("\"'")
+    raise RuntimeError("__version__ not found in hyp2former/__init__.py")
+
+
+setup(
+    name="hyp2former",
+    version=version(),
+    description="Hyp2Former: hyperbolic hierarchy-aware open-set panoptic segmentation "
+    "(a detectron2 plugin)",
+    license="Apache-2.0",
+    python_requires=">=3.9",
+    packages=find_packages(include=("hyp2former", "hyp2former.*")),
+    include_package_data=True,
+    package_data={
+        "hyp2former": [
+            "data/hierarchies/*.yaml",
+            "data/splits/*.txt",
+            "model_zoo/configs/**/*.yaml",
+            "model_zoo/checkpoints/*/*",
+        ]
+    },
+    install_requires=[
+        "torch",
+        "torchvision",
+        "fvcore",
+        "pycocotools",
+        "opencv-python-headless",
+        "scipy",
+        "PyYAML",
+    ],
+    extras_require={
+        "test": ["pytest", "hypothesis", "ruff", "geoopt", "scikit-image"],
+        "cityscapes": ["cityscapesscripts"],
+    },
+)

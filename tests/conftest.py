@@ -1,0 +1,62 @@
+"""Shared fixtures: a tiny shapes_ow copy and tiny model configs (CPU, seconds)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+import torch
+
+torch.set_num_threads(1)
+os.environ.setdefault("DETECTRON2_DATASETS", str(Path(__file__).resolve().parent.parent / "datasets"))
+
+import hyp2former  # noqa: E402
+from hyp2former.data import ShapesOWSpec, register_shapes_ow  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED_DATA = REPO.parent / "shared" / "data"
+TINY_SPEC = ShapesOWSpec(
+    seed=7, image_size=64, num_images=(("train", 12), ("val_closed", 4), ("val_open", 4)),
+    min_scale=8.0, max_scale=16.0,
+)
+TINY_PREFIX = "shapes_ow_tiny"
+
+
+@pytest.fixture(scope="session")
+def tiny_root(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("data") / "shapes_ow_tiny"
+    register_shapes_ow(TINY_PREFIX, root=root, spec=TINY_SPEC)
+    return root
+
+
+def tiny_opts(output_dir: str = "") -> list[str]:
+    """Overrides that turn the shapes recipe into a seconds-sized CPU model."""
+    opts = [
+        "MODEL.BACKBONE.NAME", "build_mobilenet_v2_backbone",
+        "MODEL.MOBILENET_V2.PRETRAINED", "",
+        "MODEL.MOBILENET_V2.NORM", "BN",
+        "MODEL.SEM_SEG_HEAD.CONVS_DIM", "32",
+        "MODEL.SEM_SEG_HEAD.MASK_DIM", "32",
+        "MODEL.SEM_SEG_HEAD.TRANSFORMER_ENC_LAYERS", "1",
+        "MODEL.SEM_SEG_HEAD.DEFORMABLE_TRANSFORMER_ENCODER_DIM_FEEDFORWARD", "64",
+        "MODEL.MASK_FORMER.HIDDEN_DIM", "32",
+        "MODEL.MASK_FORMER.DIM_FEEDFORWARD", "64",
+        "MODEL.MASK_FORMER.NUM_OBJECT_QUERIES", "8",
+        "MODEL.MASK_FORMER.DEC_LAYERS", "3",
+        "MODEL.MASK_FORMER.TRAIN_NUM_POINTS", "256",
+        "DATASETS.TRAIN", f"('{TINY_PREFIX}_train',)",
+        "DATASETS.TEST", f"('{TINY_PREFIX}_val_closed',)",
+        "INPUT.IMAGE_SIZE", "64",
+        "INPUT.MIN_SIZE_TEST", "64",
+        "SOLVER.IMS_PER_BATCH", "2",
+        "SOLVER.WARMUP_ITERS", "0",
+        "DATALOADER.NUM_WORKERS", "0",
+    ]
+    if output_dir:
+        opts += ["OUTPUT_DIR", output_dir]
+    return opts
+
+
+def tiny_cfg(extra: list[str] | None = None, base: str = "configs/shapes_ow/mask2former_mnv2.yaml"):
+    return hyp2former.load_config(str(REPO / base), tiny_opts() + (extra or []))

@@ -1,0 +1,150 @@
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+from detectron2.data import DatasetCatalog, MetadataCatalog
+
+from conftest import SHARED_DATA, TINY_PREFIX, TINY_SPEC, tiny_cfg
+from hyp2former.data import (
+    DatasetMissingError,
+    ImageDecodeError,
+    PanopticDatasetMapper,
+    generate_shapes_ow,
+    panoptic_metadata,
+    register_panoptic_dataset,
+)
+from hyp2former.data.dataset_mapper import read_panoptic_ids
+from hyp2former.data.shapes_ow.generator import load_categories
+
+COCO_SAMPLE = SHARED_DATA / "coco_panoptic_sample"
+
+
+def _tree_digest(root: Path) -> dict:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_generation_is_deterministic(tmp_path):
+    a = generate_shapes_ow(tmp_path / "a", TINY_SPEC)
+    b = generate_shapes_ow(tmp_path / "b", TINY_SPEC)
+    da, db = _tree_digest(a), _tree_digest(b)
+    assert len(da) > 3 * 8 and da == db
+    # A second call on an existing identical copy does nothing.
+    mtime = (a / "FINGERPRINT").stat().st_mtime_ns
+    generate_shapes_ow(a, TINY_SPEC)
+    assert (a / "FINGERPRINT").stat().st_mtime_ns == mtime
+
+
+def test_splits_follow_the_open_world_protocol(tiny_root):
+    cats = load_categories()
+    held = {c["id"] for c in cats["held_out"]}
+    unknown = cats["unknown"]["id"]
+    DatasetCatalog.get(f"{TINY_PREFIX}_train")  # generates
+    for split in ("train", "val_closed"):
+        data = json.loads((tiny_root / "annotations" / f"panoptic_{split}.json").read_text())
+        used = {s["category_id"] for a in data["annotations"] for s in a["segments_info"]}
+        assert not used & (held | {unknown}), split
+    data = json.loads((tiny_root / "annotations" / "panoptic_val_open.json").read_text())
+    for ann in data["annotations"]:
+        unk = [s for s in ann["segments_info"] if s["category_id"] == unknown]
+        assert unk, ann["file_name"]
+        assert all(s["original_category_id"] in held for s in unk)
+    assert len({c["supercategory"] for c in cats["things"]}) >= 3
+    assert len(cats["things"]) >= 9 and len(cats["stuff"]) >= 3
+
+
+def test_gt_against_itself_gives_pq_100(tiny_root):
+    from panopticapi.evaluation import pq_compute
+
+    DatasetCatalog.get(f"{TINY_PREFIX}_val_closed")
+    js = str(tiny_root / "annotations" / "panoptic_val_closed.json")
+    folder = str(tiny_root / "panoptic" / "val_closed")
+    res = pq_compute(js, js, folder, folder)
+    assert res["All"]["pq"] == pytest.approx(1.0)
+
+
+def test_metadata_and_unknown_ids(tiny_root):
+    meta = MetadataCatalog.get(f"{TINY_PREFIX}_val_open")
+    k = len(meta.known_classes)
+    assert meta.unknown_contiguous_id == k + 1  # != no-object index K
+    assert meta.unknown_color == (255, 0, 0)
+    assert meta.evaluator_type == "hyp2former_panoptic"
+    recs = DatasetCatalog.get(f"{TINY_PREFIX}_val_open")
+    assert any(s["category_id"] == k + 1 and s["isthing"] for r in recs for s in r["segments_info"])
+
+
+def test_mapper_masks_match_the_png(tiny_root):
+    cfg = tiny_cfg()
+    mapper = PanopticDatasetMapper(cfg, is_train=True)
+    mapper.augmentations.augs = []  # identity, to compare pixel by pixel
+    rec = DatasetCatalog.get(f"{TINY_PREFIX}_train")[0]
+    out = mapper(rec)
+    ids = read_panoptic_ids(rec["pan_seg_file_name"])
+    inst = out["instances"]
+    assert out["image"].shape == (3, 64, 64) and out["image"].dtype == torch.uint8
+    for cls, mask, seg in zip(inst.gt_classes, inst.gt_masks.tensor, rec["segments_info"]):
+        assert int(cls) == seg["category_id"]
+        assert torch.equal(mask, torch.from_numpy(ids == seg["id"]))
+
+
+def _coco_sample_meta():
+    cats = json.loads((SHARED_DATA / "panoptic_coco_categories.json").read_text())
+    return panoptic_metadata(cats)
+
+
+def test_real_coco_sample_through_registration_and_mapper():
+    name = "test_coco_sample_val"
+    if name not in DatasetCatalog.list():
+        register_panoptic_dataset(
+            name, _coco_sample_meta(), COCO_SAMPLE / "val2017", COCO_SAMPLE / "panoptic_val2017",
+            COCO_SAMPLE / "annotations" / "panoptic_val2017.json",
+        )
+    recs = DatasetCatalog.get(name)
+    assert [r["image_id"] for r in recs] == [142238, 439180]
+    cfg = tiny_cfg(["INPUT.FORMAT", "RGB", "INPUT.IMAGE_SIZE", "256"])
+    mapper = PanopticDatasetMapper(cfg, is_train=True)
+    mapper.augmentations.augs = []
+    out = mapper(recs[1])
+    ids = read_panoptic_ids(recs[1]["pan_seg_file_name"])
+    non_crowd = [s for s in recs[1]["segments_info"] if not s["iscrowd"]]
+    assert out["image"].shape == (3, 360, 640)
+    assert len(out["instances"]) == len(non_crowd) == 32 - sum(s["iscrowd"] for s in recs[1]["segments_info"])
+    first = non_crowd[0]
+    assert int(out["instances"].gt_masks.tensor[0].sum()) == int((ids == first["id"]).sum())
+    # Contiguous ids: person is COCO id 1 -> 0.
+    assert out["instances"].gt_classes[0] == 0
+    test_mapper = PanopticDatasetMapper(cfg, is_train=False)
+    assert "instances" not in test_mapper(recs[0])
+
+
+def test_missing_dataset_names_path_and_variable(tmp_path):
+    name = "test_missing_dataset"
+    register_panoptic_dataset(
+        name, _coco_sample_meta(), tmp_path / "nowhere" / "val2017", tmp_path / "nowhere" / "pan",
+        tmp_path / "nowhere" / "x.json", layout="  coco/val2017/*.jpg",
+    )
+    with pytest.raises(DatasetMissingError) as e:
+        DatasetCatalog.get(name)
+    msg = str(e.value)
+    assert str(tmp_path / "nowhere" / "val2017") in msg and "DETECTRON2_DATASETS" in msg
+    assert "coco/val2017" in msg
+
+
+def test_undecodable_image_names_the_file(tiny_root, tmp_path):
+    rec = dict(DatasetCatalog.get(f"{TINY_PREFIX}_train")[0])
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(b"not an image at all")
+    rec["file_name"] = str(bad)
+    mapper = PanopticDatasetMapper(tiny_cfg(), is_train=True)
+    with pytest.raises(ImageDecodeError, match="broken.png"):
+        mapper(rec)
+    bad_pan = dict(rec, file_name=DatasetCatalog.get(f"{TINY_PREFIX}_train")[0]["file_name"])
+    shutil.copy(bad, tmp_path / "pan.png")
+    bad_pan["pan_seg_file_name"] = str(tmp_path / "pan.png")
+    with pytest.raises(ImageDecodeError, match="pan.png"):
+        mapper(bad_pan)
+    good = DatasetCatalog.get(f"{TINY_PREFIX}_train")[0]["pan_seg_file_name"]
+    assert read_panoptic_ids(good).shape == (64, 64)
