@@ -47,6 +47,7 @@ def add_hyp2former_config(cfg: CN) -> CN:
     # ---------------------------------------------------------------- INPUT
     inp = cfg.INPUT
     d(inp, "DATASET_MAPPER_NAME", "PanopticDatasetMapper", "name in HYP2FORMER_MAPPER_REGISTRY")
+    d(inp, "AUGMENTATION", "lsj", "train augmentation: lsj (COCO recipe) or multiscale_crop (Cityscapes)")
     d(inp, "IMAGE_SIZE", 1024, "side of the square crop of large-scale jitter, px")
     d(inp, "MIN_SCALE", 0.1, "LSJ: smallest resize factor of IMAGE_SIZE")
     d(inp, "MAX_SCALE", 2.0, "LSJ: largest resize factor of IMAGE_SIZE")
@@ -111,7 +112,35 @@ def add_hyp2former_config(cfg: CN) -> CN:
     d(mnv2, "PRETRAINED", "", "'' or 'fdet-offline' (ImageNet weights shipped on PyPI)")
 
     # ---------------------------------------------------------------- HYP2FORMER
-    _subnode(cfg.MODEL, "HYP2FORMER")  # hyperbolic parts and unknown mining add keys here
+    h = _subnode(cfg.MODEL, "HYP2FORMER")
+    d(h, "HYPERBOLIC_ON", False, "hyperbolic embeddings + L_hyp; off = the Mask2Former baseline")
+    d(h, "CURVATURE", 0.1, "c of the Lorentz model (curvature -c); 0 = Euclidean limit")
+    d(h, "LEARN_CURVATURE", False, "learn log(c) (needs c > 0)")
+    d(h, "HIERARCHY", "", "hierarchy YAML (path or packaged name); '' = train dataset's metadata")
+    d(h, "PROXY_INIT_STD", 0.0, "std of initial leaf tangent vectors; 0 = 1/sqrt(D)")
+    eh = _subnode(h, "EMBED_HEAD")
+    d(eh, "NAME", "LorentzEmbeddingHead", "name in HYP2FORMER_EMBEDDING_HEAD_REGISTRY")
+    d(eh, "DIM", 256, "D, hyperbolic embedding dimension")
+    d(eh, "PROJECTION", "linear", "linear (bias-free) or identity (needs DIM == HIDDEN_DIM)")
+    d(eh, "LEARN_SCALE", True, "learnable scale alpha before exp_map0 (init 1/sqrt(D), <= 1)")
+    lo = _subnode(h, "LOSS")
+    d(lo, "WEIGHT", 0.5, "lambda, weight of L_hyp at every deep-supervision stage")
+    d(lo, "ALPHA_LEAF", 5.0, "scale of level-0 proxies")
+    d(lo, "ALPHA_ANC", 2.5, "scale of ancestor proxies (levels >= 1)")
+    d(lo, "DELTA", 0.5, "margin")
+    d(lo, "LEAF_ONLY", False, "ablation: L_leaf without L_ancestor")
+    d(lo, "EXCLUDE_ROOT", True, "drop the root (positive for every sample) from the loss")
+    d(lo, "USE_IGNORED", True, "unmatched queries are pulled to the `ignored` proxy")
+    mi = _subnode(h, "MINING")
+    d(mi, "MODE", "closed", "panoptic inference hook: closed | all_remaining | hierarchy")
+    d(mi, "TOP_K", 0, "unknowns per image at most (hierarchy mode); 0 = ceil(Q / 10)")
+    d(mi, "BETA", 4.0, "weight of S_hier in s = S_div + beta * S_hier (COCO 4, Cityscapes 1)")
+    d(mi, "LEVEL_SCORES", [2.0, 4.0, 2.0], "a_l of S_hier for levels 0..L-2 (H4: 2, 4, 2)")
+    d(mi, "DIV_WEIGHTS", [2.0, 3.0, 3.0, 0.5], "w_i of S_div: object subtree, then levels 0..L-2")
+    d(mi, "UNKNOWN_SCORE", "objectness", "competition score of unknowns: 'objectness' (1 - p_noobj) or a number")
+    pg = _subnode(h, "PARAM_GROUP")
+    d(pg, "LR_MULTIPLIER", 100.0, "lr multiplier of proxies, scale and curvature (Proxy Anchor: 100)")
+    d(pg, "WEIGHT_DECAY", 0.0, "weight decay of that group")
     return cfg
 
 

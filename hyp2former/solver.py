@@ -88,10 +88,16 @@ def _with_full_model_clipping(optim_cls: type, max_norm: float) -> type:
 
 def build_optimizer(cfg, model: nn.Module, extra_groups: dict[str, dict[str, float]] | None = None):
     """Optimizer from ``SOLVER.*`` (``OPTIMIZER``, ``BASE_LR``, ``WEIGHT_DECAY*``,
-    ``BACKBONE_MULTIPLIER``, ``CLIP_GRADIENTS``)."""
+    ``BACKBONE_MULTIPLIER``, ``CLIP_GRADIENTS``) and ``MODEL.HYP2FORMER.PARAM_GROUP`` (the
+    hyperbolic group: proxies, embedding scale, curvature)."""
     from detectron2.solver.build import maybe_add_gradient_clipping
 
+    from .hyperbolic.proxies import HYPERBOLIC_PARAM_GROUP
+
     s = cfg.SOLVER
+    if extra_groups is None:
+        pg = cfg.MODEL.HYP2FORMER.PARAM_GROUP
+        extra_groups = {HYPERBOLIC_PARAM_GROUP: {"lr_mult": pg.LR_MULTIPLIER, "weight_decay": pg.WEIGHT_DECAY}}
     if s.BASE_LR <= 0:
         raise ValueError(f"SOLVER.BASE_LR must be > 0, got {s.BASE_LR}")
     groups = param_groups(

@@ -1,5 +1,7 @@
 """Datasets and mappers. Importing this module registers the built-in datasets (lazily)."""
 
+from .cityscapes import CITYSCAPES_CLASSES, CITYSCAPES_THINGS, register_cityscapes_extras
+from .coco_openworld import register_coco_openworld
 from .dataset_mapper import (
     HYP2FORMER_MAPPER_REGISTRY,
     ImageDecodeError,
@@ -17,8 +19,13 @@ from .shapes_ow.generator import ShapesOWSpec, generate_shapes_ow
 from .shapes_ow.register import register_shapes_ow
 
 register_shapes_ow()
+register_coco_openworld()
+register_cityscapes_extras()
 
 __all__ = [
+    "CITYSCAPES_CLASSES",
+    "CITYSCAPES_THINGS",
+    "register_coco_openworld",
     "HYP2FORMER_MAPPER_REGISTRY",
     "DatasetMissingError",
     "ImageDecodeError",

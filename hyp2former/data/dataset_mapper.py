@@ -72,6 +72,24 @@ def lsj_augmentations(image_size: int, min_scale: float, max_scale: float) -> li
     ]
 
 
+def multiscale_crop_augmentations(cfg) -> list:
+    """Cityscapes recipe: multi-scale shortest-edge resize, fixed crop (``INPUT.CROP.SIZE``),
+    optional photometric jitter (``INPUT.COLOR_AUG_SSD``), horizontal flip."""
+    augs = [
+        T.ResizeShortestEdge(cfg.INPUT.MIN_SIZE_TRAIN, cfg.INPUT.MAX_SIZE_TRAIN, cfg.INPUT.MIN_SIZE_TRAIN_SAMPLING),
+        T.RandomCrop(cfg.INPUT.CROP.TYPE, cfg.INPUT.CROP.SIZE),
+    ]
+    if cfg.INPUT.COLOR_AUG_SSD:
+        augs += [T.RandomBrightness(0.875, 1.125), T.RandomContrast(0.5, 1.5), T.RandomSaturation(0.5, 1.5)]
+    return augs + [T.RandomFlip(horizontal=True)]
+
+
+TRAIN_AUGMENTATIONS = {
+    "lsj": lambda cfg: lsj_augmentations(cfg.INPUT.IMAGE_SIZE, cfg.INPUT.MIN_SCALE, cfg.INPUT.MAX_SCALE),
+    "multiscale_crop": multiscale_crop_augmentations,
+}
+
+
 @HYP2FORMER_MAPPER_REGISTRY.register()
 class PanopticDatasetMapper:
     """Panoptic mapper for COCO-panoptic-format records.
@@ -96,7 +114,10 @@ class PanopticDatasetMapper:
     @classmethod
     def from_config(cls, cfg, is_train: bool = True) -> dict:
         if is_train:
-            augs = lsj_augmentations(cfg.INPUT.IMAGE_SIZE, cfg.INPUT.MIN_SCALE, cfg.INPUT.MAX_SCALE)
+            name = cfg.INPUT.AUGMENTATION
+            if name not in TRAIN_AUGMENTATIONS:
+                raise ValueError(f"INPUT.AUGMENTATION must be one of {sorted(TRAIN_AUGMENTATIONS)}, got {name!r}")
+            augs = TRAIN_AUGMENTATIONS[name](cfg)
         else:
             augs = [T.ResizeShortestEdge(cfg.INPUT.MIN_SIZE_TEST, cfg.INPUT.MAX_SIZE_TEST)]
         return {"is_train": is_train, "augmentations": augs, "image_format": cfg.INPUT.FORMAT}

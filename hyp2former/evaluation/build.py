@@ -5,8 +5,10 @@ from __future__ import annotations
 import os
 
 from detectron2.data import MetadataCatalog
-from detectron2.evaluation import COCOPanopticEvaluator, DatasetEvaluator
+from detectron2.evaluation import DatasetEvaluator
 from detectron2.utils.registry import Registry
+
+from .open_set_panoptic import OpenSetPanopticEvaluator
 
 __all__ = ["HYP2FORMER_EVALUATOR_REGISTRY", "build_evaluator"]
 
@@ -19,8 +21,15 @@ called as ``fn(cfg, dataset_name, output_dir)`` and returns a ``DatasetEvaluator
 
 @HYP2FORMER_EVALUATOR_REGISTRY.register()
 def hyp2former_panoptic(cfg, dataset_name: str, output_dir: str | None) -> DatasetEvaluator:
-    """PQ/SQ/RQ of things, stuff and all with panopticapi's ``pq_compute``."""
-    return COCOPanopticEvaluator(dataset_name, output_dir)
+    """PQ/SQ/RQ of known things, known stuff, all known and ``unknown`` (panopticapi's
+    definitions), plus unknown recall per held-out class."""
+    return OpenSetPanopticEvaluator(dataset_name, output_dir)
+
+
+@HYP2FORMER_EVALUATOR_REGISTRY.register()
+def cityscapes_panoptic_seg(cfg, dataset_name: str, output_dir: str | None) -> DatasetEvaluator:
+    """detectron2's own Cityscapes panoptic datasets: the same PQ evaluation."""
+    return hyp2former_panoptic(cfg, dataset_name, output_dir)
 
 
 def build_evaluator(cfg, dataset_name: str, output_dir: str | None = None) -> DatasetEvaluator:

@@ -16,15 +16,21 @@ from detectron2.modeling.postprocessing import sem_seg_postprocess
 from detectron2.structures import BitMasks, ImageList, Instances
 from torch import Tensor, nn
 
+from ..hyperbolic import HyperbolicBranch, build_hyperbolic_branch
 from .criterion import SetCriterion
 from .matcher import HungarianMatcher
-from .panoptic_inference import PanopticInference
+from .panoptic_inference import PanopticInference, QuerySelection
+from .unknown_mining import build_inference_hook
 
 __all__ = ["Hyp2Former", "build_criterion"]
 
 
-def build_criterion(cfg, num_classes: int) -> SetCriterion:
-    """Mask2Former's criterion from ``MODEL.MASK_FORMER.*`` (with deep-supervision copies)."""
+def build_criterion(cfg, num_classes: int, extra_losses: dict | None = None) -> SetCriterion:
+    """Mask2Former's criterion from ``MODEL.MASK_FORMER.*`` (with deep-supervision copies).
+
+    ``extra_losses``: name -> (loss module, {loss key: weight}); their keys get the same
+    deep-supervision copies.
+    """
     mf = cfg.MODEL.MASK_FORMER
     for key in ("CLASS_WEIGHT", "MASK_WEIGHT", "DICE_WEIGHT", "NO_OBJECT_WEIGHT"):
         if mf[key] < 0:
@@ -36,6 +42,8 @@ def build_criterion(cfg, num_classes: int) -> SetCriterion:
         num_points=mf.TRAIN_NUM_POINTS,
     )
     weights = {"loss_ce": mf.CLASS_WEIGHT, "loss_mask": mf.MASK_WEIGHT, "loss_dice": mf.DICE_WEIGHT}
+    for _, extra_weights in (extra_losses or {}).values():
+        weights.update(extra_weights)
     weight_dict = dict(weights)
     if mf.DEEP_SUPERVISION:
         for i in range(mf.DEC_LAYERS - 1):
@@ -44,6 +52,7 @@ def build_criterion(cfg, num_classes: int) -> SetCriterion:
         num_classes, matcher, weight_dict, eos_coef=mf.NO_OBJECT_WEIGHT,
         num_points=mf.TRAIN_NUM_POINTS, oversample_ratio=mf.OVERSAMPLE_RATIO,
         importance_sample_ratio=mf.IMPORTANCE_SAMPLE_RATIO,
+        extra_losses={k: fn for k, (fn, _) in (extra_losses or {}).items()},
     )
 
 
@@ -60,6 +69,8 @@ class Hyp2Former(nn.Module):
         size_divisibility: pad inputs to a multiple of this (``<= 0``: the backbone's).
         pixel_mean, pixel_std: per-channel normalisation (BGR/RGB as the config says).
         deep_supervision: whether aux stages enter the loss.
+        hyperbolic: Hyp2Former's hyperbolic branch (``None``: the Mask2Former baseline).
+        inference_hook: unknown mining (``None`` or ``ClosedWorld``: no unknowns).
         semantic_on, panoptic_on, instance_on: which outputs inference returns.
         test_topk_per_image: instances kept per image by instance inference.
     """
@@ -81,6 +92,8 @@ class Hyp2Former(nn.Module):
         panoptic_on: bool = True,
         instance_on: bool = False,
         test_topk_per_image: int = 100,
+        hyperbolic: HyperbolicBranch | None = None,
+        inference_hook: nn.Module | None = None,
     ) -> None:
         super().__init__()
         self.backbone = backbone
@@ -94,6 +107,10 @@ class Hyp2Former(nn.Module):
         self.deep_supervision = deep_supervision
         self.semantic_on, self.panoptic_on, self.instance_on = semantic_on, panoptic_on, instance_on
         self.test_topk_per_image = test_topk_per_image
+        self.hyperbolic = hyperbolic
+        self.inference_hook = inference_hook
+        if getattr(inference_hook, "needs_distances", False) and hyperbolic is None:
+            raise ValueError("this inference hook needs the hyperbolic branch (MODEL.HYP2FORMER.HYPERBOLIC_ON)")
         self.register_buffer("pixel_mean", torch.tensor(pixel_mean).view(-1, 1, 1), False)
         self.register_buffer("pixel_std", torch.tensor(pixel_std).view(-1, 1, 1), False)
 
@@ -110,14 +127,35 @@ class Hyp2Former(nn.Module):
         meta = MetadataCatalog.get(cfg.DATASETS.TRAIN[0]) if cfg.DATASETS.TRAIN else None
         thing_map = getattr(meta, "thing_dataset_id_to_contiguous_id", None) if meta else None
         thing_ids = sorted(thing_map.values()) if thing_map else list(range(num_classes))
+        hyperbolic, extra = None, {}
+        if cfg.MODEL.HYP2FORMER.HYPERBOLIC_ON:
+            names = list(getattr(meta, "known_classes", []) or [])
+            if len(names) != num_classes:
+                raise ValueError(
+                    f"MODEL.HYP2FORMER.HYPERBOLIC_ON needs the train dataset's metadata 'known_classes' "
+                    f"({len(names)} names) to match MODEL.SEM_SEG_HEAD.NUM_CLASSES ({num_classes})"
+                )
+            hyperbolic, loss = build_hyperbolic_branch(
+                cfg, mf.HIDDEN_DIM, names, [names[i] for i in thing_ids], getattr(meta, "hierarchy", ""),
+            )
+            extra = {"hyp": (loss, {"loss_hyp": cfg.MODEL.HYP2FORMER.LOSS.WEIGHT})}
+        unknown_id = None
+        if cfg.MODEL.HYP2FORMER.MINING.MODE != "closed":
+            unknown_id = getattr(meta, "unknown_contiguous_id", None) if meta else None
+            if unknown_id is None and cfg.DATASETS.TEST:
+                unknown_id = getattr(MetadataCatalog.get(cfg.DATASETS.TEST[0]), "unknown_contiguous_id", None)
+        hook = build_inference_hook(cfg, hyperbolic.hierarchy if hyperbolic is not None else None, unknown_id)
         return {
+            "inference_hook": hook,
             "backbone": backbone,
             "sem_seg_head": head,
-            "criterion": build_criterion(cfg, num_classes),
+            "hyperbolic": hyperbolic,
+            "criterion": build_criterion(cfg, num_classes, extra),
             "panoptic_inference": PanopticInference(
                 num_classes, thing_ids,
                 object_mask_threshold=mf.TEST.OBJECT_MASK_THRESHOLD,
                 overlap_threshold=mf.TEST.OVERLAP_THRESHOLD,
+                unknown_id=unknown_id,
             ),
             "num_queries": mf.NUM_OBJECT_QUERIES,
             "size_divisibility": mf.SIZE_DIVISIBILITY,
@@ -165,6 +203,8 @@ class Hyp2Former(nn.Module):
         images = self.preprocess(batched_inputs)
         features = self.backbone(images.tensor)
         outputs = self.sem_seg_head(features)
+        if self.hyperbolic is not None:
+            outputs = self.hyperbolic(outputs)
         if self.training:
             if "instances" not in batched_inputs[0]:
                 raise ValueError("training inputs need 'instances' (use the training mapper)")
@@ -179,44 +219,78 @@ class Hyp2Former(nn.Module):
             return {k: v * weights[k] for k, v in losses.items()}
         return self.inference(batched_inputs, images, outputs)
 
+    def select_unknowns(self, outputs: dict) -> tuple[QuerySelection | None, Tensor | None]:
+        """Run the inference hook on the whole batch.
+
+        Returns the hook's ``[B, Q]`` selection (or ``None``) and the query-proxy distances
+        ``[B, Q, P]`` when the hyperbolic branch is on (else ``None``).
+        """
+        distances = None
+        if self.hyperbolic is not None:
+            distances = self.hyperbolic.distances(outputs["hyp_embed"], outputs["hyp_proxies"])
+        if self.inference_hook is None:
+            return None, distances
+        known = self.panoptic_inference.select_known(outputs["pred_logits"])
+        return self.inference_hook(outputs["pred_logits"], known.keep, distances), distances
+
     def inference(self, batched_inputs: list[dict], images: ImageList, outputs: dict) -> list[dict]:
         mask_cls = outputs["pred_logits"]
         mask_pred = F.interpolate(
             outputs["pred_masks"], size=images.tensor.shape[-2:], mode="bilinear", align_corners=False
         )
+        unknowns, distances = self.select_unknowns(outputs)
         results = []
         for b, (inp, image_size) in enumerate(zip(batched_inputs, images.image_sizes)):
             height = inp.get("height", image_size[0])
             width = inp.get("width", image_size[1])
             masks = sem_seg_postprocess(mask_pred[b], image_size, height, width)
+            extra = None
+            if unknowns is not None:
+                extra = QuerySelection(unknowns.keep[b], unknowns.labels[b], unknowns.scores[b])
             res: dict = {}
             if self.semantic_on:
-                res["sem_seg"] = torch.einsum(
-                    "qc,qhw->chw", mask_cls[b].softmax(-1)[:, :-1], masks.sigmoid()
-                )
+                res["sem_seg"] = self.semantic_inference(mask_cls[b], masks, extra)
             if self.panoptic_on:
-                res["panoptic_seg"] = self.panoptic_inference(mask_cls[b], masks)
+                res["panoptic_seg"] = self.panoptic_inference(mask_cls[b], masks, extra)
             if self.instance_on:
-                res["instances"] = self.instance_inference(mask_cls[b], masks)
+                res["instances"] = self.instance_inference(mask_cls[b], masks, extra)
+            if distances is not None:
+                res["proxy_distances"] = distances[b]  # [Q, P]; segments_info's "query" indexes it
             results.append(res)
         return results
 
-    def instance_inference(self, mask_cls: Tensor, mask_pred: Tensor) -> Instances:
-        """Top-k (query, class) pairs, scored by class prob x mean foreground mask prob."""
+    def semantic_inference(self, mask_cls: Tensor, masks: Tensor, extra: QuerySelection | None) -> Tensor:
+        """``[K, H, W]`` class scores; with unknowns ``[K + 2, H, W]`` (slot ``K`` is no-object,
+        always 0; slot ``K + 1`` is ``unknown``: the mined queries' score x mask prob)."""
+        prob = masks.sigmoid()
+        sem = torch.einsum("qc,qhw->chw", mask_cls.softmax(-1)[:, :-1], prob)
+        if extra is None:
+            return sem
+        unk = torch.einsum("q,qhw->hw", extra.scores * extra.keep, prob)
+        return torch.cat([sem, torch.zeros_like(unk)[None], unk[None]], 0)
+
+    def instance_inference(self, mask_cls: Tensor, mask_pred: Tensor, extra: QuerySelection | None = None) -> Instances:
+        """Top-k (query, class) pairs over thing classes, scored by class prob x mean foreground
+        mask prob; mined unknown queries are appended with the unknown label and score."""
         num_classes = mask_cls.shape[-1] - 1
         scores = mask_cls.softmax(-1)[:, :-1]  # [Q, K]
         k = min(self.test_topk_per_image, scores.numel())
         top_scores, top_idx = scores.flatten().topk(k, sorted=False)
         labels = top_idx % num_classes
         query = torch.div(top_idx, num_classes, rounding_mode="floor")
-        masks = mask_pred[query]
         thing = self.panoptic_inference.is_thing[labels]
-        top_scores, labels, masks = top_scores[thing], labels[thing], masks[thing]
+        top_scores, labels, query = top_scores[thing], labels[thing], query[thing]
+        if extra is not None and bool(extra.keep.any()):
+            uq = extra.keep.nonzero().squeeze(1)
+            top_scores = torch.cat([top_scores, extra.scores[uq].to(top_scores)])
+            labels = torch.cat([labels, extra.labels[uq]])
+            query = torch.cat([query, uq])
+        masks = mask_pred[query]
         binary = (masks > 0).float()
-        prob = masks.sigmoid()
-        mask_score = (prob * binary).flatten(1).sum(1) / (binary.flatten(1).sum(1) + 1e-6)
+        mask_score = (masks.sigmoid() * binary).flatten(1).sum(1) / (binary.flatten(1).sum(1) + 1e-6)
         result = Instances(mask_pred.shape[-2:])
         result.pred_masks = binary
+        result.pred_boxes = BitMasks(binary > 0).get_bounding_boxes()
         result.scores = top_scores * mask_score
         result.pred_classes = labels
         return result

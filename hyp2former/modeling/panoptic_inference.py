@@ -94,7 +94,8 @@ class PanopticInference(nn.Module):
 
         Returns:
             ``panoptic_seg [H, W]`` int32 (0 = void) and ``segments_info``: per segment
-            ``{"id", "category_id", "isthing", "score", "area"}`` (contiguous category ids).
+            ``{"id", "category_id", "isthing", "score", "area", "query"}`` (contiguous category ids;
+            ``query``: index of the segment's first query).
         """
         sel = self.select_known(mask_cls)
         keep, labels, scores = sel.keep, sel.labels, sel.scores
@@ -149,6 +150,7 @@ class PanopticInference(nn.Module):
                     "isthing": bool(self.is_thing[lab]),
                     "score": float(cur_scores[q]),
                     "area": int(areas[sid]),
+                    "query": int(idx[q]),
                 }
             )
         return panoptic, info

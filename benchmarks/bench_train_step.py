@@ -1,0 +1,133 @@
+#!/usr/bin/env python
+"""Training-iteration time of Hyp2Former vs the same model with the hyperbolic parts off.
+
+    python benchmarks/bench_train_step.py [--reps 7] [--cases shapes,r50_coco133_512] [--json PATH]
+
+Both models are built in this process and stepped alternately (baseline, Hyp2Former, baseline,
+...) on the same synthetic batch, so drift of the machine affects both alike; the table gives
+medians and the ratio Hyp2Former / baseline. One iteration = forward, losses, backward and the
+optimizer step (the real optimizer builder, with its parameter groups and clipping).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import torch
+from detectron2.data import MetadataCatalog
+from detectron2.modeling import build_model
+from detectron2.structures import BitMasks, Instances
+
+import hyp2former
+from hyp2former.data import panoptic_metadata
+from hyp2former.data.coco_openworld import coco_categories
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _register_coco133() -> str:
+    name = "bench_coco133_metadata"
+    meta = MetadataCatalog.get(name)
+    if getattr(meta, "known_classes", None) is None:
+        meta.set(**panoptic_metadata(coco_categories()), hierarchy="coco_panoptic_h4.yaml")
+    return name
+
+
+CASES = {
+    # name: (config, overrides, batch size, image side)
+    "shapes": ("configs/shapes_ow/hyp2former_mnv2.yaml", ["MODEL.MOBILENET_V2.PRETRAINED", ""], 8, 128),
+    "r50_coco133_512": (
+        "configs/coco/hyp2former_R50_ow.yaml",
+        ["MODEL.SEM_SEG_HEAD.NUM_CLASSES", "133", "MODEL.HYP2FORMER.HIERARCHY", "coco_panoptic_h4.yaml",
+         "MODEL.WEIGHTS", "", "SOLVER.AMP.ENABLED", "False"],
+        1, 512,
+    ),
+}
+
+
+def batch(n: int, side: int, num_classes: int, thing_ids: list[int], seed: int = 0) -> list[dict]:
+    """Synthetic images with 6 rectangles each (things and stuff), masks disjoint by painting order."""
+    g = torch.Generator().manual_seed(seed)
+    out = []
+    for _ in range(n):
+        ids = torch.zeros(side, side, dtype=torch.long)
+        classes = []
+        for k in range(1, 7):
+            y0, x0 = torch.randint(0, side // 2, (2,), generator=g).tolist()
+            h, w = torch.randint(side // 8, side // 2, (2,), generator=g).tolist()
+            ids[y0:y0 + h, x0:x0 + w] = k
+            classes.append(int(torch.randint(0, num_classes, (1,), generator=g)))
+        masks = torch.stack([ids == k for k in range(1, 7)])
+        keep = masks.flatten(1).any(1)
+        inst = Instances((side, side))
+        inst.gt_classes = torch.tensor(classes)[keep]
+        inst.gt_masks = BitMasks(masks[keep])
+        out.append({"image": torch.randint(0, 255, (3, side, side), dtype=torch.uint8), "instances": inst})
+    return out
+
+
+def build(cfg_file: str, opts: list[str], hyperbolic: bool, train_name: str | None):
+    extra = ["MODEL.DEVICE", "cpu", "MODEL.HYP2FORMER.HYPERBOLIC_ON", str(hyperbolic)]
+    if train_name:
+        extra += ["DATASETS.TRAIN", f"('{train_name}',)"]
+    cfg = hyp2former.load_config(str(REPO / cfg_file), opts + extra)
+    torch.manual_seed(0)
+    model = build_model(cfg).train()
+    return cfg, model, hyp2former.build_optimizer(cfg, model)
+
+
+def step(model, opt, data) -> float:
+    t0 = time.perf_counter()
+    losses = model(data)
+    total = sum(losses.values())
+    opt.zero_grad(set_to_none=True)
+    total.backward()
+    opt.step()
+    return time.perf_counter() - t0
+
+
+def run_case(name: str, reps: int, warmup: int) -> dict:
+    cfg_file, opts, bs, side = CASES[name]
+    train_name = _register_coco133() if name.startswith("r50_coco133") else None
+    cfg_b, base, opt_b = build(cfg_file, opts, False, train_name)
+    _, hyp, opt_h = build(cfg_file, opts, True, train_name)
+    meta = MetadataCatalog.get(cfg_b.DATASETS.TRAIN[0])
+    data = batch(bs, side, cfg_b.MODEL.SEM_SEG_HEAD.NUM_CLASSES, list(meta.thing_dataset_id_to_contiguous_id.values()))
+    tb, th = [], []
+    for i in range(warmup + reps):
+        b = step(base, opt_b, data)
+        h = step(hyp, opt_h, data)
+        if i >= warmup:
+            tb.append(b)
+            th.append(h)
+    mb, mh = statistics.median(tb), statistics.median(th)
+    return {"name": name, "batch": bs, "image": side, "reps": reps, "baseline_s": round(mb, 4),
+            "hyp2former_s": round(mh, 4), "ratio": round(mh / mb, 4),
+            "baseline_all_s": [round(x, 4) for x in tb], "hyp2former_all_s": [round(x, 4) for x in th]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=7)
+    ap.add_argument("--warmup", type=int, default=2)
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--json", default="")
+    args = ap.parse_args()
+    rows = [run_case(c, args.reps, args.warmup) for c in args.cases.split(",") if c]
+    print(f"threads: {torch.get_num_threads()}, torch {torch.__version__}")
+    print(f"{'case':<18} {'batch':>5} {'px':>5} {'baseline s/it':>14} {'hyp2former s/it':>16} {'ratio':>7}")
+    for r in rows:
+        print(f"{r['name']:<18} {r['batch']:>5} {r['image']:>5} {r['baseline_s']:>14.4f} "
+              f"{r['hyp2former_s']:>16.4f} {r['ratio']:>7.3f}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"cases": rows, "threads": torch.get_num_threads()}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

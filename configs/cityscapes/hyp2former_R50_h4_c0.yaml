@@ -1,0 +1,16 @@
+# Hyp2Former R50 on Cityscapes, H4, Euclidean c = 0 (curvature ablation, 'R, c=0').
+_BASE_: "Base-Cityscapes-Panoptic.yaml"
+MODEL:
+  HYP2FORMER:
+    HYPERBOLIC_ON: True
+    CURVATURE: 0.0
+    HIERARCHY: "cityscapes_h4.yaml"
+    EMBED_HEAD:
+      DIM: 256
+    LOSS:
+      WEIGHT: 0.5
+      ALPHA_LEAF: 5.0
+      ALPHA_ANC: 2.5
+      DELTA: 0.5
+      LEAF_ONLY: False
+OUTPUT_DIR: "output/cityscapes/hyp2former_R50_h4_c0"

@@ -1,0 +1,51 @@
+"""Cityscapes label space (from cityscapesscripts, the official label table).
+
+``CITYSCAPES_CLASSES``: the 19 train classes in trainId order (contiguous ids 0..18);
+``CITYSCAPES_THINGS``: those with instances. Dataset registration and mappers for Cityscapes
+and Lost&Found build on these.
+"""
+
+from __future__ import annotations
+
+from cityscapesscripts.helpers.labels import labels as _labels
+
+__all__ = ["CITYSCAPES_CLASSES", "CITYSCAPES_THINGS", "cityscapes_categories", "register_cityscapes_extras"]
+
+
+def cityscapes_categories() -> list[dict]:
+    """The 19 train classes as COCO-panoptic-style categories (``id`` = Cityscapes labelId)."""
+    train = sorted((lb for lb in _labels if lb.trainId not in (255, -1) and not lb.ignoreInEval),
+                   key=lambda lb: lb.trainId)
+    return [{"id": lb.id, "name": lb.name, "isthing": int(lb.hasInstances), "color": list(lb.color),
+             "supercategory": lb.category} for lb in train]
+
+
+CITYSCAPES_CLASSES = [c["name"] for c in cityscapes_categories()]
+CITYSCAPES_THINGS = [c["name"] for c in cityscapes_categories() if c["isthing"]]
+
+
+CITYSCAPES_PANOPTIC = ("cityscapes_fine_panoptic_train", "cityscapes_fine_panoptic_val")
+
+
+def register_cityscapes_extras() -> None:
+    """Add Hyp2Former's keys to detectron2's own Cityscapes panoptic datasets' metadata.
+
+    detectron2 registers ``cityscapes_fine_panoptic_{train,val}`` (data prepared by
+    cityscapesscripts' ``createPanopticImgs``; contiguous ids = trainIds, the order of
+    ``CITYSCAPES_CLASSES``). Here they gain ``known_classes``, ``thing_ids``, the default
+    hierarchy (H4) and the ``unknown`` class, which Lost&Found's GT uses.
+    """
+    from detectron2.data import MetadataCatalog
+
+    k = len(CITYSCAPES_CLASSES)
+    for name in CITYSCAPES_PANOPTIC:
+        meta = MetadataCatalog.get(name)
+        if getattr(meta, "known_classes", None) is not None:
+            continue
+        meta.set(
+            known_classes=list(CITYSCAPES_CLASSES),
+            thing_ids=[i for i, n in enumerate(CITYSCAPES_CLASSES) if n in CITYSCAPES_THINGS],
+            hierarchy="cityscapes_h4.yaml",
+            unknown_contiguous_id=k + 1,
+            unknown_color=(255, 0, 0),
+        )

@@ -1,0 +1,147 @@
+"""Hierarchical proxy-anchor loss ``L_hyp`` (paper Eq. for L_hyp, batch form of the supplement).
+
+For an embedding ``x`` with node label ``y`` (a leaf, or ``ignored``), positives are ``y`` and its
+ancestors (the root excluded by default: it is positive for everyone and carries no signal),
+negatives are every other node; ``s = -d``. Batch form (Proxy Anchor's normalisation)::
+
+    L = 1/|P+| Σ_{p∈P+} softplus(logsumexp_{x∈X+_p}(-α_p (s(x,p) - δ)))
+      + 1/|P-| Σ_{p∈P-} softplus(logsumexp_{x∈X-_p}( α_p (s(x,p) + δ)))
+
+with ``P+`` (``P-``) the proxies positive (negative) for at least one sample of the batch, and
+``α_p = α_leaf`` for level-0 proxies, ``α_anc`` otherwise. ``log(1 + Σ exp z)`` is computed as
+``softplus(logsumexp z)``.
+
+Leaf-only ablation (``L_leaf`` without ``L_ancestor``): the proxy set is the learnable proxies
+(leaves and ``ignored``); positive = the sample's own proxy, negatives = the other learnable
+proxies; ancestor proxies take no part.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from .hierarchy import Hierarchy
+from .lorentz import pairwise_dist
+
+__all__ = ["hierarchical_proxy_anchor_loss", "HierarchicalProxyAnchorLoss", "MASK_FILL"]
+
+MASK_FILL = -1e30  # stands for -inf in masked logsumexp (finite: no NaN gradients)
+
+
+def hierarchical_proxy_anchor_loss(
+    emb: Tensor,
+    labels: Tensor,
+    proxies: Tensor,
+    positive: Tensor,
+    negative: Tensor,
+    alpha: Tensor,
+    delta: float,
+    c: float | Tensor,
+) -> Tensor:
+    """Batch ``L_hyp``.
+
+    Args:
+        emb: ``[N, D]`` embeddings (space components).
+        labels: ``[N]`` long node labels.
+        proxies: ``[P, D]`` all node proxies.
+        positive / negative: ``[P, P]`` bool, row ``y``: which proxies are positive / negative
+            for label ``y`` (disjoint; a proxy in neither row takes no part).
+        alpha: ``[P]`` per-proxy scale.
+        delta: margin.
+        c: curvature.
+
+    Returns:
+        Scalar loss (0 with a gradient path when ``N == 0``).
+    """
+    if emb.shape[0] == 0:
+        return proxies.sum() * 0.0 + emb.sum() * 0.0
+    with torch.autocast(device_type=emb.device.type, enabled=False):
+        s = -pairwise_dist(emb.float(), proxies.float(), c)  # [N, P]
+        pos = positive[labels]
+        neg = negative[labels]
+        a = alpha.float()[None, :]
+        z_pos = (-a * (s - delta)).masked_fill(~pos, MASK_FILL)
+        z_neg = (a * (s + delta)).masked_fill(~neg, MASK_FILL)
+        has_pos, has_neg = pos.any(0), neg.any(0)
+        pos_term = F.softplus(torch.logsumexp(z_pos, 0))[has_pos].sum() / has_pos.sum().clamp_min(1)
+        neg_term = F.softplus(torch.logsumexp(z_neg, 0))[has_neg].sum() / has_neg.sum().clamp_min(1)
+        return pos_term + neg_term
+
+
+class HierarchicalProxyAnchorLoss(nn.Module):
+    """``L_hyp`` as a criterion extra loss for every decoder stage.
+
+    Called as ``loss(stage, targets, indices, num_masks)``; ``stage`` must hold ``hyp_embed``
+    ``[B, Q, D]``, ``hyp_proxies`` ``[P, D]`` and ``hyp_curvature``. Matched queries take their GT
+    class's node, unmatched ones ``ignored`` (when ``use_ignored``), else they are skipped.
+
+    Args:
+        hierarchy: node structure (node ``i < K`` is class ``i``).
+        alpha_leaf, alpha_anc, delta: loss constants.
+        leaf_only: the ablation without ancestor terms.
+        exclude_root: drop the root from positives and negatives.
+        use_ignored: unmatched queries are samples of ``ignored``.
+    """
+
+    def __init__(
+        self,
+        hierarchy: Hierarchy,
+        alpha_leaf: float = 5.0,
+        alpha_anc: float = 2.5,
+        delta: float = 0.5,
+        leaf_only: bool = False,
+        exclude_root: bool = True,
+        use_ignored: bool = True,
+    ) -> None:
+        super().__init__()
+        if alpha_leaf <= 0 or alpha_anc <= 0:
+            raise ValueError(f"alpha_leaf and alpha_anc must be > 0, got {alpha_leaf}, {alpha_anc}")
+        if delta < 0:
+            raise ValueError(f"delta must be >= 0, got {delta}")
+        h = hierarchy
+        n = h.num_nodes
+        if leaf_only:
+            pos = torch.eye(n, dtype=torch.bool)
+            part = h.learnable.clone()
+        else:
+            pos = h.ancestors.clone()
+            part = torch.ones(n, dtype=torch.bool)
+            if exclude_root:
+                part[h.root] = False
+        pos &= part[None, :]
+        neg = ~pos & part[None, :]
+        alpha = torch.where(h.level == 0, torch.tensor(alpha_leaf), torch.tensor(alpha_anc))
+        self.register_buffer("positive", pos, persistent=False)
+        self.register_buffer("negative", neg, persistent=False)
+        self.register_buffer("alpha", alpha.float(), persistent=False)
+        self.delta = delta
+        self.num_classes = h.num_classes
+        self.ignored = h.ignored
+        self.use_ignored = use_ignored
+
+    def node_labels(self, num_queries: int, targets: list[dict], indices) -> tuple[Tensor, Tensor]:
+        """Per image-query node labels ``[B, Q]`` and the mask of queries that take part."""
+        b = len(targets)
+        dev = self.alpha.device
+        labels = torch.full((b, num_queries), self.ignored, dtype=torch.long, device=dev)
+        for i, ((src, tgt), t) in enumerate(zip(indices, targets)):
+            labels[i, src.to(dev)] = t["labels"].to(dev)[tgt.to(dev)]
+        if self.use_ignored:
+            valid = torch.ones_like(labels, dtype=torch.bool)
+        else:
+            valid = labels != self.ignored
+        bad = (labels >= self.num_classes) & (labels != self.ignored)
+        if bool(bad.any()):
+            raise ValueError("a GT label is not a known class of the hierarchy")
+        return labels, valid
+
+    def forward(self, stage: dict, targets: list[dict], indices, num_masks: float) -> dict[str, Tensor]:
+        emb = stage["hyp_embed"]
+        labels, valid = self.node_labels(emb.shape[1], targets, indices)
+        loss = hierarchical_proxy_anchor_loss(
+            emb[valid], labels[valid], stage["hyp_proxies"], self.positive, self.negative,
+            self.alpha, self.delta, stage["hyp_curvature"],
+        )
+        return {"loss_hyp": loss}

@@ -1,0 +1,122 @@
+"""The open-set PQ evaluator against panopticapi's pq_compute on random panoptic maps."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from detectron2.data import DatasetCatalog, MetadataCatalog
+
+from conftest import TINY_PREFIX
+from hyp2former.data.shapes_ow.generator import id2rgb
+from hyp2former.evaluation import OpenSetPanopticEvaluator, PQStat, pq_image
+
+CATS = [{"id": 1, "name": "a", "isthing": 1}, {"id": 2, "name": "b", "isthing": 1},
+        {"id": 7, "name": "s", "isthing": 0}, {"id": 9, "name": "t", "isthing": 0},
+        {"id": 100, "name": "unknown", "isthing": 1}]
+
+
+def _random_image(rng, h=24, w=32, n_seg=6, p_void=0.1, crowd=True):
+    ids = np.zeros((h, w), np.int64)
+    segs = []
+    for k in range(1, n_seg + 1):
+        y, x = rng.integers(0, h - 4), rng.integers(0, w - 4)
+        ids[y:y + rng.integers(3, h // 2), x:x + rng.integers(3, w // 2)] = k
+    ids[rng.random((h, w)) < p_void] = 0
+    for k in np.unique(ids):
+        if k == 0:
+            continue
+        segs.append({"id": int(k), "category_id": int(rng.choice([c["id"] for c in CATS])),
+                     "iscrowd": int(crowd and rng.random() < 0.15), "area": int((ids == k).sum())})
+    return ids, segs
+
+
+def _perturb(rng, ids, segs):
+    """A prediction: GT-like with shifts, relabels, drops and extra segments."""
+    pred = np.roll(ids, shift=int(rng.integers(-2, 3)), axis=int(rng.integers(0, 2))).copy()
+    pred[rng.random(pred.shape) < 0.05] = 0
+    extra = int(pred.max()) + 1
+    pred[: rng.integers(0, 6), : rng.integers(0, 6)] = extra
+    out = []
+    for k in np.unique(pred):
+        if k == 0:
+            continue
+        src = next((s for s in segs if s["id"] == k), None)
+        cat = src["category_id"] if src is not None and rng.random() < 0.8 else int(rng.choice([c["id"] for c in CATS]))
+        out.append({"id": int(k), "category_id": cat})
+    return pred, out
+
+
+def _write(folder: Path, anns, name):
+    folder.mkdir(parents=True, exist_ok=True)
+    from PIL import Image
+
+    js = {"images": [], "annotations": [], "categories": CATS}
+    for i, (ids, segs) in enumerate(anns):
+        Image.fromarray(id2rgb(ids)).save(folder / f"{i}.png")
+        js["images"].append({"id": i, "file_name": f"{i}.jpg", "height": ids.shape[0], "width": ids.shape[1]})
+        js["annotations"].append({"image_id": i, "file_name": f"{i}.png", "segments_info": segs})
+    (folder.parent / f"{name}.json").write_text(json.dumps(js))
+    return str(folder.parent / f"{name}.json"), str(folder)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_equals_pq_compute_on_random_maps(tmp_path, seed):
+    from panopticapi.evaluation import pq_compute
+
+    rng = np.random.default_rng(seed)
+    gts, preds = [], []
+    for i in range(8):
+        ids, segs = _random_image(rng)
+        gts.append((ids, segs))
+        if i == 3:  # an empty prediction
+            preds.append((np.zeros_like(ids), []))
+        else:
+            preds.append(_perturb(rng, ids, segs))
+    gj, gf = _write(tmp_path / "gt", gts, "gt")
+    pj, pf = _write(tmp_path / "pred", preds, "pred")
+    ref = pq_compute(gj, pj, gf, pf)
+    total = PQStat()
+    for (gi, gs), (pi, ps) in zip(gts, preds):
+        total += pq_image(gi, gs, pi, ps)[0]
+    for group, ids in (("All", [c["id"] for c in CATS]), ("Things", [c["id"] for c in CATS if c["isthing"]]),
+                       ("Stuff", [c["id"] for c in CATS if not c["isthing"]])):
+        ours = total.average(ids)
+        for k in ("pq", "sq", "rq", "n"):
+            assert ours[k] == pytest.approx(ref[group][k], abs=1e-12), (group, k)
+    per_ref = ref["per_class"] if "per_class" in ref else None
+    if per_ref:
+        per = total.per_category([c["id"] for c in CATS])
+        for cid, v in per.items():
+            assert v["pq"] == pytest.approx(per_ref[cid]["pq"], abs=1e-12)
+
+
+def test_empty_everything_gives_zeros_not_division_by_zero():
+    stat, _ = pq_image(np.zeros((4, 4)), [], np.zeros((4, 4)), [])
+    assert stat.average([1, 2]) == {"pq": 0.0, "sq": 0.0, "rq": 0.0, "n": 0}
+
+
+def test_prediction_ids_must_match_segments():
+    with pytest.raises(ValueError, match="segments_info"):
+        pq_image(np.zeros((2, 2)), [], np.ones((2, 2)), [])
+
+
+def test_evaluator_on_val_open_gt_as_prediction(tiny_root):
+    name = f"{TINY_PREFIX}_val_open"
+    recs = DatasetCatalog.get(name)
+    meta = MetadataCatalog.get(name)
+    ev = OpenSetPanopticEvaluator(name)
+    ev.reset()
+    from hyp2former.data.dataset_mapper import read_panoptic_ids
+
+    for r in recs:
+        ids = torch.from_numpy(read_panoptic_ids(r["pan_seg_file_name"]).astype(np.int32))
+        infos = [{"id": s["id"], "category_id": s["category_id"], "isthing": s["isthing"]} for s in r["segments_info"]]
+        ev.process([{"image_id": r["image_id"]}], [{"panoptic_seg": (ids, infos)}])
+    res = ev.evaluate()["panoptic_seg"]
+    assert res["PQ"] == pytest.approx(100.0) and res["PQ_unk"] == pytest.approx(100.0)
+    assert res["PQ_th"] == pytest.approx(100.0) and res["PQ_st"] == pytest.approx(100.0)
+    recalls = {k: v for k, v in res.items() if k.startswith("unknown_recall/")}
+    assert recalls and all(v == pytest.approx(100.0) for v in recalls.values())
+    assert set(k.split("/")[1] for k in recalls) <= set(meta.held_out_classes.values())
