@@ -23,18 +23,9 @@ from detectron2.modeling import build_model
 from detectron2.structures import BitMasks, Instances
 
 import hyp2former
-from hyp2former.data import panoptic_metadata
-from hyp2former.data.coco_openworld import coco_categories
+from benchmarks_common import register_coco133
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-def _register_coco133() -> str:
-    name = "bench_coco133_metadata"
-    meta = MetadataCatalog.get(name)
-    if getattr(meta, "known_classes", None) is None:
-        meta.set(**panoptic_metadata(coco_categories()), hierarchy="coco_panoptic_h4.yaml")
-    return name
 
 
 CASES = {
@@ -92,7 +83,7 @@ def step(model, opt, data) -> float:
 
 def run_case(name: str, reps: int, warmup: int) -> dict:
     cfg_file, opts, bs, side = CASES[name]
-    train_name = _register_coco133() if name.startswith("r50_coco133") else None
+    train_name = register_coco133() if name.startswith("r50_coco133") else None
     cfg_b, base, opt_b = build(cfg_file, opts, False, train_name)
     _, hyp, opt_h = build(cfg_file, opts, True, train_name)
     meta = MetadataCatalog.get(cfg_b.DATASETS.TRAIN[0])

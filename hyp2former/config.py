@@ -147,12 +147,21 @@ def add_hyp2former_config(cfg: CN) -> CN:
 def load_config(config_file: str, opts: list[str] | None = None) -> CN:
     """Build a cfg with every Hyp2Former key, merge ``config_file`` then ``opts``.
 
+    ``config_file`` may be ``zoo://NAME``: the zoo model's training config, with
+    ``MODEL.WEIGHTS`` pointing at its packaged weights.
+
     Raises:
         UnknownConfigKeyError: a key in the file or ``opts`` does not exist; the message
             says to call ``add_hyp2former_config`` when building the cfg by hand.
     """
     from detectron2.config import get_cfg
 
+    if config_file.startswith("zoo://"):
+        from .model_zoo import get_config
+
+        cfg = get_config(config_file[len("zoo://"):])
+        merge_into(cfg, None, opts or [])
+        return cfg
     cfg = add_hyp2former_config(get_cfg())
     merge_into(cfg, config_file, opts or [])
     return cfg

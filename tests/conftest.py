@@ -30,8 +30,9 @@ def tiny_root(tmp_path_factory) -> Path:
     return root
 
 
-def tiny_opts(output_dir: str = "") -> list[str]:
-    """Overrides that turn the shapes recipe into a seconds-sized CPU model."""
+def tiny_opts(output_dir: str = "", datasets: bool = True) -> list[str]:
+    """Overrides that turn the shapes recipe into a seconds-sized CPU model (``datasets``: on
+    the tiny shapes_ow copy; off: keep the config's dataset names, e.g. for subprocesses)."""
     opts = [
         "MODEL.BACKBONE.NAME", "build_mobilenet_v2_backbone",
         "MODEL.MOBILENET_V2.PRETRAINED", "",
@@ -45,14 +46,14 @@ def tiny_opts(output_dir: str = "") -> list[str]:
         "MODEL.MASK_FORMER.NUM_OBJECT_QUERIES", "8",
         "MODEL.MASK_FORMER.DEC_LAYERS", "3",
         "MODEL.MASK_FORMER.TRAIN_NUM_POINTS", "256",
-        "DATASETS.TRAIN", f"('{TINY_PREFIX}_train',)",
-        "DATASETS.TEST", f"('{TINY_PREFIX}_val_closed',)",
         "INPUT.IMAGE_SIZE", "64",
         "INPUT.MIN_SIZE_TEST", "64",
         "SOLVER.IMS_PER_BATCH", "2",
         "SOLVER.WARMUP_ITERS", "0",
         "DATALOADER.NUM_WORKERS", "0",
     ]
+    if datasets:
+        opts += ["DATASETS.TRAIN", f"('{TINY_PREFIX}_train',)", "DATASETS.TEST", f"('{TINY_PREFIX}_val_closed',)"]
     if output_dir:
         opts += ["OUTPUT_DIR", output_dir]
     return opts

@@ -1,11 +1,17 @@
 #!/usr/bin/env python
 """The main job (``make demo``): evaluate the shipped model zoo on ``shapes_ow`` and draw it.
 
-    python tools/run_demo.py [--output output/demo] [--models NAME ...] [--num-vis 6]
+    python tools/run_demo.py [--output output/demo] [--num-vis 4]
 
-Generates ``shapes_ow`` under ``$DETECTRON2_DATASETS`` on first use, evaluates every zoo
-model on ``val_closed`` (PQ/SQ/RQ for things, stuff and all), times inference, writes overlay
-pictures, and writes ``summary.json`` and ``summary.md`` in the output folder.
+1. Generates ``shapes_ow`` under ``$DETECTRON2_DATASETS`` on first use.
+2. Closed world: every zoo model on ``val_closed`` (PQ/SQ/RQ of things, stuff, all; s/image).
+3. The paper's Table 5 for ``shapes_ow``: (no hierarchy, all_remaining) from the baseline,
+   (hierarchy, all_remaining) and (hierarchy, hierarchy mining) from Hyp2Former; unknown
+   PQ/SQ/RQ on ``val_open`` and known PQ/SQ/RQ on ``val_closed`` with mining on (the open-world
+   setting), plus ΔPQ = closed-world − open-world known PQ.
+4. Pictures: overlays of ``val_open`` images (unknown in red) and one hierarchy-distance tree.
+
+Writes ``summary.json`` and ``summary.md`` (with the pictures) in the output folder.
 """
 
 from __future__ import annotations
@@ -17,81 +23,115 @@ import os
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog, build_detection_test_loader
 from detectron2.evaluation import inference_on_dataset
 from detectron2.modeling import build_model
 from detectron2.utils.logger import setup_logger
-from detectron2.utils.visualizer import ColorMode, Visualizer
 
 import hyp2former
 from hyp2former import model_zoo
+from hyp2former.predictor import Predictor, draw_panoptic
 
-PQ_KEYS = ("PQ", "SQ", "RQ", "PQ_th", "SQ_th", "RQ_th", "PQ_st", "SQ_st", "RQ_st")
+BASELINE = "shapes_ow/mask2former_mnv2"
+HYP2FORMER = "shapes_ow/hyp2former_mnv2"
+CLOSED, OPEN = "shapes_ow_val_closed", "shapes_ow_val_open"
+KEYS = ("PQ", "SQ", "RQ", "PQ_th", "SQ_th", "RQ_th", "PQ_st", "SQ_st", "RQ_st")
+TABLE5 = (
+    {"row": "no hierarchy, all_remaining", "model": BASELINE, "hierarchy": False, "mining": "all_remaining"},
+    {"row": "hierarchy, all_remaining", "model": HYP2FORMER, "hierarchy": True, "mining": "all_remaining"},
+    {"row": "hierarchy, hierarchy mining", "model": HYP2FORMER, "hierarchy": True, "mining": "hierarchy"},
+)
 
 
-def evaluate(name: str, dataset: str, out_dir: Path) -> dict:
-    """PQ table and inference time of zoo model ``name`` on ``dataset``."""
+def zoo_cfg(name: str, mining: str, dataset: str):
     cfg = model_zoo.get_config(name)
+    cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
+    cfg.MODEL.HYP2FORMER.MINING.MODE = mining
+    cfg.DATASETS.TEST = (dataset,)
+    cfg.freeze()
+    return cfg
+
+
+def evaluate(name: str, mining: str, dataset: str, out_dir: Path) -> dict:
+    """Metrics of zoo model ``name`` with ``mining`` on ``dataset`` and seconds per image."""
+    cfg = zoo_cfg(name, mining, dataset)
     model = build_model(cfg)
     model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
     model.eval()
     loader = build_detection_test_loader(cfg, dataset, mapper=hyp2former.build_mapper(cfg, False))
-    evaluator = hyp2former.build_evaluator(cfg, dataset, str(out_dir / "inference" / name.replace("/", "__")))
-    n = len(DatasetCatalog.get(dataset))
+    tag = f"{name.replace('/', '__')}__{mining}__{dataset}"
+    evaluator = hyp2former.build_evaluator(cfg, dataset, str(out_dir / "inference" / tag))
     start = time.perf_counter()
     res = inference_on_dataset(model, loader, evaluator)["panoptic_seg"]
-    total = time.perf_counter() - start
-    return {"model": model, "cfg": cfg, "metrics": {k: round(float(res[k]), 2) for k in PQ_KEYS},
-            "infer_s_per_image": round(total / n, 4), "num_images": n}
+    seconds = (time.perf_counter() - start) / len(DatasetCatalog.get(dataset))
+    return {"metrics": {k: round(float(v), 2) for k, v in res.items()}, "s_per_image": round(seconds, 4)}
 
 
-def draw(model, cfg, dataset: str, out_dir: Path, num: int, tag: str) -> list[str]:
-    """Overlay pictures (image | prediction) of the first ``num`` images."""
-    import cv2
+def pictures(out_dir: Path, num: int) -> dict:
+    """Overlays of val_open with the full method, and one hierarchy-distance tree."""
+    import subprocess
+    import sys
 
-    meta = MetadataCatalog.get(dataset)
-    mapper = hyp2former.build_mapper(cfg, False)
-    paths = []
-    for rec in DatasetCatalog.get(dataset)[:num]:
-        inp = mapper(rec)
-        with torch.no_grad():
-            pan, info = model([inp])[0]["panoptic_seg"]
-        img = inp["image"].permute(1, 2, 0).numpy()
-        if cfg.INPUT.FORMAT == "BGR":
-            img = img[..., ::-1]
-        img = cv2.resize(img, (rec["width"], rec["height"]))
-        scale = max(1.0, 384 / max(img.shape[:2]))
-        vis = Visualizer(img, meta, scale=scale, instance_mode=ColorMode.IMAGE)
-        drawn = vis.draw_panoptic_seg(pan.cpu(), info).get_image()
-        raw = cv2.resize(img, (drawn.shape[1], drawn.shape[0]), interpolation=cv2.INTER_NEAREST)
-        both = np.concatenate([raw, drawn], 1)
-        path = out_dir / f"{tag}_{Path(rec['file_name']).stem}.png"
-        cv2.imwrite(str(path), both[..., ::-1])
-        paths.append(str(path))
-    return paths
+    cfg = zoo_cfg(HYP2FORMER, "hierarchy", OPEN)
+    predictor = Predictor(cfg)
+    meta = MetadataCatalog.get(OPEN)
+    paths, tree_input = [], None
+    for rec in DatasetCatalog.get(OPEN)[:num]:
+        image = cv2.imread(rec["file_name"])[..., ::-1].copy()  # RGB, the config's format
+        pan, segs = predictor(image)["panoptic_seg"]
+        if tree_input is None and any(s["category_id"] == meta.unknown_contiguous_id for s in segs):
+            tree_input = rec["file_name"]
+        drawn = draw_panoptic(image, pan, segs, meta, meta.unknown_contiguous_id, scale=3.0)
+        raw = cv2.resize(image, (drawn.shape[1], drawn.shape[0]), interpolation=cv2.INTER_NEAREST)
+        path = out_dir / f"val_open_{Path(rec['file_name']).stem}.png"
+        cv2.imwrite(str(path), np.concatenate([raw, drawn], 1)[..., ::-1])
+        paths.append(path.name)
+    out = {"overlays": paths}
+    if tree_input is not None:
+        tree = out_dir / "hierarchy_distances.png"
+        cmd = [sys.executable, str(Path(__file__).with_name("plot_hierarchy_distances.py")), "--config-file",
+               f"zoo://{HYP2FORMER}", "--input", tree_input, "--output", str(tree),
+               "--opts", "MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.DEVICE", "cpu"]
+        res = subprocess.run(cmd, check=True, capture_output=True, text=True)
+        out["hierarchy_distances"] = {"picture": tree.name, **json.loads(res.stdout.strip().splitlines()[-1])}
+    return out
 
 
-def markdown(summary: dict) -> str:
-    lines = [f"# Hyp2Former demo: zoo models on `{summary['dataset']}`", "",
-             "| model | PQ | SQ | RQ | PQ_th | PQ_st | s / image |", "|---|---|---|---|---|---|---|"]
-    for name, m in summary["models"].items():
+def fmt(v: float) -> str:
+    return f"{v:.1f}"
+
+
+def markdown(s: dict) -> str:
+    lines = ["# Hyp2Former demo: the model zoo on shapes_ow", "",
+             "## Closed world (`val_closed`, mining off)", "",
+             "| model | PQ | SQ | RQ | PQ_th | PQ_st | s / image (2 CPU threads) |", "|---|---|---|---|---|---|---|"]
+    for name, m in s["models"].items():
         v = m["val_closed"]
-        lines.append(f"| {name} | {v['PQ']:.1f} | {v['SQ']:.1f} | {v['RQ']:.1f} | {v['PQ_th']:.1f} | "
-                     f"{v['PQ_st']:.1f} | {m['infer_s_per_image']:.3f} |")
-    lines += ["", "Pictures (input | prediction):", ""]
-    for name, m in summary["models"].items():
-        lines += [f"![{name}]({Path(p).name})" for p in m["pictures"]]
+        lines.append(f"| {name} | {fmt(v['PQ'])} | {fmt(v['SQ'])} | {fmt(v['RQ'])} | {fmt(v['PQ_th'])} | "
+                     f"{fmt(v['PQ_st'])} | {m['infer_s_per_image']:.3f} |")
+    lines += ["", "## Table 5 on shapes_ow (unknown: `val_open`; known: `val_closed`, mining on)", "",
+              "| hierarchy | mining | model | PQ_unk | RQ_unk | SQ_unk | PQ_known | RQ_known | SQ_known | ΔPQ |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in s["table5"]:
+        lines.append(f"| {'yes' if r['hierarchy'] else 'no'} | {r['mining']} | {r['model']} | {fmt(r['PQ_unk'])} | "
+                     f"{fmt(r['RQ_unk'])} | {fmt(r['SQ_unk'])} | {fmt(r['PQ_known'])} | {fmt(r['RQ_known'])} | "
+                     f"{fmt(r['SQ_known'])} | {fmt(r['delta_PQ'])} |")
+    pics = s.get("pictures", {})
+    if pics:
+        lines += ["", "## Pictures (input | prediction, unknown in red)", ""]
+        lines += [f"![{p}]({p})" for p in pics.get("overlays", [])]
+        if "hierarchy_distances" in pics:
+            lines += ["", f"![hierarchy distances]({pics['hierarchy_distances']['picture']})"]
     return "\n".join(lines) + "\n"
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--output", default="output/demo")
-    ap.add_argument("--models", nargs="*", default=None, help="zoo names (default: all)")
-    ap.add_argument("--dataset", default="shapes_ow_val_closed")
     ap.add_argument("--num-vis", type=int, default=4)
     args = ap.parse_args()
     setup_logger(name="hyp2former")
@@ -99,28 +139,40 @@ def main() -> int:
     torch.set_num_threads(os.cpu_count() or 1)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    names = args.models or list(model_zoo.list_models())
-    if not names:
-        raise SystemExit("no zoo model is packaged (hyp2former/model_zoo/checkpoints is empty)")
-    print(f"[demo] dataset {args.dataset} (generated under $DETECTRON2_DATASETS on first use)")
-    DatasetCatalog.get(args.dataset)
-    summary: dict = {"dataset": args.dataset, "models": {}}
-    for name in names:
-        r = evaluate(name, args.dataset, out)
-        pics = draw(r["model"], r["cfg"], args.dataset, out, args.num_vis, name.replace("/", "__"))
-        summary["models"][name] = {
-            "val_closed": r["metrics"], "infer_s_per_image": r["infer_s_per_image"],
-            "num_images": r["num_images"], "pictures": pics,
-            "train_info": model_zoo.zoo.train_info(name),
-        }
-    first = summary["models"][names[0]]
+    missing = [n for n in (BASELINE, HYP2FORMER) if n not in model_zoo.list_models()]
+    if missing:
+        raise SystemExit(f"zoo models {missing} are not packaged; available: {model_zoo.list_models()}")
+    print("[demo] shapes_ow is generated under $DETECTRON2_DATASETS on first use")
+    for d in (CLOSED, OPEN):
+        DatasetCatalog.get(d)
+    summary: dict = {"models": {}, "table5": []}
+    closed_pq = {}
+    for name in (BASELINE, HYP2FORMER):
+        r = evaluate(name, "closed", CLOSED, out)
+        closed_pq[name] = r["metrics"]["PQ"]
+        summary["models"][name] = {"val_closed": {k: r["metrics"][k] for k in KEYS},
+                                   "infer_s_per_image": r["s_per_image"],
+                                   "train_info": model_zoo.zoo.train_info(name)}
+        print(f"[demo] {name}: val_closed PQ {r['metrics']['PQ']:.1f} ({r['s_per_image']:.3f} s/image)")
+    for row in TABLE5:
+        unk = evaluate(row["model"], row["mining"], OPEN, out)["metrics"]
+        known = evaluate(row["model"], row["mining"], CLOSED, out)["metrics"]
+        entry = {**row, "PQ_unk": unk["PQ_unk"], "RQ_unk": unk["RQ_unk"], "SQ_unk": unk["SQ_unk"],
+                 "PQ_known": known["PQ"], "RQ_known": known["RQ"], "SQ_known": known["SQ"],
+                 "delta_PQ": round(closed_pq[row["model"]] - known["PQ"], 2),
+                 "unknown_recall": {k.split("/", 1)[1]: v for k, v in unk.items() if k.startswith("unknown_recall/")}}
+        summary["table5"].append(entry)
+        print(f"[demo] Table 5 row ({row['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}")
+    first = summary["models"][BASELINE]
     summary["val_closed"] = first["val_closed"]
     summary["infer_s_per_image"] = first["infer_s_per_image"]
+    if args.num_vis > 0:
+        summary["pictures"] = pictures(out, args.num_vis)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out / "summary.md").write_text(markdown(summary))
-    print(markdown(summary).split("\nPictures")[0])
-    n_pics = sum(len(m["pictures"]) for m in summary["models"].values())
-    print(f"[demo] wrote {out / 'summary.json'}, {out / 'summary.md'} and {n_pics} pictures")
+    md = markdown(summary)
+    (out / "summary.md").write_text(md)
+    print(md.split("## Pictures")[0])
+    print(f"[demo] wrote {out / 'summary.json'} and {out / 'summary.md'}")
     return 0
 
 

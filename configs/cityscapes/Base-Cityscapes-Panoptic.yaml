@@ -10,9 +10,12 @@ MODEL:
     TEST:
       OBJECT_MASK_THRESHOLD: 0.8
       OVERLAP_THRESHOLD: 0.8
+  HYP2FORMER:
+    MINING:
+      BETA: 1.0              # the paper's beta for Cityscapes
 DATASETS:
   TRAIN: ("cityscapes_fine_panoptic_train",)
-  TEST: ("cityscapes_fine_panoptic_val",)
+  TEST: ("cityscapes_fine_panoptic_val", "lostandfound_test_panoptic")
 SOLVER:
   IMS_PER_BATCH: 96
   BASE_LR: 0.0006

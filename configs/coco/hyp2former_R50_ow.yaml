@@ -7,6 +7,8 @@ MODEL:
     HIERARCHY: "coco_openworld_h4.yaml"
     EMBED_HEAD:
       DIM: 256
+    MINING:
+      MODE: "hierarchy"       # open-world inference; closed-world: --opts MODEL.HYP2FORMER.MINING.MODE closed
     LOSS:
       WEIGHT: 0.5
       ALPHA_LEAF: 5.0

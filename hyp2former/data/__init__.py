@@ -1,6 +1,6 @@
 """Datasets and mappers. Importing this module registers the built-in datasets (lazily)."""
 
-from .cityscapes import CITYSCAPES_CLASSES, CITYSCAPES_THINGS, register_cityscapes_extras
+from .cityscapes import CITYSCAPES_CLASSES, CITYSCAPES_THINGS, register_cityscapes_extras, register_lostandfound
 from .coco_openworld import register_coco_openworld
 from .dataset_mapper import (
     HYP2FORMER_MAPPER_REGISTRY,
@@ -21,11 +21,13 @@ from .shapes_ow.register import register_shapes_ow
 register_shapes_ow()
 register_coco_openworld()
 register_cityscapes_extras()
+register_lostandfound()
 
 __all__ = [
     "CITYSCAPES_CLASSES",
     "CITYSCAPES_THINGS",
     "register_coco_openworld",
+    "register_lostandfound",
     "HYP2FORMER_MAPPER_REGISTRY",
     "DatasetMissingError",
     "ImageDecodeError",

@@ -7,9 +7,14 @@ and Lost&Found build on these.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from cityscapesscripts.helpers.labels import labels as _labels
 
-__all__ = ["CITYSCAPES_CLASSES", "CITYSCAPES_THINGS", "cityscapes_categories", "register_cityscapes_extras"]
+from .panoptic import UNKNOWN_CATEGORY, datasets_root, panoptic_metadata, register_panoptic_dataset
+
+__all__ = ["CITYSCAPES_CLASSES", "CITYSCAPES_THINGS", "cityscapes_categories", "register_cityscapes_extras",
+           "register_lostandfound"]
 
 
 def cityscapes_categories() -> list[dict]:
@@ -47,5 +52,27 @@ def register_cityscapes_extras() -> None:
             thing_ids=[i for i, n in enumerate(CITYSCAPES_CLASSES) if n in CITYSCAPES_THINGS],
             hierarchy="cityscapes_h4.yaml",
             unknown_contiguous_id=k + 1,
-            unknown_color=(255, 0, 0),
+            unknown_dataset_id=UNKNOWN_CATEGORY["id"],
+            unknown_color=tuple(UNKNOWN_CATEGORY["color"]),
         )
+
+
+LOSTANDFOUND_LAYOUT = """  lostandfound/
+    leftImg8bit/test/<sequence>/*_leftImg8bit.png      (official)
+    gtCoarse/test/<sequence>/*_gtCoarse_{labelIds,instanceIds}.png   (official)
+    panoptic_test/*.png, annotations/panoptic_lostandfound_test.json
+  Prepare with: python datasets/prepare_lostandfound.py"""
+
+
+def register_lostandfound(root: str | Path | None = None, split: str = "test", name: str | None = None) -> str:
+    """Register ``name`` (default ``lostandfound_<split>_panoptic``) in the Cityscapes label space
+    (+ ``unknown``), with data under ``root`` (default ``$DETECTRON2_DATASETS/lostandfound``)."""
+    base = Path(root) if root else datasets_root() / "lostandfound"
+    meta = panoptic_metadata(cityscapes_categories(), unknown=UNKNOWN_CATEGORY)
+    meta["hierarchy"] = "cityscapes_h4.yaml"
+    name = name or f"lostandfound_{split}_panoptic"
+    register_panoptic_dataset(
+        name, meta, base / "leftImg8bit" / split, base / f"panoptic_{split}",
+        base / "annotations" / f"panoptic_lostandfound_{split}.json", layout=LOSTANDFOUND_LAYOUT,
+    )
+    return name

@@ -13,24 +13,22 @@ import json
 from importlib import resources
 from pathlib import Path
 
-from .panoptic import datasets_root, panoptic_metadata, register_panoptic_dataset
+from .panoptic import UNKNOWN_CATEGORY, datasets_root, panoptic_metadata, register_panoptic_dataset
 
 __all__ = ["coco_categories", "coco_openworld_unknown", "coco_openworld_metadata", "register_coco_openworld",
            "UNKNOWN_CATEGORY"]
 
-UNKNOWN_CATEGORY = {"id": 201, "name": "unknown", "isthing": 1, "color": [255, 0, 0], "supercategory": "unknown"}
 SPLITS = {
-    # name suffix: (image folder, panoptic folder, json)
-    "train_panoptic_ow": ("train2017", "panoptic_train2017_openworld", "panoptic_train2017_openworld.json"),
-    "val_panoptic_ow_open": ("val2017", "panoptic_val2017_openworld_open", "panoptic_val2017_openworld_open.json"),
-    "val_panoptic_ow_closed": ("val2017", "panoptic_val2017_openworld_closed",
-                               "panoptic_val2017_openworld_closed.json"),
+    # name suffix: (image folder, panoptic PNG folder (the official one: ids are unchanged), json)
+    "train_panoptic_ow": ("train2017", "panoptic_train2017", "panoptic_train2017_openworld.json"),
+    "val_panoptic_ow_open": ("val2017", "panoptic_val2017", "panoptic_val2017_openworld_open.json"),
+    "val_panoptic_ow_closed": ("val2017", "panoptic_val2017", "panoptic_val2017_openworld_closed.json"),
 }
 LAYOUT = """  coco/
     train2017/*.jpg  val2017/*.jpg
     annotations/panoptic_{train,val}2017.json  panoptic_{train,val}2017/*.png   (official)
-    annotations/panoptic_train2017_openworld.json  panoptic_train2017_openworld/  (prepared)
-    annotations/panoptic_val2017_openworld_{open,closed}.json  panoptic_val2017_openworld_{open,closed}/
+    annotations/panoptic_train2017_openworld.json                              (prepared)
+    annotations/panoptic_val2017_openworld_{open,closed}.json                  (prepared)
   Prepare with: python datasets/prepare_coco_openworld.py --coco-root $DETECTRON2_DATASETS/coco"""
 
 

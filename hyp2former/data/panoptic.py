@@ -19,6 +19,7 @@ from typing import Callable
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
 __all__ = [
+    "UNKNOWN_CATEGORY",
     "DatasetMissingError",
     "datasets_root",
     "panoptic_metadata",
@@ -27,6 +28,10 @@ __all__ = [
 ]
 
 UNKNOWN_COLOR = (255, 0, 0)  # red, as in the paper's figures
+# The open-set `unknown` thing category of real datasets (COCO open-world, Lost&Found): one id
+# outside COCO's (1..200) and Cityscapes' (0..33) ranges.
+UNKNOWN_CATEGORY = {"id": 201, "name": "unknown", "isthing": 1, "color": list(UNKNOWN_COLOR),
+                    "supercategory": "unknown"}
 
 
 class DatasetMissingError(FileNotFoundError):

@@ -129,22 +129,22 @@ def mining_scores(
         ``(s, object_consistent, S_div, S_hier)``, each ``[...]``.
     """
     d = distances.float()
-    no_root = d.clone()
-    no_root[..., root] = math.inf
-    nearest = no_root.argmin(-1)
+    root_mask = torch.zeros(d.shape[-1], dtype=torch.bool, device=d.device)
+    root_mask[root] = True
+    nearest = d.masked_fill(root_mask, math.inf).argmin(-1)
     consistent = object_mask[nearest]
     s_hier = level_scores.to(d)[level[nearest]]  # the root (level L-1) is never nearest
-    # D_i over each proxy set: [..., S, P] views.
+    # Per proxy set P_i: mean and variance by matrix products, two smallest by one topk.
     sets = div_sets.to(d.device)
-    dm = d[..., None, :].expand(*d.shape[:-1], sets.shape[0], d.shape[-1])
-    masked = torch.where(sets, dm, torch.full_like(dm, math.inf))
-    two = masked.topk(2, dim=-1, largest=False).values  # [..., S, 2]
+    w = sets.to(d)  # [S, P]
     count = sets.sum(-1)
     n = count.clamp_min(1).to(d)
-    mean = torch.where(sets, dm, torch.zeros_like(dm)).sum(-1) / n
-    var = torch.where(sets, (dm - mean[..., None]) ** 2, torch.zeros_like(dm)).sum(-1) / n
+    mean = (d @ w.t()) / n  # [..., S]
+    var = ((d * d) @ w.t()) / n - mean * mean
+    masked = d[..., None, :].masked_fill(~sets, math.inf)  # [..., S, P]
+    two = masked.topk(2, dim=-1, largest=False).values  # [..., S, 2]
     gap = torch.where(count >= 2, two[..., 1] - two[..., 0], torch.zeros_like(two[..., 0]))  # a 1-proxy set: 0
-    div = gap / (var + DIV_EPS)
+    div = gap / (var.clamp_min(0) + DIV_EPS)
     s_div = (div * div_weights.to(d)).sum(-1)
     return s_div + beta * s_hier, consistent, s_div, s_hier
 

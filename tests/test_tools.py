@@ -1,0 +1,64 @@
+"""The command-line tools write what they promise (tiny random-weight models, CPU)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+
+from conftest import REPO, tiny_opts
+
+SMALL = tiny_opts(datasets=False)
+
+
+def _run(args, tmp_path):
+    env = dict(os.environ, DETECTRON2_DATASETS=str(tmp_path / "ds"), OMP_NUM_THREADS="1")
+    return subprocess.run([sys.executable, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+
+
+def _images(folder):
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    cv2.imwrite(str(folder / "noise.png"), rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    from skimage import data
+
+    cv2.imwrite(str(folder / "astronaut.jpg"), data.astronaut()[::4, ::4, ::-1])
+    return folder
+
+
+def test_demo_writes_overlay_png_and_json_for_a_folder(tmp_path):
+    inp = _images(tmp_path / "in")
+    out = tmp_path / "out"
+    r = _run(["tools/demo.py", "--config-file", "configs/shapes_ow/hyp2former_mnv2.yaml", "--input", str(inp),
+              "--output", str(out), "--opts", *SMALL, "MODEL.HYP2FORMER.MINING.MODE", "all_remaining",
+              "MODEL.HYP2FORMER.EMBED_HEAD.DIM", "8", "MODEL.MASK_FORMER.TEST.OVERLAP_THRESHOLD", "0.0"], tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    for stem in ("noise", "astronaut"):
+        overlay = cv2.imread(str(out / f"{stem}_overlay.png"))
+        assert overlay is not None and overlay.shape[2] == 3
+        pan = cv2.imread(str(out / f"{stem}_panoptic.png"))
+        meta = json.loads((out / f"{stem}_segments.json").read_text())
+        ids = pan[..., 2].astype(int) + 256 * pan[..., 1] + 65536 * pan[..., 0]
+        assert set(np.unique(ids)) - {0} == {s["id"] for s in meta["segments"]}
+    assert "segments" in r.stdout
+
+
+def test_plot_hierarchy_distances_writes_a_png(tmp_path):
+    inp = _images(tmp_path / "in")
+    out = tmp_path / "tree.png"
+    r = _run(["tools/plot_hierarchy_distances.py", "--config-file", "configs/shapes_ow/hyp2former_mnv2.yaml",
+              "--input", str(inp / "noise.png"), "--output", str(out), "--opts", *SMALL,
+              "MODEL.HYP2FORMER.EMBED_HEAD.DIM", "8", "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.0",
+              "MODEL.MASK_FORMER.TEST.OVERLAP_THRESHOLD", "0.0"], tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert set(summary["nearest_per_level"]) == {"0", "1", "2"}
+    assert cv2.imread(str(out)) is not None
+
+
+def test_demo_rejects_a_missing_input(tmp_path):
+    r = _run(["tools/demo.py", "--config-file", "configs/shapes_ow/hyp2former_mnv2.yaml", "--input",
+              str(tmp_path / "nope"), "--output", str(tmp_path / "o"), "--opts", *SMALL], tmp_path)
+    assert r.returncode != 0 and "no such file or folder" in r.stderr
