@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from pathlib import Path
@@ -21,7 +20,7 @@ import torch
 from detectron2.modeling import build_model
 
 import hyp2former
-from benchmarks_common import register_coco133
+from benchmarks_common import register_coco133, write_json
 from hyp2former.data.coco_openworld import coco_categories
 from hyp2former.hyperbolic import HierarchicalProxies, load_hierarchy, lorentz
 from hyp2former.modeling.unknown_mining import ClosedWorld, HierarchyMining
@@ -98,10 +97,7 @@ def main() -> int:
     print(f"{'case':<22} {'closed s':>10} {'hierarchy s':>12} {'ratio':>7}")
     for r in rows:
         print(f"{r['name']:<22} {r['closed_s']:>10.4f} {r['hierarchy_s']:>12.4f} {r['ratio']:>7.3f}")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"hook": hook, "cases": rows, "threads": torch.get_num_threads()},
-                                              indent=2))
+    write_json(args.json, {"hook": hook, "cases": rows})
     return 0
 
 

@@ -12,7 +12,6 @@ optimizer step (the real optimizer builder, with its parameter groups and clippi
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 from pathlib import Path
@@ -23,7 +22,7 @@ from detectron2.modeling import build_model
 from detectron2.structures import BitMasks, Instances
 
 import hyp2former
-from benchmarks_common import register_coco133
+from benchmarks_common import register_coco133, write_json
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -114,9 +113,7 @@ def main() -> int:
     for r in rows:
         print(f"{r['name']:<18} {r['batch']:>5} {r['image']:>5} {r['baseline_s']:>14.4f} "
               f"{r['hyp2former_s']:>16.4f} {r['ratio']:>7.3f}")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"cases": rows, "threads": torch.get_num_threads()}, indent=2))
+    write_json(args.json, {"cases": rows})
     return 0
 
 

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+import torch
 from detectron2.data import MetadataCatalog
 
 from hyp2former.data import panoptic_metadata
 from hyp2former.data.coco_openworld import coco_categories
 
-__all__ = ["register_coco133"]
+__all__ = ["register_coco133", "write_json"]
 
 
 def register_coco133() -> str:
@@ -17,3 +21,12 @@ def register_coco133() -> str:
     if getattr(meta, "known_classes", None) is None:
         meta.set(**panoptic_metadata(coco_categories()), hierarchy="coco_panoptic_h4.yaml")
     return name
+
+
+def write_json(path: str, payload: dict) -> None:
+    """Write a benchmark's figures (the ``--json PATH`` convention), with the thread count."""
+    if not path:
+        return
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps({**payload, "threads": torch.get_num_threads(), "torch": torch.__version__},
+                                     indent=2))

@@ -62,3 +62,14 @@ def test_demo_rejects_a_missing_input(tmp_path):
     r = _run(["tools/demo.py", "--config-file", "configs/shapes_ow/hyp2former_mnv2.yaml", "--input",
               str(tmp_path / "nope"), "--output", str(tmp_path / "o"), "--opts", *SMALL], tmp_path)
     assert r.returncode != 0 and "no such file or folder" in r.stderr
+
+
+def test_plot_training_reads_metrics_and_writes_a_curve(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    lines = [{"iteration": i, "total_loss": 10.0 - i} for i in range(5)]
+    lines.append({"iteration": 4, "panoptic_seg/PQ": 40.0, "panoptic_seg/PQ_th": 30.0, "panoptic_seg/PQ_st": 60.0})
+    (run / "metrics.json").write_text("\n".join(json.dumps(x) for x in lines) + "\n")
+    r = _run(["tools/plot_training.py", str(run)], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "40.00" in r.stdout and cv2.imread(str(run / "training_curve.png")) is not None

@@ -41,18 +41,35 @@ def build_transformer_decoder(cfg, in_channels: int, mask_classification: bool =
     return HYP2FORMER_TRANSFORMER_DECODER_REGISTRY.get(name)(cfg, in_channels, mask_classification)
 
 
-class _AttnLayer(nn.Module):
-    """Attention + residual + LayerNorm (post-norm by default)."""
+class _Residual(nn.Module):
+    """Shared residual wrapper: optional pre-norm, dropout on the branch, post-norm otherwise."""
 
-    def __init__(self, d_model: int, nhead: int, dropout: float, pre_norm: bool) -> None:
+    def __init__(self, d_model: int, dropout: float, pre_norm: bool) -> None:
         super().__init__()
-        self.attn = nn.MultiheadAttention(d_model, nhead, dropout=dropout, batch_first=True)
         self.norm = nn.LayerNorm(d_model)
         self.dropout = nn.Dropout(dropout)
         self.pre_norm = pre_norm
+
+    def _xavier_init(self) -> None:
         for p in self.parameters():
             if p.dim() > 1:
                 nn.init.xavier_uniform_(p)
+
+    def _branch_input(self, tgt: Tensor) -> Tensor:
+        return self.norm(tgt) if self.pre_norm else tgt
+
+    def _add(self, tgt: Tensor, branch: Tensor) -> Tensor:
+        tgt = tgt + self.dropout(branch)
+        return tgt if self.pre_norm else self.norm(tgt)
+
+
+class _AttnLayer(_Residual):
+    """Attention + residual + LayerNorm (post-norm by default)."""
+
+    def __init__(self, d_model: int, nhead: int, dropout: float, pre_norm: bool) -> None:
+        super().__init__(d_model, dropout, pre_norm)
+        self.attn = nn.MultiheadAttention(d_model, nhead, dropout=dropout, batch_first=True)
+        self._xavier_init()
 
     def forward(
         self, tgt: Tensor, memory: Tensor | None, query_pos: Tensor, pos: Tensor | None = None,
@@ -62,33 +79,26 @@ class _AttnLayer(nn.Module):
 
         ``memory=None`` is self-attention (keys and values are the queries themselves).
         """
-        q_in = self.norm(tgt) if self.pre_norm else tgt
+        q_in = self._branch_input(tgt)
         query = q_in + query_pos
         if memory is None:
             key, value = query, q_in
         else:
             key, value = memory + pos, memory
         out = self.attn(query, key, value, attn_mask=attn_mask, need_weights=False)[0]
-        tgt = tgt + self.dropout(out)
-        return tgt if self.pre_norm else self.norm(tgt)
+        return self._add(tgt, out)
 
 
-class _FFNLayer(nn.Module):
+class _FFNLayer(_Residual):
     def __init__(self, d_model: int, dim_ff: int, dropout: float, pre_norm: bool) -> None:
-        super().__init__()
+        super().__init__(d_model, dropout, pre_norm)
         self.linear1 = nn.Linear(d_model, dim_ff)
         self.linear2 = nn.Linear(dim_ff, d_model)
-        self.norm = nn.LayerNorm(d_model)
-        self.dropout = nn.Dropout(dropout)
-        self.pre_norm = pre_norm
-        for p in self.parameters():
-            if p.dim() > 1:
-                nn.init.xavier_uniform_(p)
+        self._xavier_init()
 
     def forward(self, tgt: Tensor) -> Tensor:
-        x = self.norm(tgt) if self.pre_norm else tgt
-        tgt = tgt + self.dropout(self.linear2(self.dropout(F.relu(self.linear1(x)))))
-        return tgt if self.pre_norm else self.norm(tgt)
+        x = self._branch_input(tgt)
+        return self._add(tgt, self.linear2(self.dropout(F.relu(self.linear1(x)))))
 
 
 class MLP(nn.Module):

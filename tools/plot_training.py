@@ -1,0 +1,70 @@
+#!/usr/bin/env python
+"""Loss and PQ curves of a training run, from its ``metrics.json``.
+
+    python tools/plot_training.py OUTPUT_DIR [--out OUTPUT_DIR/training_curve.png]
+
+Prints the evaluations (iteration, PQ, PQ_th, PQ_st) as a table and writes a two-panel PNG.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def read(run: Path) -> tuple[list[tuple[int, float]], list[dict]]:
+    path = run / "metrics.json"
+    if not path.is_file():
+        raise SystemExit(f"{path} not found: is {run} a training OUTPUT_DIR?")
+    losses, evals = [], []
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        m = json.loads(line)
+        if "total_loss" in m:
+            losses.append((m["iteration"], m["total_loss"]))
+        pq = {k.split("/", 1)[1]: v for k, v in m.items() if k.startswith("panoptic_seg/")}
+        if pq:
+            evals.append({"iteration": m["iteration"], **pq})
+    return losses, evals
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    run = Path(args.run)
+    losses, evals = read(run)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    if losses:
+        a.plot(*zip(*losses), lw=1)
+    a.set_xlabel("iteration")
+    a.set_ylabel("total loss")
+    a.set_title("training loss")
+    for key in ("PQ", "PQ_th", "PQ_st"):
+        pts = [(e["iteration"], e[key]) for e in evals if key in e]
+        if pts:
+            b.plot(*zip(*pts), marker="o", label=key)
+    b.set_xlabel("iteration")
+    b.set_ylabel("PQ (val_closed)")
+    b.set_title("evaluation")
+    b.legend()
+    out = Path(args.out) if args.out else run / "training_curve.png"
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    print(f"{'iteration':>9} {'PQ':>7} {'PQ_th':>7} {'PQ_st':>7}")
+    for e in evals:
+        print(f"{e['iteration']:>9} {e.get('PQ', 0):>7.2f} {e.get('PQ_th', 0):>7.2f} {e.get('PQ_st', 0):>7.2f}")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
