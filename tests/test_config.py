@@ -80,11 +80,14 @@ def test_impossible_values_rejected_at_build_time(opts, match):
         build_model(tiny_cfg(opts))
 
 
-def test_tiny_model_forward_backward_every_parameter_gets_a_gradient():
+@pytest.mark.parametrize("base", ["configs/shapes_ow/mask2former_mnv2.yaml", "configs/shapes_ow/hyp2former_mnv2.yaml"])
+def test_tiny_model_forward_backward_every_parameter_gets_a_gradient(tiny_root, base):
     from conftest import tiny_cfg
 
     torch.manual_seed(0)
-    model = build_model(tiny_cfg())
+    model = build_model(tiny_cfg(["MODEL.HYP2FORMER.EMBED_HEAD.DIM", "8"], base=base))
+    if "hyp2former" in base:
+        assert model.hyperbolic is not None and model.hyperbolic.proxies.tangent.requires_grad
     model.train()
     from detectron2.structures import BitMasks, Instances
 
@@ -102,6 +105,7 @@ def test_tiny_model_forward_backward_every_parameter_gets_a_gradient():
     losses = model(batch)
     total = sum(losses.values())
     assert torch.isfinite(total)
+    assert ("loss_hyp" in losses) == ("hyp2former" in base)
     total.backward()
     no_grad = [n for n, p in model.named_parameters() if p.requires_grad and p.grad is None]
     assert no_grad == []

@@ -148,3 +148,22 @@ def test_undecodable_image_names_the_file(tiny_root, tmp_path):
         mapper(bad_pan)
     good = DatasetCatalog.get(f"{TINY_PREFIX}_train")[0]["pan_seg_file_name"]
     assert read_panoptic_ids(good).shape == (64, 64)
+
+
+def test_cityscapes_style_multiscale_crop_keeps_masks_aligned(tiny_root):
+    cfg = tiny_cfg(["INPUT.AUGMENTATION", "multiscale_crop", "INPUT.MIN_SIZE_TRAIN", "(64, 96)",
+                    "INPUT.MAX_SIZE_TRAIN", "200", "INPUT.CROP.TYPE", "absolute", "INPUT.CROP.SIZE", "(40, 56)",
+                    "INPUT.COLOR_AUG_SSD", "True"])
+    mapper = PanopticDatasetMapper(cfg, is_train=True)
+    rec = DatasetCatalog.get(f"{TINY_PREFIX}_train")[1]
+    for _ in range(3):
+        out = mapper(rec)
+        assert out["image"].shape[1:] == (40, 56)
+        masks = out["instances"].gt_masks.tensor
+        assert masks.shape[1:] == (40, 56) and masks.flatten(1).any(1).all()
+        assert not (masks.sum(0) > 1).any()  # segments never overlap
+
+
+def test_unknown_augmentation_name_is_rejected():
+    with pytest.raises(ValueError, match="INPUT.AUGMENTATION"):
+        PanopticDatasetMapper(tiny_cfg(["INPUT.AUGMENTATION", "mosaic"]), is_train=True)
