@@ -22,8 +22,9 @@ lint: setup
 test: setup lint  ## ruff + the whole pytest suite (CPU)
 	$(PY) -m pytest -q tests
 
-bench: setup  ## benchmarks (tables on stdout, JSON beside)
-	$(PY) benchmarks/bench_train_step.py --json output/bench/train_step.json
+bench: setup  ## benchmarks (tables on stdout, JSON in output/bench/)
+	$(PY) -W ignore benchmarks/bench_train_step.py --json output/bench/train_step.json
+	$(PY) -W ignore benchmarks/bench_mining.py --json output/bench/mining.json
 
 clean-data:
 	rm -rf $(DETECTRON2_DATASETS)/shapes_ow $(DETECTRON2_DATASETS)/shapes_ow.tmp

@@ -19,7 +19,7 @@ DATASETS:
 SOLVER:
   IMS_PER_BATCH: 96
   BASE_LR: 0.0006
-  MAX_ITER: 90000
+  MAX_ITER: 15000            # Mask2Former's Cityscapes epochs (90k iterations at batch 16) at batch 96
   STEPS: ()
   LR_SCHEDULER_NAME: "WarmupCosineLR"
   WARMUP_ITERS: 0
