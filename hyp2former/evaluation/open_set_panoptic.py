@@ -112,8 +112,11 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                 res[f"unknown_recall/{name}"] = 100.0 * m / max(n, 1)
         self._log(res)
         if self.output_dir:
+            ids = sorted(self._thing_ids | self._stuff_ids | ({self._unknown_id} if self._unknown_id else set()))
+            per_class = {str(k): {m: 100 * v for m, v in d.items()} for k, d in total.per_category(ids).items()}
             Path(self.output_dir).mkdir(parents=True, exist_ok=True)
-            (Path(self.output_dir) / "open_set_pq.json").write_text(json.dumps(res, indent=2))
+            (Path(self.output_dir) / "open_set_pq.json").write_text(
+                json.dumps({**res, "per_class": per_class, "images": self._images}, indent=2))
         return OrderedDict({"panoptic_seg": res})
 
     def _log(self, res: dict) -> None:

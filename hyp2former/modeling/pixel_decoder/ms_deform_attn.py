@@ -13,6 +13,7 @@ naming the option, never a silent fallback.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from typing import Callable
@@ -31,15 +32,23 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 
-def _canvas_index(spatial_shapes: Tensor, max_h: int, max_w: int) -> Tensor:
-    """Flat positions in an ``[L, max_h, max_w]`` canvas of every value token ``[sum HW]``."""
+@functools.lru_cache(maxsize=64)
+def _canvas_index_cached(shapes: tuple[tuple[int, int], ...], device: torch.device) -> Tensor:
+    max_h = max(h for h, _ in shapes)
+    max_w = max(w for _, w in shapes)
     idx = []
-    for lvl, (h, w) in enumerate(spatial_shapes.tolist()):
-        ys = torch.arange(h, device=spatial_shapes.device)
-        xs = torch.arange(w, device=spatial_shapes.device)
-        pos = lvl * max_h * max_w + ys[:, None] * max_w + xs[None, :]
-        idx.append(pos.reshape(-1))
+    for lvl, (h, w) in enumerate(shapes):
+        ys = torch.arange(h, device=device)
+        xs = torch.arange(w, device=device)
+        idx.append((lvl * max_h * max_w + ys[:, None] * max_w + xs[None, :]).reshape(-1))
     return torch.cat(idx)
+
+
+def _canvas_index(spatial_shapes: Tensor) -> Tensor:
+    """Flat positions in an ``[L, max_h, max_w]`` canvas of every value token ``[sum HW]``
+    (cached per level shapes and device: the same shapes recur every iteration)."""
+    shapes = tuple((int(h), int(w)) for h, w in spatial_shapes.tolist())
+    return _canvas_index_cached(shapes, spatial_shapes.device)
 
 
 def ms_deform_attn_pytorch(
@@ -71,7 +80,7 @@ def ms_deform_attn_pytorch(
     # Scatter every level into a zero canvas [B*H, Dh, L*maxH*maxW] with one index_copy.
     v = value.permute(0, 2, 3, 1).reshape(b * n_heads, dh, s)
     canvas = v.new_zeros(b * n_heads, dh, n_levels * max_h * max_w)
-    canvas.index_copy_(2, _canvas_index(shapes, max_h, max_w), v)
+    canvas.index_copy_(2, _canvas_index(shapes), v)
     canvas = canvas.view(b * n_heads, dh, n_levels, max_h, max_w)
     canvas = canvas.transpose(1, 2).reshape(b * n_heads * n_levels, dh, max_h, max_w)
 
