@@ -17,6 +17,7 @@ import os
 import platform
 import re
 import shutil
+from datetime import datetime
 from pathlib import Path
 
 import torch
@@ -39,6 +40,7 @@ def main() -> int:
     ap.add_argument("--run", required=True, help="OUTPUT_DIR of the finished run")
     ap.add_argument("--name", required=True, help="zoo name, e.g. shapes_ow/mask2former_mnv2")
     ap.add_argument("--command", required=True, help="the exact training command")
+    ap.add_argument("--note", default="", help="anything else about the run (interruptions, sharing the CPU)")
     args = ap.parse_args()
     run = Path(args.run)
     dest = ZOO / args.name.replace("/", "__")
@@ -58,12 +60,22 @@ def main() -> int:
     log = (run / "log.txt").read_text()
     total = re.findall(r"Total training time: (\S+)", log)
     speed = re.findall(r"Overall training speed: (\d+) iterations in \S+ \(([\d.]+) s / it\)", log)
+    stamps = re.findall(r"^\[(\d\d/\d\d \d\d:\d\d:\d\d)\]", log, flags=re.M)
+    starts = re.findall(r"^\[(\d\d/\d\d \d\d:\d\d:\d\d)\] d2.engine.train_loop INFO: Starting training", log,
+                        flags=re.M)
+    span = None
+    if starts and stamps:
+        fmt = "%m/%d %H:%M:%S"
+        span = str(datetime.strptime(stamps[-1], fmt) - datetime.strptime(starts[0], fmt))
     metrics = [json.loads(x) for x in (run / "metrics.json").read_text().splitlines() if x.strip()]
     final_pq = {k.split("/", 1)[1]: v for k, v in metrics[-1].items() if k.startswith("panoptic_seg/")}
     info = {
         "command": args.command,
         "iterations": ckpt.get("iteration", -1) + 1,
-        "wall_time": total[-1] if total else None,
+        "wall_time": span,
+        "wall_time_last_segment": total[-1] if total else None,
+        "segments": len(starts),
+        "note": args.note,
         "s_per_iter": float(speed[-1][1]) if speed else None,
         "hardware": f"{os.cpu_count()} CPU cores ({cpu_name()}), no GPU",
         "torch": torch.__version__,
