@@ -7,6 +7,7 @@
    classes) plus the hierarchy scores and top-K, per image (batch 1), median of ``--reps``.
 2. ``e2e``: one model (the same weights), inference on the same image with ``closed`` and
    with ``hierarchy`` mining, alternating, median of ``--e2e-reps``; ratio hierarchy / closed.
+   The difference includes the mask competition over the extra (unknown) segments.
 """
 
 from __future__ import annotations
@@ -48,7 +49,11 @@ def bench_hook(reps: int, q: int = 100, dim: int = 256) -> dict:
 
 
 E2E = {
-    "shapes_128": ("configs/shapes_ow/hyp2former_mnv2.yaml", ["MODEL.MOBILENET_V2.PRETRAINED", ""], 128),
+    # The zoo model's trained weights on a real val_open image: closed mode keeps its known
+    # segments, hierarchy mode adds the mined ones (random weights would keep nothing in closed
+    # mode and make the mask competition look free).
+    "shapes_128_zoo": ("zoo://shapes_ow/hyp2former_mnv2", [], 128),
+    # No trained R50 exists here: random weights (closed mode then keeps almost no query).
     "r50_coco133_512": ("configs/coco/hyp2former_R50_ow.yaml", ["MODEL.WEIGHTS", ""], 512),
 }
 
@@ -60,16 +65,23 @@ def bench_e2e(name: str, reps: int) -> dict:
         extra += ["MODEL.SEM_SEG_HEAD.NUM_CLASSES", "133", "MODEL.HYP2FORMER.HIERARCHY", "coco_panoptic_h4.yaml",
                   "DATASETS.TRAIN", f"('{register_coco133()}',)", "DATASETS.TEST", "()",
                   "MODEL.HYP2FORMER.MINING.BETA", "4.0"]
-    cfg = hyp2former.load_config(str(REPO / cfg_file), opts + extra)
+    cfg_path = cfg_file if cfg_file.startswith("zoo://") else str(REPO / cfg_file)
+    cfg = hyp2former.load_config(cfg_path, opts + extra)
     if name.startswith("r50"):
         from detectron2.data import MetadataCatalog
 
         MetadataCatalog.get(cfg.DATASETS.TRAIN[0]).set(unknown_contiguous_id=134)
     torch.manual_seed(0)
     model = build_model(cfg).eval()
+    hyp2former.model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
     hier = model.inference_hook
     closed = ClosedWorld()
     image = {"image": torch.randint(0, 255, (3, side, side), dtype=torch.uint8)}
+    if cfg_file.startswith("zoo://"):
+        from detectron2.data import DatasetCatalog
+
+        rec = DatasetCatalog.get("shapes_ow_val_open")[0]
+        image = hyp2former.build_mapper(cfg, False)(rec)
     tc, th = [], []
     with torch.no_grad():
         for i in range(reps + 2):

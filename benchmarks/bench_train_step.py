@@ -61,7 +61,8 @@ def batch(n: int, side: int, num_classes: int, thing_ids: list[int], seed: int =
 
 
 def build(cfg_file: str, opts: list[str], hyperbolic: bool, train_name: str | None):
-    extra = ["MODEL.DEVICE", "cpu", "MODEL.HYP2FORMER.HYPERBOLIC_ON", str(hyperbolic)]
+    extra = ["MODEL.DEVICE", "cpu", "MODEL.HYP2FORMER.HYPERBOLIC_ON", str(hyperbolic),
+             "MODEL.HYP2FORMER.MINING.MODE", "closed"]  # training does not mine
     if train_name:
         extra += ["DATASETS.TRAIN", f"('{train_name}',)"]
     cfg = hyp2former.load_config(str(REPO / cfg_file), opts + extra)

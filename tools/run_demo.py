@@ -8,7 +8,8 @@
 3. The paper's Table 5 for ``shapes_ow``: (no hierarchy, all_remaining) from the baseline,
    (hierarchy, all_remaining) and (hierarchy, hierarchy mining) from Hyp2Former; unknown
    PQ/SQ/RQ on ``val_open`` and known PQ/SQ/RQ on ``val_closed`` with mining on (the open-world
-   setting), plus ΔPQ = closed-world − open-world known PQ.
+   setting), plus ΔPQ = closed-world − open-world known PQ. ``table5_extra``: hierarchy mining
+   with K = the most thing segments in one training image instead of ceil(Q / 10).
 4. Pictures: overlays of ``val_open`` images (unknown in red) and one hierarchy-distance tree.
 
 Writes ``summary.json`` and ``summary.md`` (with the pictures) in the output folder.
@@ -46,24 +47,30 @@ TABLE5 = (
 )
 
 
-def zoo_cfg(name: str, mining: str, dataset: str):
+def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0):
     cfg = model_zoo.get_config(name)
     cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
     cfg.MODEL.HYP2FORMER.MINING.MODE = mining
+    cfg.MODEL.HYP2FORMER.MINING.TOP_K = top_k
     cfg.DATASETS.TEST = (dataset,)
     cfg.freeze()
     return cfg
 
 
-def evaluate(name: str, mining: str, dataset: str, out_dir: Path) -> dict:
+def max_things_per_training_image() -> int:
+    """Most thing segments in one ``shapes_ow_train`` image (a property of the training split)."""
+    return max(sum(s["isthing"] for s in r["segments_info"]) for r in DatasetCatalog.get("shapes_ow_train"))
+
+
+def evaluate(name: str, mining: str, dataset: str, out_dir: Path, top_k: int = 0) -> dict:
     """Metrics of zoo model ``name`` with ``mining`` on ``dataset`` and seconds per image."""
-    cfg = zoo_cfg(name, mining, dataset)
+    cfg = zoo_cfg(name, mining, dataset, top_k)
     model = build_model(cfg)
     model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
     model.eval()
     loader = build_detection_test_loader(cfg, dataset, mapper=hyp2former.build_mapper(cfg, False))
-    tag = f"{name.replace('/', '__')}__{mining}__{dataset}"
+    tag = f"{name.replace('/', '__')}__{mining}{top_k or ''}__{dataset}"
     evaluator = hyp2former.build_evaluator(cfg, dataset, str(out_dir / "inference" / tag))
     start = time.perf_counter()
     res = inference_on_dataset(model, loader, evaluator)["panoptic_seg"]
@@ -116,8 +123,9 @@ def markdown(s: dict) -> str:
     lines += ["", "## Table 5 on shapes_ow (unknown: `val_open`; known: `val_closed`, mining on)", "",
               "| hierarchy | mining | model | PQ_unk | RQ_unk | SQ_unk | PQ_known | RQ_known | SQ_known | ΔPQ |",
               "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in s["table5"]:
-        lines.append(f"| {'yes' if r['hierarchy'] else 'no'} | {r['mining']} | {r['model']} | {fmt(r['PQ_unk'])} | "
+    for r in s["table5"] + s.get("table5_extra", []):
+        mining = r["mining"] + (f" (K = {r['top_k']})" if r.get("top_k") else "")
+        lines.append(f"| {'yes' if r['hierarchy'] else 'no'} | {mining} | {r['model']} | {fmt(r['PQ_unk'])} | "
                      f"{fmt(r['RQ_unk'])} | {fmt(r['SQ_unk'])} | {fmt(r['PQ_known'])} | {fmt(r['RQ_known'])} | "
                      f"{fmt(r['SQ_known'])} | {fmt(r['delta_PQ'])} |")
     pics = s.get("pictures", {})
@@ -154,14 +162,23 @@ def main() -> int:
                                    "infer_s_per_image": r["s_per_image"],
                                    "train_info": model_zoo.zoo.train_info(name)}
         print(f"[demo] {name}: val_closed PQ {r['metrics']['PQ']:.1f} ({r['s_per_image']:.3f} s/image)")
-    for row in TABLE5:
-        unk = evaluate(row["model"], row["mining"], OPEN, out)["metrics"]
-        known = evaluate(row["model"], row["mining"], CLOSED, out)["metrics"]
+    # The three rows use the default K = ceil(Q / 10); one more row uses K = the most thing
+    # segments in a training image (a rule on the training split, adopted after the first).
+    k_train = max_things_per_training_image()
+    extra_row = {"row": f"hierarchy, hierarchy mining, K = {k_train}", "model": HYP2FORMER, "hierarchy": True,
+                 "mining": "hierarchy", "top_k": k_train}
+    for row in (*TABLE5, extra_row):
+        k = row.get("top_k", 0)
+        unk = evaluate(row["model"], row["mining"], OPEN, out, k)["metrics"]
+        known = evaluate(row["model"], row["mining"], CLOSED, out, k)["metrics"]
         entry = {**row, "PQ_unk": unk["PQ_unk"], "RQ_unk": unk["RQ_unk"], "SQ_unk": unk["SQ_unk"],
                  "PQ_known": known["PQ"], "RQ_known": known["RQ"], "SQ_known": known["SQ"],
                  "delta_PQ": round(closed_pq[row["model"]] - known["PQ"], 2),
                  "unknown_recall": {k.split("/", 1)[1]: v for k, v in unk.items() if k.startswith("unknown_recall/")}}
-        summary["table5"].append(entry)
+        if row is extra_row:
+            summary["table5_extra"] = [entry]
+        else:
+            summary["table5"].append(entry)
         print(f"[demo] Table 5 row ({row['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}")
     first = summary["models"][BASELINE]
     summary["val_closed"] = first["val_closed"]
