@@ -44,16 +44,15 @@ def draw_panoptic(rgb: np.ndarray, panoptic: torch.Tensor, segments: list[dict],
                   unknown_id: int | None, scale: float = 1.0) -> np.ndarray:
     """Overlay: known segments in their class colours (detectron2 ``Visualizer``), ``unknown``
     segments in red with red outlines and an ``unknown`` label. Returns ``[H', W', 3]`` RGB."""
-    known = [dict(s) for s in segments if s["category_id"] != unknown_id]
+    known = [{k: v for k, v in s.items() if k != "query"} for s in segments if s["category_id"] != unknown_id]
     unknown = [s for s in segments if s["category_id"] == unknown_id]
     pan = panoptic.cpu().clone()
     for s in unknown:  # the panoptic drawing skips them; they are drawn after, on top
         pan[pan == s["id"]] = 0
     vis = Visualizer(rgb, metadata, scale=scale, instance_mode=ColorMode.IMAGE)
-    for s in known:
-        s.pop("query", None)
-    out = vis.draw_panoptic_seg(pan, known) if known else vis.output
+    if known:
+        vis.draw_panoptic_seg(pan, known)
     for s in unknown:
         mask = (panoptic == s["id"]).cpu().numpy()
         vis.draw_binary_mask(mask, color=(1.0, 0.0, 0.0), edge_color=(1.0, 0.0, 0.0), text="unknown", alpha=0.45)
-    return (out if known else vis.output).get_image()
+    return vis.output.get_image()

@@ -219,26 +219,26 @@ class Hyp2Former(nn.Module):
             return {k: v * weights[k] for k, v in losses.items()}
         return self.inference(batched_inputs, images, outputs)
 
-    def select_unknowns(self, outputs: dict) -> tuple[QuerySelection | None, Tensor | None]:
-        """Run the inference hook on the whole batch.
+    def select_unknowns(self, outputs: dict) -> tuple[QuerySelection, QuerySelection | None, Tensor | None]:
+        """Known selection and the inference hook on the whole batch.
 
-        Returns the hook's ``[B, Q]`` selection (or ``None``) and the query-proxy distances
-        ``[B, Q, P]`` when the hyperbolic branch is on (else ``None``).
+        Returns the known selection ``[B, Q]``, the hook's ``[B, Q]`` selection (or ``None``)
+        and the query-proxy distances ``[B, Q, P]`` when the hyperbolic branch is on (else ``None``).
         """
         distances = None
         if self.hyperbolic is not None:
             distances = self.hyperbolic.distances(outputs["hyp_embed"], outputs["hyp_proxies"])
-        if self.inference_hook is None:
-            return None, distances
         known = self.panoptic_inference.select_known(outputs["pred_logits"])
-        return self.inference_hook(outputs["pred_logits"], known.keep, distances), distances
+        if self.inference_hook is None:
+            return known, None, distances
+        return known, self.inference_hook(outputs["pred_logits"], known.keep, distances), distances
 
     def inference(self, batched_inputs: list[dict], images: ImageList, outputs: dict) -> list[dict]:
         mask_cls = outputs["pred_logits"]
         mask_pred = F.interpolate(
             outputs["pred_masks"], size=images.tensor.shape[-2:], mode="bilinear", align_corners=False
         )
-        unknowns, distances = self.select_unknowns(outputs)
+        known, unknowns, distances = self.select_unknowns(outputs)
         results = []
         for b, (inp, image_size) in enumerate(zip(batched_inputs, images.image_sizes)):
             height = inp.get("height", image_size[0])
@@ -251,7 +251,8 @@ class Hyp2Former(nn.Module):
             if self.semantic_on:
                 res["sem_seg"] = self.semantic_inference(mask_cls[b], masks, extra)
             if self.panoptic_on:
-                res["panoptic_seg"] = self.panoptic_inference(mask_cls[b], masks, extra)
+                known_b = QuerySelection(known.keep[b], known.labels[b], known.scores[b])
+                res["panoptic_seg"] = self.panoptic_inference(mask_cls[b], masks, extra, known_b)
             if self.instance_on:
                 res["instances"] = self.instance_inference(mask_cls[b], masks, extra)
             if distances is not None:

@@ -83,7 +83,8 @@ class PanopticInference(nn.Module):
         return QuerySelection(keep, labels, scores)
 
     def forward(
-        self, mask_cls: Tensor, mask_pred: Tensor, extra: QuerySelection | None = None
+        self, mask_cls: Tensor, mask_pred: Tensor, extra: QuerySelection | None = None,
+        known: QuerySelection | None = None,
     ) -> tuple[Tensor, list[dict]]:
         """
         Args:
@@ -91,13 +92,14 @@ class PanopticInference(nn.Module):
             mask_pred: ``[Q, H, W]`` mask logits at output resolution.
             extra: more queries (e.g. unknowns) with their labels/scores; they override the
                 known selection where both keep a query.
+            known: ``select_known(mask_cls)`` when the caller already has it.
 
         Returns:
             ``panoptic_seg [H, W]`` int32 (0 = void) and ``segments_info``: per segment
             ``{"id", "category_id", "isthing", "score", "area", "query"}`` (contiguous category ids;
             ``query``: index of the segment's first query).
         """
-        sel = self.select_known(mask_cls)
+        sel = known if known is not None else self.select_known(mask_cls)
         keep, labels, scores = sel.keep, sel.labels, sel.scores
         if extra is not None:
             labels = torch.where(extra.keep, extra.labels, labels)
