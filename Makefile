@@ -24,7 +24,7 @@ test: setup lint  ## ruff + the whole pytest suite (CPU)
 
 bench: setup  ## benchmarks (tables on stdout, JSON in output/bench/)
 	$(PY) -W ignore benchmarks/bench_train_step.py --json output/bench/train_step.json
-	$(PY) -W ignore benchmarks/bench_mining.py --json output/bench/mining.json
+	$(PY) -W ignore benchmarks/bench_mining.py --e2e-reps 15 --json output/bench/mining.json
 
 clean-data:
 	rm -rf $(DETECTRON2_DATASETS)/shapes_ow $(DETECTRON2_DATASETS)/shapes_ow.tmp

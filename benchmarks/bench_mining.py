@@ -4,10 +4,19 @@
     python benchmarks/bench_mining.py [--reps 50] [--e2e-reps 7] [--json PATH]
 
 1. ``mining``: distances of Q = 100 query embeddings (D = 256) to the COCO H4 proxies (133
-   classes) plus the hierarchy scores and top-K, per image (batch 1), median of ``--reps``.
+   classes) plus the hierarchy scores and the candidate selection, per image (batch 1); also
+   the hook alone on given distances. ``--rounds`` rounds of ``--reps``, interleaved; the
+   median over all samples and the spread of the round medians (this machine's speed drifts).
 2. ``e2e``: one model (the same weights), inference on the same image with ``closed`` and
-   with ``hierarchy`` mining, alternating, median of ``--e2e-reps``; ratio hierarchy / closed.
-   The difference includes the mask competition over the extra (unknown) segments.
+   with ``hierarchy`` mining, in back-to-back blocks (10 calls for the small model, 1 for R50;
+   a block's time is its median) in ABBA order, ``--e2e-reps`` pairs of blocks; ``ratio`` is
+   the ratio of the medians, ``ratio_paired`` the median of the per-pair ratios (robust to the
+   slow drifts of this machine's speed).
+   The difference includes the mask competition over the extra (unknown) segments. Because
+   the whole-model times are noisy here, the same run is also split: the network forward
+   (identical in both modes) and, on each forward's outputs, the post-processing (hook +
+   panoptic merge) of each mode, interleaved 5 times;
+   ``ratio_parts = (forward + post_hierarchy) / (forward + post_closed)``, medians.
 """
 
 from __future__ import annotations
@@ -29,7 +38,7 @@ from hyp2former.modeling.unknown_mining import ClosedWorld, HierarchyMining
 REPO = Path(__file__).resolve().parent.parent
 
 
-def bench_hook(reps: int, q: int = 100, dim: int = 256) -> dict:
+def bench_hook(reps: int, rounds: int = 5, q: int = 100, dim: int = 256) -> dict:
     cats = coco_categories()
     h = load_hierarchy("coco_panoptic_h4.yaml", [c["name"] for c in cats], [c["name"] for c in cats if c["isthing"]])
     proxies = HierarchicalProxies(h, dim)(0.1).detach()
@@ -37,29 +46,41 @@ def bench_hook(reps: int, q: int = 100, dim: int = 256) -> dict:
     emb = lorentz.exp_map0(torch.randn(1, q, dim) * 0.1, 0.1)
     logits = torch.randn(1, q, len(cats) + 1)
     known = torch.zeros(1, q, dtype=torch.bool)
-    times = []
-    for i in range(reps + 5):
-        t0 = time.perf_counter()
-        d = lorentz.pairwise_dist(emb, proxies, 0.1)
-        hook(logits, known, d)
-        if i >= 5:
-            times.append(time.perf_counter() - t0)
-    ms = round(1e3 * statistics.median(times), 4)
-    return {"name": "mining_hook_Q100_coco133", "proxies": h.num_nodes, "median_ms": ms}
+    d = lorentz.pairwise_dist(emb, proxies, 0.1)
+    full, alone, medians = [], [], []
+    with torch.no_grad():
+        for _ in range(rounds):
+            this = []
+            for i in range(reps + 5):
+                t0 = time.perf_counter()
+                hook(logits, known, lorentz.pairwise_dist(emb, proxies, 0.1))
+                t1 = time.perf_counter()
+                hook(logits, known, d)
+                t2 = time.perf_counter()
+                if i >= 5:
+                    this.append(t1 - t0)
+                    alone.append(t2 - t1)
+            full += this
+            medians.append(statistics.median(this))
+    return {"name": "mining_hook_Q100_coco133", "proxies": h.num_nodes,
+            "median_ms": round(1e3 * statistics.median(full), 4),
+            "round_medians_ms": [round(1e3 * m, 4) for m in medians],
+            "hook_only_median_ms": round(1e3 * statistics.median(alone), 4)}
 
 
 E2E = {
+    # (config, opts, image side, calls per timed block)
     # The zoo model's trained weights on a real val_open image: closed mode keeps its known
     # segments, hierarchy mode adds the mined ones (random weights would keep nothing in closed
     # mode and make the mask competition look free).
-    "shapes_128_zoo": ("zoo://shapes_ow/hyp2former_mnv2", [], 128),
+    "shapes_128_zoo": ("zoo://shapes_ow/hyp2former_mnv2", [], 128, 10),
     # No trained R50 exists here: random weights (closed mode then keeps almost no query).
-    "r50_coco133_512": ("configs/coco/hyp2former_R50_ow.yaml", ["MODEL.WEIGHTS", ""], 512),
+    "r50_coco133_512": ("configs/coco/hyp2former_R50_ow.yaml", ["MODEL.WEIGHTS", ""], 512, 1),
 }
 
 
 def bench_e2e(name: str, reps: int) -> dict:
-    cfg_file, opts, side = E2E[name]
+    cfg_file, opts, side, block = E2E[name]
     extra = ["MODEL.DEVICE", "cpu", "MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "INPUT.MIN_SIZE_TEST", str(side)]
     if name.startswith("r50"):
         extra += ["MODEL.SEM_SEG_HEAD.NUM_CLASSES", "133", "MODEL.HYP2FORMER.HIERARCHY", "coco_panoptic_h4.yaml",
@@ -85,30 +106,67 @@ def bench_e2e(name: str, reps: int) -> dict:
     tc, th = [], []
     with torch.no_grad():
         for i in range(reps + 2):
-            for hook, store in ((closed, tc), (hier, th)):
+            pair = ((closed, tc), (hier, th)) if i % 2 == 0 else ((hier, th), (closed, tc))  # ABBA
+            for hook, store in pair:
                 model.inference_hook = hook
-                t0 = time.perf_counter()
-                model([image])
+                times = []
+                for _ in range(block):
+                    t0 = time.perf_counter()
+                    model([image])
+                    times.append(time.perf_counter() - t0)
                 if i >= 2:
-                    store.append(time.perf_counter() - t0)
+                    store.append(statistics.median(times))
+        # The same, split: the network forward, then the post-processing of both modes
+        # (interleaved, 5 each) on its outputs.
+        images = model.preprocess([image])
+        fwd, pc, ph = [], [], []
+        for i in range(reps + 2):
+            t0 = time.perf_counter()
+            outputs = model.sem_seg_head(model.backbone(images.tensor))
+            if model.hyperbolic is not None:
+                outputs = model.hyperbolic(outputs)
+            if i >= 2:
+                fwd.append(time.perf_counter() - t0)
+            for _ in range(5):
+                for hook, store in ((closed, pc), (hier, ph)):
+                    model.inference_hook = hook
+                    t0 = time.perf_counter()
+                    model.inference([image], images, outputs)
+                    if i >= 2:
+                        store.append(time.perf_counter() - t0)
+    model.inference_hook = hier
     mc, mh = statistics.median(tc), statistics.median(th)
-    return {"name": f"e2e_{name}", "closed_s": round(mc, 4), "hierarchy_s": round(mh, 4), "ratio": round(mh / mc, 4)}
+    f, c, hh = statistics.median(fwd), statistics.median(pc), statistics.median(ph)
+    paired = statistics.median(h / c for h, c in zip(th, tc))  # each pair ran back to back
+    return {"name": f"e2e_{name}", "closed_s": round(mc, 4), "hierarchy_s": round(mh, 4), "ratio": round(mh / mc, 4),
+            "ratio_paired": round(paired, 4),
+            "forward_s": round(f, 4), "post_closed_ms": round(1e3 * c, 3), "post_hierarchy_ms": round(1e3 * hh, 3),
+            "ratio_parts": round((f + hh) / (f + c), 4)}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=50)
+    ap.add_argument("--reps", type=int, default=200)
+    ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--e2e-reps", type=int, default=7)
     ap.add_argument("--e2e", default=",".join(E2E))
     ap.add_argument("--json", default="")
     args = ap.parse_args()
-    hook = bench_hook(args.reps)
+    hook = bench_hook(args.reps, args.rounds)
     rows = [bench_e2e(n, args.e2e_reps) for n in args.e2e.split(",") if n]
     print(f"threads: {torch.get_num_threads()}, torch {torch.__version__}")
-    print(f"mining hook (Q=100, D=256, {hook['proxies']} COCO H4 proxies): {hook['median_ms']:.3f} ms / image")
-    print(f"{'case':<22} {'closed s':>10} {'hierarchy s':>12} {'ratio':>7}")
+    print(f"mining (Q=100, D=256, {hook['proxies']} COCO H4 proxies): distances + hook "
+          f"{hook['median_ms']:.3f} ms / image (round medians {min(hook['round_medians_ms']):.3f} .. "
+          f"{max(hook['round_medians_ms']):.3f}); "
+          f"hook alone {hook['hook_only_median_ms']:.3f} ms")
+    print(f"{'case':<22} {'closed s':>9} {'hierarchy s':>12} {'ratio':>7} {'paired':>7} | {'forward s':>9} "
+          f"{'post closed ms':>15} "
+          f"{'post hier ms':>13} {'ratio_parts':>11}")
     for r in rows:
-        print(f"{r['name']:<22} {r['closed_s']:>10.4f} {r['hierarchy_s']:>12.4f} {r['ratio']:>7.3f}")
+        print(f"{r['name']:<22} {r['closed_s']:>9.4f} {r['hierarchy_s']:>12.4f} {r['ratio']:>7.3f} "
+              f"{r['ratio_paired']:>7.3f} | "
+              f"{r['forward_s']:>9.4f} {r['post_closed_ms']:>15.2f} {r['post_hierarchy_ms']:>13.2f} "
+              f"{r['ratio_parts']:>11.3f}")
     write_json(args.json, {"hook": hook, "cases": rows})
     return 0
 

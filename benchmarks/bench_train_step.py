@@ -3,10 +3,11 @@
 
     python benchmarks/bench_train_step.py [--reps 7] [--cases shapes,r50_coco133_512] [--json PATH]
 
-Both models are built in this process and stepped alternately (baseline, Hyp2Former, baseline,
-...) on the same synthetic batch, so drift of the machine affects both alike; the table gives
-medians and the ratio Hyp2Former / baseline. One iteration = forward, losses, backward and the
-optimizer step (the real optimizer builder, with its parameter groups and clipping).
+Both models are built in this process and stepped alternately in ABBA order on the same
+synthetic batch, so drift of the machine affects both alike; the table gives medians, the
+ratio of the medians and ``paired``, the median of the per-pair ratios Hyp2Former / baseline.
+One iteration = forward, losses, backward and the optimizer step (the real optimizer builder,
+with its parameter groups and clipping).
 """
 
 from __future__ import annotations
@@ -90,14 +91,19 @@ def run_case(name: str, reps: int, warmup: int) -> dict:
     data = batch(bs, side, cfg_b.MODEL.SEM_SEG_HEAD.NUM_CLASSES, list(meta.thing_dataset_id_to_contiguous_id.values()))
     tb, th = [], []
     for i in range(warmup + reps):
-        b = step(base, opt_b, data)
-        h = step(hyp, opt_h, data)
+        if i % 2 == 0:  # ABBA order, so that neither variant always runs second
+            b = step(base, opt_b, data)
+            h = step(hyp, opt_h, data)
+        else:
+            h = step(hyp, opt_h, data)
+            b = step(base, opt_b, data)
         if i >= warmup:
             tb.append(b)
             th.append(h)
     mb, mh = statistics.median(tb), statistics.median(th)
+    paired = statistics.median(x / y for x, y in zip(th, tb))
     return {"name": name, "batch": bs, "image": side, "reps": reps, "baseline_s": round(mb, 4),
-            "hyp2former_s": round(mh, 4), "ratio": round(mh / mb, 4),
+            "hyp2former_s": round(mh, 4), "ratio": round(mh / mb, 4), "ratio_paired": round(paired, 4),
             "baseline_all_s": [round(x, 4) for x in tb], "hyp2former_all_s": [round(x, 4) for x in th]}
 
 
@@ -110,10 +116,11 @@ def main() -> int:
     args = ap.parse_args()
     rows = [run_case(c, args.reps, args.warmup) for c in args.cases.split(",") if c]
     print(f"threads: {torch.get_num_threads()}, torch {torch.__version__}")
-    print(f"{'case':<18} {'batch':>5} {'px':>5} {'baseline s/it':>14} {'hyp2former s/it':>16} {'ratio':>7}")
+    print(f"{'case':<18} {'batch':>5} {'px':>5} {'baseline s/it':>14} {'hyp2former s/it':>16} {'ratio':>7} "
+          f"{'paired':>7}")
     for r in rows:
         print(f"{r['name']:<18} {r['batch']:>5} {r['image']:>5} {r['baseline_s']:>14.4f} "
-              f"{r['hyp2former_s']:>16.4f} {r['ratio']:>7.3f}")
+              f"{r['hyp2former_s']:>16.4f} {r['ratio']:>7.3f} {r['ratio_paired']:>7.3f}")
     write_json(args.json, {"cases": rows})
     return 0
 

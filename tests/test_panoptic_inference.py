@@ -88,6 +88,78 @@ def test_extra_selection_adds_unknown_segments():
     assert sorted((s["category_id"], s["isthing"], s["area"]) for s in info) == [(3, False, 27), (K + 1, True, 9)]
 
 
+def test_extra_cap_keeps_the_best_ranked_survivors():
+    # q0 known stuff on the left half; q1 an unknown duplicate of it (ranked first), q2 and q3
+    # unknowns on free pixels. With max_segments = 1 the duplicate loses the competition, so
+    # the slot goes to the best-ranked survivor (q3); q2 does not compete, its pixels stay void.
+    U = K + 1
+    inf = PanopticInference(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
+    cls = _cls((2, 0.99), (4, 0.99), (4, 0.99), (4, 0.99))
+    masks = torch.stack([_mask(6, 6, (0, 6, 0, 3)), _mask(6, 6, (0, 6, 0, 3)),
+                         _mask(6, 6, (0, 2, 3, 6)), _mask(6, 6, (3, 6, 3, 6))])
+    keep = torch.tensor([False, True, True, True])
+    labels = torch.full((4,), U)
+    scores = torch.full((4,), 0.5)
+    rank = torch.tensor([0.0, 9.0, 1.0, 2.0])
+    capped = QuerySelection(keep, labels, scores, rank=rank, max_segments=1)
+    pan, info = inf(cls, masks, capped)
+    assert sorted((s["category_id"], s["query"], s["area"]) for s in info) == [(2, 0, 18), (U, 3, 9)]
+    assert (pan[0:2, 3:6] == 0).all()  # q2 would survive the competition but is past the cap
+    # The cap at another resolution (the model uses its 1/4-scale masks) picks the same query.
+    small = capped.image(0) if capped.keep.dim() > 1 else capped
+    low = inf.cap_extra(masks[:, ::2, ::2].contiguous(), small, inf.select_known(cls))
+    assert low.keep.tolist() == [False, False, False, True] and low.max_segments is None
+    # Without the cap both free unknowns stay; the query-scope cap keeps only the duplicate.
+    _, info = inf(cls, masks, QuerySelection(keep, labels, scores))
+    assert sorted(s["query"] for s in info) == [0, 2, 3]
+    _, info = inf(cls, masks, capped.capped())
+    assert [s["query"] for s in info] == [0]
+
+
+def test_query_selection_helpers():
+    keep = torch.tensor([[True, True, False, True], [False, True, True, False]])
+    sel = QuerySelection(keep, torch.zeros(2, 4, dtype=torch.long), torch.rand(2, 4),
+                         rank=torch.tensor([[1.0, 3.0, 9.0, 2.0], [0.0, 1.0, 2.0, 5.0]]), max_segments=2)
+    assert sel.capped().keep.tolist() == [[False, True, False, True], [False, True, True, False]]
+    assert sel.capped().max_segments is None
+    one = sel.image(1)
+    assert one.keep.tolist() == [False, True, True, False] and one.max_segments == 2
+    assert one.only(torch.tensor([0, 2])).keep.tolist() == [False, False, True, False]
+
+
+def test_capped_unknowns_do_not_take_pixels_from_known_segments():
+    # A known thing (score 0.85) and two unknown candidates: q1 covers most of it with a higher
+    # objectness, q2 sits on free pixels and is ranked higher. With max_segments = 1 only q2
+    # enters the real competition, so the known thing keeps all its pixels.
+    U = K + 1
+    inf = PanopticInference(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
+    cls = _cls((0, 0.85), (4, 0.99), (4, 0.99))
+    masks = torch.stack([_mask(8, 8, (0, 4, 0, 4)), _mask(8, 8, (0, 4, 0, 5)), _mask(8, 8, (5, 8, 5, 8))])
+    extra = QuerySelection(torch.tensor([False, True, True]), torch.full((3,), U), torch.tensor([0.0, 0.95, 0.9]),
+                           rank=torch.tensor([0.0, 1.0, 2.0]), max_segments=1)
+    _, info = inf(cls, masks, extra)
+    assert sorted((s["query"], s["category_id"], s["area"]) for s in info) == [(0, 0, 16), (2, U, 9)]
+    extra.max_segments = None  # uncapped: q1 wins the thing's pixels and the known segment is lost
+    _, info = inf(cls, masks, extra)
+    assert sorted((s["query"], s["category_id"]) for s in info) == [(1, U), (2, U)]
+
+
+def test_capped_unknowns_that_would_not_survive_are_dropped_even_below_the_cap():
+    # q1 (unknown, objectness 0.95) takes known q0's pixels but loses half its mask to q2, so it
+    # fails the overlap threshold: uncapped, q0 loses its pixels to a segment that is then void;
+    # with a cap (even one that does not bind) q1 never enters the real competition.
+    U = K + 1
+    inf = PanopticInference(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
+    cls = _cls((0, 0.85), (4, 0.99), (1, 0.99))
+    masks = torch.stack([_mask(8, 8, (0, 4, 0, 4)), _mask(8, 8, (0, 4, 0, 8)), _mask(8, 8, (0, 4, 4, 8))])
+    extra = QuerySelection(torch.tensor([False, True, False]), torch.full((3,), U), torch.tensor([0.0, 0.95, 0.0]))
+    _, info = inf(cls, masks, extra)
+    assert [s["query"] for s in info] == [2]
+    extra.max_segments = 5
+    _, info = inf(cls, masks, extra)
+    assert sorted((s["query"], s["area"]) for s in info) == [(0, 16), (2, 16)]
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="no-object"):
         PanopticInference(K, [0], unknown_id=K)

@@ -8,7 +8,7 @@ from detectron2.modeling import build_model
 
 from conftest import tiny_cfg
 from hyp2former.hyperbolic import load_hierarchy
-from hyp2former.modeling.unknown_mining import AllRemaining, HierarchyMining, mining_scores
+from hyp2former.modeling.unknown_mining import AllRemaining, HierarchyMining
 
 CLASSES = ["cat", "dog", "car", "bus", "sky", "road"]
 THINGS = ["cat", "dog", "car", "bus"]
@@ -30,7 +30,7 @@ def _dist(h, near: dict[str, float], far: float = 10.0) -> torch.Tensor:
 
 
 def _miner(h, **kw):
-    args = dict(level_scores=[2, 4, 2], div_weights=[2, 3, 3, 0.5], beta=4.0, top_k=2)
+    args = dict(level_scores=[2, 4, 2], div_weights=[2, 3, 3, 0.5], beta=4.0, top_k=2, top_k_scope="queries")
     args.update(kw)
     return HierarchyMining(h, K + 1, **args)
 
@@ -45,8 +45,7 @@ def test_object_consistency_and_level_scores(h):
         _dist(h, {"ignored": 1.0}),      # ignored -> not object-consistent
         _dist(h, {"root": 0.1, "scene": 1.0}),  # the root is skipped: nearest is `scene`
     ])
-    _, consistent, _, s_hier = mining_scores(d, m.level, m.object_mask, m.root, m.level_scores, m.div_sets,
-                                             m.div_weights, m.beta)
+    _, consistent, _, s_hier = m.scores(d)
     assert consistent.tolist() == [True, True, True, False, False, False]
     assert s_hier.tolist()[:3] == [2.0, 4.0, 2.0]
 
@@ -54,8 +53,7 @@ def test_object_consistency_and_level_scores(h):
 def test_divergence_matches_a_hand_computation(h):
     m = _miner(h)
     d = torch.arange(h.num_nodes, dtype=torch.float32) * 0.5 + 1.0
-    s, _, s_div, s_hier = mining_scores(d, m.level, m.object_mask, m.root, m.level_scores, m.div_sets,
-                                        m.div_weights, m.beta)
+    s, _, s_div, s_hier = m.scores(d)
     expected = 0.0
     sets = [h.object_mask] + [h.level == lvl for lvl in range(3)]
     for w, mask in zip([2, 3, 3, 0.5], sets):
@@ -94,6 +92,19 @@ def test_batched_over_images(h):
     assert sel.keep.tolist() == [[True, False], [False, True]]
 
 
+def test_segment_scope_defers_the_cap_to_the_mask_competition(h):
+    m = _miner(h, top_k=1, top_k_scope="segments")
+    d = torch.stack([_dist(h, {"cat": 1.0, "dog": 3.0}), _dist(h, {"cat": 1.0, "dog": 1.5}),
+                     _dist(h, {"sky": 1.0})])[None]
+    sel = m(torch.zeros(1, 3, K + 1), torch.zeros(1, 3, dtype=torch.bool), d)
+    assert sel.keep[0].tolist() == [True, True, False]  # every object-consistent candidate competes
+    assert sel.max_segments == 1
+    s, _, _, _ = m.scores(d)
+    assert torch.equal(sel.rank, s)
+    with pytest.raises(ValueError, match="TOP_K_SCOPE"):
+        _miner(h, top_k_scope="pixels")
+
+
 def test_all_remaining_and_objectness_score():
     m = AllRemaining(unknown_id=9)
     logits = torch.tensor([[[0.0, 0.0, math.log(3.0)]]])  # p(no-object) = 0.6
@@ -108,10 +119,12 @@ def test_bad_config_lengths(h):
         _miner(h, div_weights=[1, 2, 3])
 
 
-@pytest.mark.parametrize("mode", ["closed", "all_remaining", "hierarchy"])
+@pytest.mark.parametrize("mode", ["closed", "all_remaining", "hierarchy", "hierarchy/queries"])
 def test_each_mode_end_to_end(tiny_root, mode):
     torch.manual_seed(0)
+    mode, _, scope = mode.partition("/")
     cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", mode, "MODEL.HYP2FORMER.EMBED_HEAD.DIM", "8",
+                    "MODEL.HYP2FORMER.MINING.TOP_K_SCOPE", scope or "segments",
                     "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.0",
                     "MODEL.MASK_FORMER.TEST.OVERLAP_THRESHOLD", "0.0",
                     "MODEL.MASK_FORMER.TEST.SEMANTIC_ON", "True", "MODEL.MASK_FORMER.TEST.INSTANCE_ON", "True"],
@@ -131,3 +144,28 @@ def test_each_mode_end_to_end(tiny_root, mode):
     assert sem.shape[0] == (12 if mode == "closed" else 14)
     inst = out["instances"]
     assert ((inst.pred_classes == unknown).any().item()) == (mode != "closed")
+    if mode != "closed":
+        # Instances show exactly the panoptic unknowns.
+        won = sorted(s["query"] for s in info if s["category_id"] == unknown)
+        assert int((inst.pred_classes == unknown).sum()) == len(won) > 0
+    if mode == "hierarchy":
+        assert len(won) <= model.inference_hook.top_k
+
+
+@pytest.mark.parametrize("mode", ["closed", "hierarchy"])
+def test_panoptic_alone_upsamples_only_competing_queries_with_the_same_result(tiny_root, mode):
+    torch.manual_seed(0)
+    cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", mode, "MODEL.HYP2FORMER.EMBED_HEAD.DIM", "8",
+                    "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.0",
+                    "MODEL.MASK_FORMER.TEST.OVERLAP_THRESHOLD", "0.0"],
+                   base="configs/shapes_ow/hyp2former_mnv2.yaml")
+    model = build_model(cfg).eval()
+    inputs = [{"image": torch.randint(0, 255, (3, 60, 52), dtype=torch.uint8), "height": 90, "width": 78}]
+    with torch.no_grad():
+        model.panoptic_inference.object_mask_threshold = 0.1
+        alone = model(inputs)[0]["panoptic_seg"]
+        model.semantic_on = True  # now every query's mask is upsampled
+        full = model(inputs)[0]["panoptic_seg"]
+    assert len(full[1]) > 0 and alone[0].shape == (90, 78)
+    assert torch.equal(alone[0], full[0])
+    assert alone[1] == full[1]

@@ -9,7 +9,8 @@
    (hierarchy, all_remaining) and (hierarchy, hierarchy mining) from Hyp2Former; unknown
    PQ/SQ/RQ on ``val_open`` and known PQ/SQ/RQ on ``val_closed`` with mining on (the open-world
    setting), plus ΔPQ = closed-world − open-world known PQ. ``table5_extra``: hierarchy mining
-   with K = the most thing segments in one training image instead of ceil(Q / 10).
+   with K counting queries (``MINING.TOP_K_SCOPE queries``) and/or K = the most thing segments
+   in one training image instead of ceil(Q / 10).
 4. Pictures: overlays of ``val_open`` images (unknown in red) and one hierarchy-distance tree.
 
 Writes ``summary.json`` and ``summary.md`` (with the pictures) in the output folder.
@@ -43,16 +44,18 @@ KEYS = ("PQ", "SQ", "RQ", "PQ_th", "SQ_th", "RQ_th", "PQ_st", "SQ_st", "RQ_st")
 TABLE5 = (
     {"row": "no hierarchy, all_remaining", "model": BASELINE, "hierarchy": False, "mining": "all_remaining"},
     {"row": "hierarchy, all_remaining", "model": HYP2FORMER, "hierarchy": True, "mining": "all_remaining"},
-    {"row": "hierarchy, hierarchy mining", "model": HYP2FORMER, "hierarchy": True, "mining": "hierarchy"},
+    {"row": "hierarchy, hierarchy mining", "model": HYP2FORMER, "hierarchy": True, "mining": "hierarchy",
+     "top_k": 0, "scope": "segments"},
 )
 
 
-def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0):
+def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0, scope: str = "segments"):
     cfg = model_zoo.get_config(name)
     cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
     cfg.MODEL.HYP2FORMER.MINING.MODE = mining
     cfg.MODEL.HYP2FORMER.MINING.TOP_K = top_k
+    cfg.MODEL.HYP2FORMER.MINING.TOP_K_SCOPE = scope
     cfg.DATASETS.TEST = (dataset,)
     cfg.freeze()
     return cfg
@@ -63,14 +66,14 @@ def max_things_per_training_image() -> int:
     return max(sum(s["isthing"] for s in r["segments_info"]) for r in DatasetCatalog.get("shapes_ow_train"))
 
 
-def evaluate(name: str, mining: str, dataset: str, out_dir: Path, top_k: int = 0) -> dict:
+def evaluate(name: str, mining: str, dataset: str, out_dir: Path, top_k: int = 0, scope: str = "segments") -> dict:
     """Metrics of zoo model ``name`` with ``mining`` on ``dataset`` and seconds per image."""
-    cfg = zoo_cfg(name, mining, dataset, top_k)
+    cfg = zoo_cfg(name, mining, dataset, top_k, scope)
     model = build_model(cfg)
     model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
     model.eval()
     loader = build_detection_test_loader(cfg, dataset, mapper=hyp2former.build_mapper(cfg, False))
-    tag = f"{name.replace('/', '__')}__{mining}{top_k or ''}__{dataset}"
+    tag = f"{name.replace('/', '__')}__{mining}{top_k or ''}{'' if scope == 'segments' else '_' + scope}__{dataset}"
     evaluator = hyp2former.build_evaluator(cfg, dataset, str(out_dir / "inference" / tag))
     start = time.perf_counter()
     res = inference_on_dataset(model, loader, evaluator)["panoptic_seg"]
@@ -124,7 +127,9 @@ def markdown(s: dict) -> str:
               "| hierarchy | mining | model | PQ_unk | RQ_unk | SQ_unk | PQ_known | RQ_known | SQ_known | ΔPQ |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     for r in s["table5"] + s.get("table5_extra", []):
-        mining = r["mining"] + (f" (K = {r['top_k']})" if r.get("top_k") else "")
+        mining = r["mining"]
+        if r["mining"] == "hierarchy":
+            mining += f" (K = {r.get('top_k') or 'ceil(Q/10)'}, K counts {r.get('scope', 'segments')})"
         lines.append(f"| {'yes' if r['hierarchy'] else 'no'} | {mining} | {r['model']} | {fmt(r['PQ_unk'])} | "
                      f"{fmt(r['RQ_unk'])} | {fmt(r['SQ_unk'])} | {fmt(r['PQ_known'])} | {fmt(r['RQ_known'])} | "
                      f"{fmt(r['SQ_known'])} | {fmt(r['delta_PQ'])} |")
@@ -162,23 +167,25 @@ def main() -> int:
                                    "infer_s_per_image": r["s_per_image"],
                                    "train_info": model_zoo.zoo.train_info(name)}
         print(f"[demo] {name}: val_closed PQ {r['metrics']['PQ']:.1f} ({r['s_per_image']:.3f} s/image)")
-    # The three rows use the default K = ceil(Q / 10); one more row uses K = the most thing
-    # segments in a training image (a rule on the training split, adopted after the first).
+    # The three rows use the defaults (K = ceil(Q / 10), K counts segments). The extra rows:
+    # K counting queries (the paper's wording: the top-K queries enter the competition), and
+    # K = the most thing segments in one training image (a rule on the training split).
     k_train = max_things_per_training_image()
-    extra_row = {"row": f"hierarchy, hierarchy mining, K = {k_train}", "model": HYP2FORMER, "hierarchy": True,
-                 "mining": "hierarchy", "top_k": k_train}
-    for row in (*TABLE5, extra_row):
-        k = row.get("top_k", 0)
-        unk = evaluate(row["model"], row["mining"], OPEN, out, k)["metrics"]
-        known = evaluate(row["model"], row["mining"], CLOSED, out, k)["metrics"]
+    extra_rows = [
+        {"row": f"hierarchy, hierarchy mining, K = {k}, {scope}", "model": HYP2FORMER, "hierarchy": True,
+         "mining": "hierarchy", "top_k": k, "scope": scope}
+        for k, scope in ((0, "queries"), (k_train, "segments"))
+    ]
+    summary["table5_extra"] = []
+    for row in (*TABLE5, *extra_rows):
+        k, scope = row.get("top_k", 0), row.get("scope", "segments")
+        unk = evaluate(row["model"], row["mining"], OPEN, out, k, scope)["metrics"]
+        known = evaluate(row["model"], row["mining"], CLOSED, out, k, scope)["metrics"]
         entry = {**row, "PQ_unk": unk["PQ_unk"], "RQ_unk": unk["RQ_unk"], "SQ_unk": unk["SQ_unk"],
                  "PQ_known": known["PQ"], "RQ_known": known["RQ"], "SQ_known": known["SQ"],
                  "delta_PQ": round(closed_pq[row["model"]] - known["PQ"], 2),
                  "unknown_recall": {k.split("/", 1)[1]: v for k, v in unk.items() if k.startswith("unknown_recall/")}}
-        if row is extra_row:
-            summary["table5_extra"] = [entry]
-        else:
-            summary["table5"].append(entry)
+        summary["table5_extra" if row in extra_rows else "table5"].append(entry)
         print(f"[demo] Table 5 row ({row['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}")
     first = summary["models"][BASELINE]
     summary["val_closed"] = first["val_closed"]

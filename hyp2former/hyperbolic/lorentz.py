@@ -95,13 +95,24 @@ def lorentz_inner(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
     return (x * y).sum(-1) - time_component(x, c) * time_component(y, c)
 
 
+SQ_MAX = 1e36  # ceiling of squared norms (norm <= 1e18): squares of asinh's argument stay finite
+
+
+def _asinh(z: Tensor, z2: Tensor) -> Tensor:
+    """``asinh(z)`` for ``z >= 0`` given ``z2 = z²``, as ``log1p(z + z²/(1 + sqrt(1 + z²)))``: as
+    accurate as ``torch.asinh`` in float32 (1.6e-7 relative over 1e-8 … 1e4) and about 3x faster
+    on CPU, where ``torch.asinh`` is not vectorised."""
+    return torch.log1p(z + z2 / (1.0 + torch.sqrt(1.0 + z2)))
+
+
 def _dist_from_sq(sq: Tensor, c: float | Tensor) -> Tensor:
     """Distance from the squared Lorentzian (or Euclidean, c = 0) chord length."""
-    norm = sq.clamp_min(EPS).sqrt()
+    sq = sq.clamp(EPS, SQ_MAX)
     if _is_euclidean(c):
-        return norm
+        return sq.sqrt()
     sc = _sqrt_c(c, sq)
-    return 2.0 / sc * torch.asinh(sc * norm / 2.0)
+    z2 = sq * (sc * sc / 4.0)  # z = √c·‖x − y‖_L / 2
+    return _asinh(z2.sqrt(), z2) * (2.0 / sc)
 
 
 @_fp32
@@ -119,26 +130,28 @@ def dist(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
 def pairwise_dist(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
     """All distances between ``x`` ``[..., N, n]`` and ``y`` ``[..., M, n]`` -> ``[..., N, M]``.
 
-    Uses one matrix product (memory ``O(NM)``, not ``O(NMn)``).
+    Uses one matrix product (memory ``O(NM)``, not ``O(NMn)``) and few ``[N, M]`` ops.
     """
-    xx = (x * x).sum(-1)[..., :, None]
-    yy = (y * y).sum(-1)[..., None, :]
-    diff = xx + yy - 2.0 * x @ y.transpose(-1, -2)
+    xx = (x * x).sum(-1)
+    yy = (y * y).sum(-1)
+    sq = (xx[..., :, None] + yy[..., None, :]).sub_(x @ y.transpose(-1, -2), alpha=2.0)  # |x̃ − ỹ|²
     if _is_euclidean(c):
-        return _dist_from_sq(diff, c)
+        return _dist_from_sq(sq, c)
     inv_c = 1.0 / torch.as_tensor(c, dtype=x.dtype, device=x.device)
-    dt = (xx - yy) / (torch.sqrt(inv_c + xx) + torch.sqrt(inv_c + yy))
-    return _dist_from_sq(diff - dt * dt, c)
+    tx, ty = torch.sqrt(inv_c + xx), torch.sqrt(inv_c + yy)  # [..., N], [..., M]
+    dt = (xx[..., :, None] - yy[..., None, :]).div_(tx[..., :, None] + ty[..., None, :])  # x_t − y_t
+    return _dist_from_sq(sq.addcmul_(dt, dt, value=-1.0), c)
 
 
 @_fp32
 def dist0(x: Tensor, c: float | Tensor) -> Tensor:
     """Distance to the origin: ``asinh(√c|x̃|)/√c`` -> ``[...]``."""
-    norm = (x * x).sum(-1).clamp_min(EPS).sqrt()
+    sq = (x * x).sum(-1).clamp(EPS, SQ_MAX)
+    norm = sq.sqrt()
     if _is_euclidean(c):
         return norm
     sc = _sqrt_c(c, x)
-    return torch.asinh(sc * norm) / sc
+    return _asinh(norm * sc, sq * (sc * sc)) / sc
 
 
 @_fp32

@@ -6,6 +6,8 @@ pixel decoder, masked-attention decoder, set criterion, and panoptic inference.
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn.functional as F
 from detectron2.config import configurable
@@ -234,25 +236,52 @@ class Hyp2Former(nn.Module):
         return known, self.inference_hook(outputs["pred_logits"], known.keep, distances), distances
 
     def inference(self, batched_inputs: list[dict], images: ImageList, outputs: dict) -> list[dict]:
-        mask_cls = outputs["pred_logits"]
-        mask_pred = F.interpolate(
-            outputs["pred_masks"], size=images.tensor.shape[-2:], mode="bilinear", align_corners=False
-        )
+        """Per-image outputs from the decoder's ``outputs``. Masks are upsampled to the input
+        size for all queries only when semantic or instance outputs are on; panoptic alone
+        upsamples just the queries in its competition (bilinear upsampling is per query, so the
+        result is the same)."""
+        mask_cls, low_masks = outputs["pred_logits"], outputs["pred_masks"]  # [B, Q, K+1], [B, Q, h, w]
+        padded = images.tensor.shape[-2:]
+        all_masks = self.semantic_on or self.instance_on
+
+        def upsample(b: int, queries: Tensor | None, image_size, height: int, width: int) -> Tensor:
+            low = low_masks[b] if queries is None else low_masks[b, queries]
+            up = F.interpolate(low[None], size=padded, mode="bilinear", align_corners=False)[0]
+            return sem_seg_postprocess(up, image_size, height, width)
+
         known, unknowns, distances = self.select_unknowns(outputs)
         results = []
         for b, (inp, image_size) in enumerate(zip(batched_inputs, images.image_sizes)):
             height = inp.get("height", image_size[0])
             width = inp.get("width", image_size[1])
-            masks = sem_seg_postprocess(mask_pred[b], image_size, height, width)
-            extra = None
-            if unknowns is not None:
-                extra = QuerySelection(unknowns.keep[b], unknowns.labels[b], unknowns.scores[b])
+            masks = upsample(b, None, image_size, height, width) if all_masks else None
+            extra = None if unknowns is None else unknowns.image(b)
+            known_b = known.image(b)
+            if extra is not None and extra.max_segments is not None:
+                # K counts segments: a first competition on the native 1/4-scale masks.
+                sy, sx = padded[0] / low_masks.shape[-2], padded[1] / low_masks.shape[-1]
+                low = low_masks[b, :, : math.ceil(image_size[0] / sy), : math.ceil(image_size[1] / sx)]
+                extra = self.panoptic_inference.cap_extra(low, extra, known_b)
             res: dict = {}
+            if self.panoptic_on:
+                if masks is not None:
+                    res["panoptic_seg"] = self.panoptic_inference(mask_cls[b], masks, extra, known_b)
+                else:
+                    part = known_b.keep if extra is None else known_b.keep | extra.keep
+                    idx = part.nonzero().squeeze(1)
+                    if idx.numel() == 0:
+                        pan, info = torch.zeros((height, width), dtype=torch.int32, device=self.device), []
+                    else:
+                        pan, info = self.panoptic_inference(mask_cls[b], upsample(b, idx, image_size, height, width),
+                                                            extra, known_b, mask_index=idx)
+                    res["panoptic_seg"] = (pan, info)
+                if extra is not None:
+                    # Semantic and instance outputs show the extra (unknown) queries that won a segment.
+                    segs = torch.tensor([s["query"] for s in res["panoptic_seg"][1]], dtype=torch.long,
+                                        device=extra.keep.device)
+                    extra = extra.only(segs[extra.keep[segs]])
             if self.semantic_on:
                 res["sem_seg"] = self.semantic_inference(mask_cls[b], masks, extra)
-            if self.panoptic_on:
-                known_b = QuerySelection(known.keep[b], known.labels[b], known.scores[b])
-                res["panoptic_seg"] = self.panoptic_inference(mask_cls[b], masks, extra, known_b)
             if self.instance_on:
                 res["instances"] = self.instance_inference(mask_cls[b], masks, extra)
             if distances is not None:
@@ -264,11 +293,12 @@ class Hyp2Former(nn.Module):
         """``[K, H, W]`` class scores; with unknowns ``[K + 2, H, W]`` (slot ``K`` is no-object,
         always 0; slot ``K + 1`` is ``unknown``: the mined queries' score x mask prob)."""
         prob = masks.sigmoid()
-        sem = torch.einsum("qc,qhw->chw", mask_cls.softmax(-1)[:, :-1], prob)
-        if extra is None:
-            return sem
-        unk = torch.einsum("q,qhw->hw", extra.scores * extra.keep, prob)
-        return torch.cat([sem, torch.zeros_like(unk)[None], unk[None]], 0)
+        cls = mask_cls.softmax(-1)[:, :-1]  # [Q, K]
+        if extra is not None:
+            # One product for all channels: K known, no-object (0), unknown.
+            unk = (extra.scores * extra.keep).to(cls)[:, None]
+            cls = torch.cat([cls, torch.zeros_like(unk), unk], 1)  # [Q, K + 2]
+        return torch.einsum("qc,qhw->chw", cls, prob)
 
     def instance_inference(self, mask_cls: Tensor, mask_pred: Tensor, extra: QuerySelection | None = None) -> Instances:
         """Top-k (query, class) pairs over thing classes, scored by class prob x mean foreground

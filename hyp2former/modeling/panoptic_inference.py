@@ -8,11 +8,14 @@ class merge into one.
 
 Extra segments (Hyp2Former's ``unknown`` instances) join the same competition through
 ``extra``: a selection of queries with their own labels and scores, decided by an inference
-hook before the merge.
+hook before the merge. A selection may cap its own segments (``max_segments``): then a first
+competition (of the known and all extra queries) finds the extra queries that would win a
+segment, and only the ``max_segments`` of them with the highest ``rank`` enter the real one.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -25,15 +28,47 @@ __all__ = ["PanopticInference", "QuerySelection"]
 class QuerySelection:
     """Queries that enter the mask competition.
 
+    Fields are ``[Q]`` for one image or ``[B, Q]`` for a batch (:meth:`image` slices one out).
+
     Attributes:
         keep: ``[Q]`` bool.
         labels: ``[Q]`` long, contiguous class ids (meaningful where ``keep``).
         scores: ``[Q]`` float, the score used in the competition.
+        rank: ``[Q]`` float or ``None``: priority of the kept queries when ``max_segments``
+            applies (``None``: ``scores``).
+        max_segments: at most this many of the selection's queries become segments: the
+            highest ``rank`` first among those that would survive the mask competition
+            (:meth:`PanopticInference.cap_extra`); ``None``: no cap.
     """
 
     keep: Tensor
     labels: Tensor
     scores: Tensor
+    rank: Tensor | None = None
+    max_segments: int | None = None
+
+    def image(self, b: int) -> QuerySelection:
+        """The ``[Q]`` selection of image ``b`` of a ``[B, Q]`` batch."""
+        return QuerySelection(self.keep[b], self.labels[b], self.scores[b],
+                              None if self.rank is None else self.rank[b], self.max_segments)
+
+    def capped(self) -> QuerySelection:
+        """The same selection with ``max_segments`` applied to the queries themselves (the
+        ``max_segments`` kept queries of highest rank), for outputs without a mask competition."""
+        if self.max_segments is None:
+            return self
+        rank = self.scores if self.rank is None else self.rank
+        ranked = torch.where(self.keep, rank.float(), torch.full_like(rank, -math.inf, dtype=torch.float32))
+        k = min(self.max_segments, ranked.shape[-1])
+        top = ranked.topk(k, dim=-1).indices
+        keep = torch.zeros_like(self.keep).scatter_(-1, top, True) & self.keep
+        return QuerySelection(keep, self.labels, self.scores, self.rank, None)
+
+    def only(self, queries: Tensor) -> QuerySelection:
+        """The selection restricted to ``queries`` (``[N]`` long indices, one image)."""
+        keep = torch.zeros_like(self.keep)
+        keep[queries] = True
+        return QuerySelection(keep & self.keep, self.labels, self.scores, self.rank, None)
 
 
 class PanopticInference(nn.Module):
@@ -84,7 +119,7 @@ class PanopticInference(nn.Module):
 
     def forward(
         self, mask_cls: Tensor, mask_pred: Tensor, extra: QuerySelection | None = None,
-        known: QuerySelection | None = None,
+        known: QuerySelection | None = None, mask_index: Tensor | None = None,
     ) -> tuple[Tensor, list[dict]]:
         """
         Args:
@@ -93,6 +128,8 @@ class PanopticInference(nn.Module):
             extra: more queries (e.g. unknowns) with their labels/scores; they override the
                 known selection where both keep a query.
             known: ``select_known(mask_cls)`` when the caller already has it.
+            mask_index: ``[N]`` sorted query indices when ``mask_pred`` ``[N, H, W]`` holds only
+                those queries' masks (at least every query kept by ``known`` or ``extra``).
 
         Returns:
             ``panoptic_seg [H, W]`` int32 (0 = void) and ``segments_info``: per segment
@@ -100,27 +137,20 @@ class PanopticInference(nn.Module):
             ``query``: index of the segment's first query).
         """
         sel = known if known is not None else self.select_known(mask_cls)
-        keep, labels, scores = sel.keep, sel.labels, sel.scores
-        if extra is not None:
-            labels = torch.where(extra.keep, extra.labels, labels)
-            scores = torch.where(extra.keep, extra.scores.to(scores), scores)
-            keep = keep | extra.keep
+        if extra is not None and extra.max_segments is not None:
+            if mask_index is not None:
+                raise ValueError("cap the extra selection (cap_extra) before passing mask_index")
+            extra = self.cap_extra(mask_pred, extra, sel)
+        keep, labels, scores = self._merged(sel, extra)
         h, w = mask_pred.shape[-2:]
         panoptic = torch.zeros((h, w), dtype=torch.int32, device=mask_pred.device)
         idx = keep.nonzero().squeeze(1)
         if idx.numel() == 0:
             return panoptic, []
         cur_scores, cur_labels = scores[idx], labels[idx]
-        probs = mask_pred[idx].float().sigmoid()  # [N, H, W]
         n = idx.numel()
-        winner = (cur_scores[:, None, None] * probs).argmax(0)  # [H, W]
-        fg = probs >= 0.5
-        won_fg = torch.gather(fg, 0, winner[None])[0]  # winner's own mask >= 0.5
-        won_area = torch.bincount(winner.flatten(), minlength=n)
-        final_area = torch.bincount(winner[won_fg], minlength=n)
-        orig_area = fg.flatten(1).sum(1)
-        valid = (won_area > 0) & (orig_area > 0) & (final_area > 0)
-        valid &= won_area.float() >= self.overlap_threshold * orig_area.float()
+        rows = idx if mask_index is None else torch.searchsorted(mask_index, idx)
+        winner, won_fg, valid = self._compete(mask_pred[rows], cur_scores, overwrite=True)
         if not bool(valid.any()):
             return panoptic, []
 
@@ -142,17 +172,77 @@ class PanopticInference(nn.Module):
         areas = torch.bincount(panoptic.flatten().long(), minlength=uniq.numel() + 1)
 
         seg_first = vi[first.sort().values]  # first query of each segment, by segment id
-        info = []
-        for sid, q in enumerate(seg_first.tolist(), start=1):
-            lab = int(cur_labels[q])
-            info.append(
-                {
-                    "id": sid,
-                    "category_id": lab,
-                    "isthing": bool(self.is_thing[lab]),
-                    "score": float(cur_scores[q]),
-                    "area": int(areas[sid]),
-                    "query": int(idx[q]),
-                }
+        labs = cur_labels[seg_first]
+        info = [
+            {"id": sid, "category_id": lab, "isthing": thing, "score": score, "area": area, "query": q}
+            for sid, (lab, thing, score, area, q) in enumerate(
+                zip(labs.tolist(), self.is_thing[labs].tolist(), cur_scores[seg_first].float().tolist(),
+                    areas[1:].tolist(), idx[seg_first].tolist()),
+                start=1,
             )
+        ]
         return panoptic, info
+
+    @staticmethod
+    def _merged(known: QuerySelection, extra: QuerySelection | None) -> tuple[Tensor, Tensor, Tensor]:
+        """``keep, labels, scores`` ``[Q]`` of the known selection with ``extra`` on top."""
+        if extra is None:
+            return known.keep, known.labels, known.scores
+        labels = torch.where(extra.keep, extra.labels, known.labels)
+        scores = torch.where(extra.keep, extra.scores.to(known.scores), known.scores)
+        return known.keep | extra.keep, labels, scores
+
+    def _compete(self, logits: Tensor, scores: Tensor, overwrite: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+        """The mask competition of ``N`` queries.
+
+        Args:
+            logits: ``[N, H, W]`` mask logits.
+            scores: ``[N]`` competition scores.
+            overwrite: ``logits`` is a float32 copy the caller no longer needs (saves a buffer).
+
+        Returns:
+            ``winner`` ``[H, W]`` (index of the largest ``score * mask prob``, first on ties),
+            ``won_fg`` ``[H, W]`` (the winner's own mask prob is >= 0.5) and ``valid`` ``[N]``
+            (won area non-empty and >= ``overlap_threshold`` of the query's mask).
+        """
+        n = logits.shape[0]
+        fg = logits >= 0  # mask prob >= 0.5
+        # max(0) is several times faster than argmax(0) on CPU; the product is made in place.
+        if overwrite and logits.dtype == torch.float32:
+            weighted = logits.sigmoid_()
+        else:
+            weighted = logits.float().sigmoid()
+        weighted = weighted.mul_(scores.to(weighted)[:, None, None])
+        winner = weighted.max(0).indices
+        won_fg = torch.gather(fg, 0, winner[None])[0]
+        flat = winner.flatten()
+        won_area = torch.zeros(n, dtype=torch.int32, device=flat.device).index_add_(
+            0, flat, torch.ones((), dtype=torch.int32, device=flat.device).expand(flat.numel()))
+        final_area = torch.zeros_like(won_area).index_add_(0, flat, won_fg.flatten().to(torch.int32))
+        orig_area = fg.flatten(1).sum(1)
+        # final > 0 implies won > 0 and orig > 0.
+        valid = (final_area > 0) & (won_area >= orig_area * self.overlap_threshold)
+        return winner, won_fg, valid
+
+    def cap_extra(self, mask_pred: Tensor, extra: QuerySelection, known: QuerySelection) -> QuerySelection:
+        """Apply ``extra.max_segments``: run the competition of the known and extra queries on
+        ``mask_pred`` ``[Q, h, w]`` (any resolution; the model passes its native 1/4-scale
+        masks, which makes this step cheap) and keep, of the extra queries that survive it, the
+        ``max_segments`` with the highest ``rank``. Returns the extra selection without a cap;
+        the known queries then face only those in the real competition."""
+        if extra.max_segments is None:
+            return extra
+        capped = QuerySelection(torch.zeros_like(extra.keep), extra.labels, extra.scores, extra.rank, None)
+        if extra.max_segments <= 0:
+            return capped
+        # All Q queries compete; those in neither selection get score -1, so they win no pixel
+        # (every competing query's score * mask prob is >= 0) and are never valid.
+        scores = torch.where(extra.keep, extra.scores.to(known.scores), known.scores)
+        scores = torch.where(extra.keep | known.keep, scores, -1.0)
+        _, _, valid = self._compete(mask_pred, scores)
+        rank = (extra.scores if extra.rank is None else extra.rank).float()
+        survivors = valid & extra.keep
+        top = torch.where(survivors, rank, -math.inf).topk(min(int(extra.max_segments), rank.numel())).indices
+        capped.keep.scatter_(0, top, True)
+        capped.keep &= survivors
+        return capped

@@ -9,7 +9,13 @@ hooks are vectorised over images, queries and proxies.
 * ``all_remaining`` (the paper's ablation row 1): every query not kept as known is unknown.
 * ``hierarchy`` (the full method): among the queries not kept as known, those whose nearest
   proxy (root excluded) lies in the ``object`` subtree are scored
-  ``s(e) = S_div(e) + β·S_hier(e)``; the top ``K`` per image become unknown.
+  ``s(e) = S_div(e) + β·S_hier(e)``; the top ``K`` per image become unknown. ``K`` counts
+  segments by default (``MINING.TOP_K_SCOPE = segments``): all object-consistent candidates
+  enter the mask competition and the ``K`` survivors with the highest ``s`` stay, because a
+  Mask2Former decoder spends many unmatched queries on duplicates of one object (on
+  ``shapes_ow`` val_closed, a training-distribution split, 47 % of the candidates have half of
+  their mask on a kept known segment); ``queries`` sends only the top ``K`` queries into the
+  competition.
 
 Competition score of an unknown query (``MINING.UNKNOWN_SCORE``): ``"objectness"`` (default)
 = ``1 - p(no-object)``, the classifier's belief that the query is a real segment of *some*
@@ -34,7 +40,6 @@ __all__ = [
     "AllRemaining",
     "HierarchyMining",
     "build_inference_hook",
-    "mining_scores",
     "DIV_EPS",
 ]
 
@@ -47,7 +52,7 @@ A hook is built as ``cls.from_config(cfg, hierarchy, unknown_id)`` and called as
 """
 
 DIV_EPS = 1e-6  # ε of D_i = (d2 - d1) / (σ_i + ε)
-NEED_DISTANCES = "needs_distances"
+SET_FAR = 1e30  # distance given to the non-members of a proxy set (above any real distance)
 
 
 def _unknown_scores(mask_cls: Tensor, unknown_score: str | float) -> Tensor:
@@ -104,51 +109,6 @@ class AllRemaining(nn.Module):
         return QuerySelection(keep, labels, _unknown_scores(mask_cls, self.unknown_score))
 
 
-def mining_scores(
-    distances: Tensor,
-    level: Tensor,
-    object_mask: Tensor,
-    root: int,
-    level_scores: Tensor,
-    div_sets: Tensor,
-    div_weights: Tensor,
-    beta: float,
-) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """The paper's mining scores.
-
-    Args:
-        distances: ``[..., P]`` distances of each embedding to every node proxy.
-        level: ``[P]`` node levels; object_mask: ``[P]`` the object subtree.
-        root: index of the root (excluded from the nearest-proxy search).
-        level_scores: ``[L-1]`` ``a_l`` for levels ``0..L-2``.
-        div_sets: ``[S, P]`` bool, the proxy sets ``P_i`` (object subtree, level 0, 1, ...).
-        div_weights: ``[S]`` ``w_i``.
-        beta: weight of ``S_hier``.
-
-    Returns:
-        ``(s, object_consistent, S_div, S_hier)``, each ``[...]``.
-    """
-    d = distances.float()
-    root_mask = torch.zeros(d.shape[-1], dtype=torch.bool, device=d.device)
-    root_mask[root] = True
-    nearest = d.masked_fill(root_mask, math.inf).argmin(-1)
-    consistent = object_mask[nearest]
-    s_hier = level_scores.to(d)[level[nearest]]  # the root (level L-1) is never nearest
-    # Per proxy set P_i: mean and variance by matrix products, two smallest by one topk.
-    sets = div_sets.to(d.device)
-    w = sets.to(d)  # [S, P]
-    count = sets.sum(-1)
-    n = count.clamp_min(1).to(d)
-    mean = (d @ w.t()) / n  # [..., S]
-    var = ((d * d) @ w.t()) / n - mean * mean
-    masked = d[..., None, :].masked_fill(~sets, math.inf)  # [..., S, P]
-    two = masked.topk(2, dim=-1, largest=False).values  # [..., S, 2]
-    gap = torch.where(count >= 2, two[..., 1] - two[..., 0], torch.zeros_like(two[..., 0]))  # a 1-proxy set: 0
-    div = gap / (var.clamp_min(0) + DIV_EPS)
-    s_div = (div * div_weights.to(d)).sum(-1)
-    return s_div + beta * s_hier, consistent, s_div, s_hier
-
-
 @HYP2FORMER_INFERENCE_HOOK_REGISTRY.register()
 class HierarchyMining(nn.Module):
     """Hierarchy-guided unknown mining (the full method).
@@ -161,9 +121,15 @@ class HierarchyMining(nn.Module):
         beta: weight of ``S_hier`` (COCO 4, Cityscapes 1).
         top_k: unknowns per image at most.
         unknown_score: competition score, see the module docstring.
+        top_k_scope: ``"segments"`` (default): every object-consistent candidate enters the
+            mask competition and, of those that win a segment, the ``top_k`` with the highest
+            ``s`` stay (duplicate queries of one object, or of a known segment, do not use up
+            the K slots); ``"queries"``: the ``top_k`` candidates by ``s`` enter the
+            competition (the paper's wording, whatever the competition then keeps).
     """
 
     needs_distances = True
+    SCOPES = ("segments", "queries")
 
     def __init__(
         self,
@@ -174,6 +140,7 @@ class HierarchyMining(nn.Module):
         beta: float,
         top_k: int,
         unknown_score: str | float = "objectness",
+        top_k_scope: str = "segments",
     ) -> None:
         super().__init__()
         n_levels = hierarchy.depth - 1  # the root level is excluded
@@ -185,17 +152,25 @@ class HierarchyMining(nn.Module):
                              f"levels 0..{n_levels - 1}), got {list(div_weights)}")
         if top_k < 1:
             raise ValueError(f"MODEL.HYP2FORMER.MINING.TOP_K must be >= 1, got {top_k}")
-        sets = [hierarchy.object_mask] + [hierarchy.level == lvl for lvl in range(n_levels)]
-        self.register_buffer("div_sets", torch.stack(sets), persistent=False)
-        self.register_buffer("level", hierarchy.level.clone(), persistent=False)
-        self.register_buffer("object_mask", hierarchy.object_mask.clone(), persistent=False)
+        if top_k_scope not in self.SCOPES:
+            raise ValueError(f"MODEL.HYP2FORMER.MINING.TOP_K_SCOPE must be one of {self.SCOPES}, got {top_k_scope!r}")
+        sets = torch.stack([hierarchy.object_mask] + [hierarchy.level == lvl for lvl in range(n_levels)])  # [S, P]
+        count = sets.sum(-1)
+        # Constant tables, so that scoring is a handful of batched ops. The level sets cover every
+        # node but the root, so the nearest proxy's level is the level with the smallest d1, and
+        # the nearest proxy is object-consistent when the object subtree attains that distance.
         self.register_buffer("level_scores", torch.tensor(level_scores, dtype=torch.float32), persistent=False)
-        self.register_buffer("div_weights", torch.tensor(div_weights, dtype=torch.float32), persistent=False)
-        self.root = hierarchy.root
+        self.register_buffer("set_mean", (sets.float() / count.clamp_min(1)[:, None]).t().contiguous(),
+                             persistent=False)  # [P, S]: d @ set_mean = mean distance per set
+        # Non-members sit at SET_FAR (finite, so a 1-proxy set's D_i is 0 · finite = 0, not NaN).
+        self.register_buffer("set_far", torch.where(sets, 0.0, SET_FAR), persistent=False)  # [S, P]
+        self.register_buffer("div_weights", torch.tensor(div_weights, dtype=torch.float32) * (count >= 2),
+                             persistent=False)  # w_i, 0 for a set of fewer than two proxies
         self.unknown_id = unknown_id
         self.beta = beta
         self.top_k = top_k
         self.unknown_score = unknown_score
+        self.top_k_scope = top_k_scope
 
     @classmethod
     def from_config(cls, cfg, hierarchy, unknown_id):
@@ -204,22 +179,41 @@ class HierarchyMining(nn.Module):
             raise ValueError("MODEL.HYP2FORMER.MINING.MODE 'HierarchyMining' needs MODEL.HYP2FORMER.HYPERBOLIC_ON")
         k = m.TOP_K if m.TOP_K > 0 else math.ceil(cfg.MODEL.MASK_FORMER.NUM_OBJECT_QUERIES / 10)
         return cls(hierarchy, unknown_id, list(m.LEVEL_SCORES), list(m.DIV_WEIGHTS), m.BETA, k,
-                   _parse_score(m.UNKNOWN_SCORE))
+                   _parse_score(m.UNKNOWN_SCORE), m.TOP_K_SCOPE)
+
+    def scores(self, distances: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """The paper's mining scores.
+
+        Args:
+            distances: ``[..., P]`` distances of each embedding to every node proxy.
+
+        Returns:
+            ``(s, object_consistent, S_div, S_hier)``, each ``[...]``: ``s = S_div + β·S_hier``;
+            object-consistent: the nearest proxy (root excluded) is in the object subtree;
+            ``S_hier = a_l`` of that proxy's level; ``S_div = Σ_i w_i (d2_i − d1_i) / (σ_i + ε)``
+            over the proxy sets ``P_i`` (object subtree, level 0, 1, ...), ``σ_i`` the
+            variance of the distances to ``P_i``.
+        """
+        d = distances.float()
+        two = (d[..., None, :] + self.set_far).topk(2, dim=-1, largest=False).values  # [..., S, 2]: d1, d2
+        d1 = two[..., 0]
+        nearest_d, nearest_level = d1[..., 1:].min(-1)  # over levels 0..L-2; the lowest level on ties
+        consistent = d1[..., 0] <= nearest_d
+        s_hier = self.level_scores[nearest_level]
+        mean = d @ self.set_mean  # [..., S]
+        var = (d * d) @ self.set_mean - mean * mean
+        s_div = ((two[..., 1] - d1) / (var.clamp_min(0) + DIV_EPS)) @ self.div_weights
+        return s_div + self.beta * s_hier, consistent, s_div, s_hier
 
     def forward(self, mask_cls: Tensor, known_keep: Tensor, distances: Tensor | None) -> QuerySelection:
         if distances is None:
             raise ValueError("hierarchy mining needs the query-proxy distances")
-        s, consistent, _, _ = mining_scores(
-            distances, self.level, self.object_mask, self.root, self.level_scores, self.div_sets,
-            self.div_weights, self.beta,
-        )
+        s, consistent, _, _ = self.scores(distances)
         eligible = ~known_keep & consistent  # [B, Q]
-        ranked = torch.where(eligible, s, torch.full_like(s, -math.inf))
-        k = min(self.top_k, ranked.shape[-1])
-        top = ranked.topk(k, dim=-1).indices
-        keep = torch.zeros_like(eligible).scatter_(-1, top, True) & eligible
-        labels = torch.full_like(keep, self.unknown_id, dtype=torch.long)
-        return QuerySelection(keep, labels, _unknown_scores(mask_cls, self.unknown_score))
+        labels = torch.full_like(known_keep, self.unknown_id, dtype=torch.long)
+        unknown = _unknown_scores(mask_cls, self.unknown_score)
+        selection = QuerySelection(eligible, labels, unknown, rank=s, max_segments=self.top_k)
+        return selection if self.top_k_scope == "segments" else selection.capped()
 
 
 MODES = {"closed": "ClosedWorld", "all_remaining": "AllRemaining", "hierarchy": "HierarchyMining"}
