@@ -160,6 +160,17 @@ def test_capped_unknowns_that_would_not_survive_are_dropped_even_below_the_cap()
     assert sorted((s["query"], s["area"]) for s in info) == [(0, 16), (2, 16)]
 
 
+def test_masks_of_the_competing_queries_only():
+    inf = PanopticInference(K, thing_ids=[0, 1], object_mask_threshold=0.5, overlap_threshold=0.7)
+    cls = _cls((4, 0.99), (0, 0.99), (4, 0.99), (3, 0.9))
+    masks = torch.stack([torch.randn(8, 8), _mask(8, 8, (2, 6, 2, 6)), torch.randn(8, 8), _mask(8, 8, (0, 8, 0, 8))])
+    full = inf(cls, masks)
+    part = inf(cls, masks[[1, 3]], mask_index=torch.tensor([1, 3]))
+    assert torch.equal(full[0], part[0]) and full[1] == part[1] and [s["query"] for s in part[1]] == [1, 3]
+    with pytest.raises(ValueError, match="mask_index"):
+        inf(cls, masks[[1]], mask_index=torch.tensor([1]))
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="no-object"):
         PanopticInference(K, [0], unknown_id=K)

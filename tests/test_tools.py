@@ -73,3 +73,21 @@ def test_plot_training_reads_metrics_and_writes_a_curve(tmp_path):
     r = _run(["tools/plot_training.py", str(run)], tmp_path)
     assert r.returncode == 0, r.stderr
     assert "40.00" in r.stdout and cv2.imread(str(run / "training_curve.png")) is not None
+
+
+def test_run_demo_takes_a_training_output_folder_for_a_model(tmp_path):
+    import importlib.util
+
+    import hyp2former
+
+    spec = importlib.util.spec_from_file_location("run_demo", REPO / "tools" / "run_demo.py")
+    rd = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rd)
+    cfg = hyp2former.load_config(str(REPO / "configs/shapes_ow/hyp2former_mnv2.yaml"), tiny_opts())
+    (tmp_path / "config.yaml").write_text(cfg.dump())
+    got = rd.zoo_cfg(str(tmp_path), "hierarchy", "shapes_ow_val_open", top_k=3, scope="queries")
+    assert got.MODEL.WEIGHTS == str(tmp_path / "model_final.pth")
+    assert got.MODEL.HYP2FORMER.HYPERBOLIC_ON and got.MODEL.HYP2FORMER.MINING.TOP_K == 3
+    assert got.MODEL.HYP2FORMER.MINING.TOP_K_SCOPE == "queries" and got.DATASETS.TEST == ("shapes_ow_val_open",)
+    zoo = rd.zoo_cfg(rd.HYP2FORMER, "closed", "shapes_ow_val_closed")
+    assert zoo.MODEL.WEIGHTS == "zoo://" + rd.HYP2FORMER

@@ -2,6 +2,11 @@
 """The main job (``make demo``): evaluate the shipped model zoo on ``shapes_ow`` and draw it.
 
     python tools/run_demo.py [--output output/demo] [--num-vis 4]
+        [--baseline NAME_OR_RUN_DIR] [--hyp2former NAME_OR_RUN_DIR]
+
+``--baseline`` / ``--hyp2former`` default to the two zoo models; either may instead be a
+training output folder of ``tools/train_net.py`` (its ``config.yaml`` and ``model_final.pth``),
+e.g. to build the same tables for your own runs.
 
 1. Generates ``shapes_ow`` under ``$DETECTRON2_DATASETS`` on first use.
 2. Closed world: every zoo model on ``val_closed`` (PQ/SQ/RQ of things, stuff, all; s/image).
@@ -42,15 +47,26 @@ HYP2FORMER = "shapes_ow/hyp2former_mnv2"
 CLOSED, OPEN = "shapes_ow_val_closed", "shapes_ow_val_open"
 KEYS = ("PQ", "SQ", "RQ", "PQ_th", "SQ_th", "RQ_th", "PQ_st", "SQ_st", "RQ_st")
 TABLE5 = (
-    {"row": "no hierarchy, all_remaining", "model": BASELINE, "hierarchy": False, "mining": "all_remaining"},
-    {"row": "hierarchy, all_remaining", "model": HYP2FORMER, "hierarchy": True, "mining": "all_remaining"},
-    {"row": "hierarchy, hierarchy mining", "model": HYP2FORMER, "hierarchy": True, "mining": "hierarchy",
+    {"row": "no hierarchy, all_remaining", "model": "baseline", "hierarchy": False, "mining": "all_remaining"},
+    {"row": "hierarchy, all_remaining", "model": "hyp2former", "hierarchy": True, "mining": "all_remaining"},
+    {"row": "hierarchy, hierarchy mining", "model": "hyp2former", "hierarchy": True, "mining": "hierarchy",
      "top_k": 0, "scope": "segments"},
 )
 
 
+def model_cfg(name: str):
+    """Config of a zoo model, or of a training output folder (``config.yaml``, ``model_final.pth``)."""
+    run = Path(name)
+    if run.is_dir():
+        cfg = hyp2former.load_config(str(run / "config.yaml"))
+        cfg.defrost()
+        cfg.MODEL.WEIGHTS = str(run / "model_final.pth")
+        return cfg
+    return model_zoo.get_config(name)
+
+
 def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0, scope: str = "segments"):
-    cfg = model_zoo.get_config(name)
+    cfg = model_cfg(name)
     cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
     cfg.MODEL.HYP2FORMER.MINING.MODE = mining
@@ -82,7 +98,7 @@ def evaluate(name: str, mining: str, dataset: str, out_dir: Path, top_k: int = 0
 
 
 def pictures(out_dir: Path, num: int) -> dict:
-    """Overlays of val_open with the full method, and one hierarchy-distance tree."""
+    """Overlays of val_open with the full method (zoo model), and one hierarchy-distance tree."""
     import subprocess
     import sys
 
@@ -146,38 +162,43 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--output", default="output/demo")
     ap.add_argument("--num-vis", type=int, default=4)
+    ap.add_argument("--baseline", default=BASELINE, help="zoo name or training output folder")
+    ap.add_argument("--hyp2former", default=HYP2FORMER, help="zoo name or training output folder")
     args = ap.parse_args()
+    roles = {"baseline": args.baseline, "hyp2former": args.hyp2former}
     setup_logger(name="hyp2former")
     logging.getLogger("detectron2").setLevel(logging.WARNING)
     torch.set_num_threads(os.cpu_count() or 1)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    missing = [n for n in (BASELINE, HYP2FORMER) if n not in model_zoo.list_models()]
+    missing = [n for n in roles.values() if not Path(n).is_dir() and n not in model_zoo.list_models()]
     if missing:
-        raise SystemExit(f"zoo models {missing} are not packaged; available: {model_zoo.list_models()}")
+        raise SystemExit(f"{missing}: neither packaged zoo models ({model_zoo.list_models()}) nor training "
+                         "output folders")
     print("[demo] shapes_ow is generated under $DETECTRON2_DATASETS on first use")
     for d in (CLOSED, OPEN):
         DatasetCatalog.get(d)
     summary: dict = {"models": {}, "table5": []}
     closed_pq = {}
-    for name in (BASELINE, HYP2FORMER):
+    for name in roles.values():
         r = evaluate(name, "closed", CLOSED, out)
         closed_pq[name] = r["metrics"]["PQ"]
         summary["models"][name] = {"val_closed": {k: r["metrics"][k] for k in KEYS},
                                    "infer_s_per_image": r["s_per_image"],
-                                   "train_info": model_zoo.zoo.train_info(name)}
+                                   "train_info": None if Path(name).is_dir() else model_zoo.zoo.train_info(name)}
         print(f"[demo] {name}: val_closed PQ {r['metrics']['PQ']:.1f} ({r['s_per_image']:.3f} s/image)")
     # The three rows use the defaults (K = ceil(Q / 10), K counts segments). The extra rows:
     # K counting queries (the paper's wording: the top-K queries enter the competition), and
     # K = the most thing segments in one training image (a rule on the training split).
     k_train = max_things_per_training_image()
     extra_rows = [
-        {"row": f"hierarchy, hierarchy mining, K = {k}, {scope}", "model": HYP2FORMER, "hierarchy": True,
+        {"row": f"hierarchy, hierarchy mining, K = {k}, {scope}", "model": "hyp2former", "hierarchy": True,
          "mining": "hierarchy", "top_k": k, "scope": scope}
         for k, scope in ((0, "queries"), (k_train, "segments"))
     ]
     summary["table5_extra"] = []
     for row in (*TABLE5, *extra_rows):
+        row = {**row, "model": roles[row["model"]]}
         k, scope = row.get("top_k", 0), row.get("scope", "segments")
         unk = evaluate(row["model"], row["mining"], OPEN, out, k, scope)["metrics"]
         known = evaluate(row["model"], row["mining"], CLOSED, out, k, scope)["metrics"]
@@ -185,9 +206,9 @@ def main() -> int:
                  "PQ_known": known["PQ"], "RQ_known": known["RQ"], "SQ_known": known["SQ"],
                  "delta_PQ": round(closed_pq[row["model"]] - known["PQ"], 2),
                  "unknown_recall": {k.split("/", 1)[1]: v for k, v in unk.items() if k.startswith("unknown_recall/")}}
-        summary["table5_extra" if row in extra_rows else "table5"].append(entry)
+        summary["table5_extra" if row["row"] in {r["row"] for r in extra_rows} else "table5"].append(entry)
         print(f"[demo] Table 5 row ({row['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}")
-    first = summary["models"][BASELINE]
+    first = summary["models"][args.baseline]
     summary["val_closed"] = first["val_closed"]
     summary["infer_s_per_image"] = first["infer_s_per_image"]
     if args.num_vis > 0:

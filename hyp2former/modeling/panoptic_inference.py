@@ -53,8 +53,9 @@ class QuerySelection:
                               None if self.rank is None else self.rank[b], self.max_segments)
 
     def capped(self) -> QuerySelection:
-        """The same selection with ``max_segments`` applied to the queries themselves (the
-        ``max_segments`` kept queries of highest rank), for outputs without a mask competition."""
+        """The same selection with ``max_segments`` applied to the queries themselves, before
+        any competition: the ``max_segments`` kept queries of highest rank (``TOP_K_SCOPE
+        queries``, the paper's order)."""
         if self.max_segments is None:
             return self
         rank = self.scores if self.rank is None else self.rank
@@ -149,7 +150,11 @@ class PanopticInference(nn.Module):
             return panoptic, []
         cur_scores, cur_labels = scores[idx], labels[idx]
         n = idx.numel()
-        rows = idx if mask_index is None else torch.searchsorted(mask_index, idx)
+        rows = idx
+        if mask_index is not None:
+            rows = torch.searchsorted(mask_index, idx).clamp_max(mask_index.numel() - 1)
+            if not torch.equal(mask_index[rows], idx):
+                raise ValueError("mask_index must hold every query kept by the known or extra selection")
         winner, won_fg, valid = self._compete(mask_pred[rows], cur_scores, overwrite=True)
         if not bool(valid.any()):
             return panoptic, []
