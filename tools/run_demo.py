@@ -197,7 +197,7 @@ def main() -> int:
         for k, scope in ((0, "queries"), (k_train, "segments"))
     ]
     summary["table5_extra"] = []
-    for row in (*TABLE5, *extra_rows):
+    for table, row in [("table5", r) for r in TABLE5] + [("table5_extra", r) for r in extra_rows]:
         row = {**row, "model": roles[row["model"]]}
         k, scope = row.get("top_k", 0), row.get("scope", "segments")
         unk = evaluate(row["model"], row["mining"], OPEN, out, k, scope)["metrics"]
@@ -206,7 +206,7 @@ def main() -> int:
                  "PQ_known": known["PQ"], "RQ_known": known["RQ"], "SQ_known": known["SQ"],
                  "delta_PQ": round(closed_pq[row["model"]] - known["PQ"], 2),
                  "unknown_recall": {k.split("/", 1)[1]: v for k, v in unk.items() if k.startswith("unknown_recall/")}}
-        summary["table5_extra" if row["row"] in {r["row"] for r in extra_rows} else "table5"].append(entry)
+        summary[table].append(entry)
         print(f"[demo] Table 5 row ({row['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}")
     first = summary["models"][args.baseline]
     summary["val_closed"] = first["val_closed"]

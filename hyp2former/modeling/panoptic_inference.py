@@ -24,6 +24,13 @@ from torch import Tensor, nn
 __all__ = ["PanopticInference", "QuerySelection"]
 
 
+def _top_ranked(candidates: Tensor, rank: Tensor, k: int) -> Tensor:
+    """``[..., Q]`` bool: the (at most) ``k`` candidates of highest ``rank`` along the last dim."""
+    ranked = torch.where(candidates, rank.float(), -math.inf)
+    top = ranked.topk(min(max(k, 0), ranked.shape[-1]), dim=-1).indices
+    return torch.zeros_like(candidates).scatter_(-1, top, True) & candidates
+
+
 @dataclass
 class QuerySelection:
     """Queries that enter the mask competition.
@@ -58,12 +65,13 @@ class QuerySelection:
         queries``, the paper's order)."""
         if self.max_segments is None:
             return self
-        rank = self.scores if self.rank is None else self.rank
-        ranked = torch.where(self.keep, rank.float(), torch.full_like(rank, -math.inf, dtype=torch.float32))
-        k = min(self.max_segments, ranked.shape[-1])
-        top = ranked.topk(k, dim=-1).indices
-        keep = torch.zeros_like(self.keep).scatter_(-1, top, True) & self.keep
+        keep = _top_ranked(self.keep, self.priority, self.max_segments)
         return QuerySelection(keep, self.labels, self.scores, self.rank, None)
+
+    @property
+    def priority(self) -> Tensor:
+        """``rank``, or ``scores`` when no rank is given."""
+        return self.scores if self.rank is None else self.rank
 
     def only(self, queries: Tensor) -> QuerySelection:
         """The selection restricted to ``queries`` (``[N]`` long indices, one image)."""
@@ -237,17 +245,9 @@ class PanopticInference(nn.Module):
         the known queries then face only those in the real competition."""
         if extra.max_segments is None:
             return extra
-        capped = QuerySelection(torch.zeros_like(extra.keep), extra.labels, extra.scores, extra.rank, None)
-        if extra.max_segments <= 0:
-            return capped
         # All Q queries compete; those in neither selection get score -1, so they win no pixel
         # (every competing query's score * mask prob is >= 0) and are never valid.
-        scores = torch.where(extra.keep, extra.scores.to(known.scores), known.scores)
-        scores = torch.where(extra.keep | known.keep, scores, -1.0)
-        _, _, valid = self._compete(mask_pred, scores)
-        rank = (extra.scores if extra.rank is None else extra.rank).float()
-        survivors = valid & extra.keep
-        top = torch.where(survivors, rank, -math.inf).topk(min(int(extra.max_segments), rank.numel())).indices
-        capped.keep.scatter_(0, top, True)
-        capped.keep &= survivors
-        return capped
+        keep, _, scores = self._merged(known, extra)
+        _, _, valid = self._compete(mask_pred, torch.where(keep, scores, -1.0))
+        survivors = _top_ranked(valid & extra.keep, extra.priority, extra.max_segments)
+        return QuerySelection(survivors, extra.labels, extra.scores, extra.rank, None)
