@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 export DETECTRON2_DATASETS ?= $(CURDIR)/datasets
 
-.PHONY: setup demo demo-train test lint bench clean-data
+.PHONY: setup demo demo-train paper-tables test lint bench clean-data
 
 setup:  ## create .venv/ and install everything (idempotent: seconds when up to date)
 	$(PYTHON) tools/setup_env.py --venv $(VENV)
@@ -15,6 +15,9 @@ demo: setup  ## evaluate the model zoo on shapes_ow val_closed and draw it -> ou
 demo-train: setup  ## a ~15 min CPU training run, then its loss / PQ curve
 	$(PY) -W ignore tools/train_net.py --config-file configs/shapes_ow/demo_train.yaml
 	$(PY) tools/plot_training.py output/shapes_ow/demo_train
+
+paper-tables: setup  ## the paper's ablations on shapes_ow v2 (resumable; days on 2 CPU cores) -> docs/paper_tables/
+	$(PY) -W ignore tools/paper_tables.py
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -12,9 +12,10 @@ from . import (
     data,  # noqa: F401  (registers datasets and mappers)
     modeling,  # noqa: F401  (registers the model components)
 )
-from .config import add_hyp2former_config, load_config
+from .config import add_hyp2former_config
 from .data import build_mapper
 from .evaluation import build_evaluator
+from .model_zoo import load_config
 from .modeling import Hyp2Former, Hyp2FormerHead
 from .solver import build_optimizer
 

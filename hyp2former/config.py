@@ -6,6 +6,9 @@ as in Mask2Former keep Mask2Former's names (``MODEL.MASK_FORMER.*``, ``MODEL.SEM
 
 The function only *adds missing* keys: it never replaces an existing node or value, so it can
 be called after Mask2Former's own ``add_maskformer2_config`` (or twice) and both keep working.
+
+Loading a file (and ``zoo://`` names) is :func:`hyp2former.model_zoo.load_config`, exported as
+``hyp2former.load_config``; this module imports nothing of the zoo.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from typing import Any
 
 from detectron2.config import CfgNode as CN
 
-__all__ = ["add_hyp2former_config", "load_config", "UnknownConfigKeyError"]
+__all__ = ["add_hyp2former_config", "merge_into", "UnknownConfigKeyError"]
 
 
 class UnknownConfigKeyError(KeyError):
@@ -61,6 +64,8 @@ def add_hyp2former_config(cfg: CN) -> CN:
     d(sol, "OPTIMIZER", "ADAMW", "ADAMW or SGD")
     d(sol, "BACKBONE_MULTIPLIER", 0.1, "lr multiplier of the backbone")
     d(sol, "WEIGHT_DECAY_EMBED", 0.0, "weight decay of nn.Embedding weights (queries)")
+    d(sol.AMP, "PRECISION", "auto", "with SOLVER.AMP.ENABLED: auto (CUDA fp16 + grad scaler, CPU bf16), "
+      "float16 (CUDA) or bfloat16")
     # SOLVER.CLIP_GRADIENTS.* exists in detectron2; Mask2Former uses CLIP_TYPE full_model.
 
     # ---------------------------------------------------------------- MASK_FORMER
@@ -139,33 +144,14 @@ def add_hyp2former_config(cfg: CN) -> CN:
     d(mi, "BETA", 4.0, "weight of S_hier in s = S_div + beta * S_hier (COCO 4, Cityscapes 1)")
     d(mi, "LEVEL_SCORES", [2.0, 4.0, 2.0], "a_l of S_hier for levels 0..L-2 (H4: 2, 4, 2)")
     d(mi, "DIV_WEIGHTS", [2.0, 3.0, 3.0, 0.5], "w_i of S_div: object subtree, then levels 0..L-2")
-    d(mi, "UNKNOWN_SCORE", "objectness", "competition score of unknowns: 'objectness' (1 - p_noobj) or a number")
+    d(mi, "DIAGNOSTICS", False, "inference also returns every candidate's mask, s and object consistency "
+      "(mining_candidates) for the evaluator's AUROC of s; costs one mask upsampling per candidate")
+    # null (None) so that YAML and the command line may give a string or a number (yacs accepts
+    # any type in place of None): null / 'objectness' = 1 - p(no-object); a number in [0, 1].
+    d(mi, "UNKNOWN_SCORE", None, "competition score of unknowns: 'objectness' (default; null) or a number")
     pg = _subnode(h, "PARAM_GROUP")
     d(pg, "LR_MULTIPLIER", 100.0, "lr multiplier of proxies, scale and curvature (Proxy Anchor: 100)")
     d(pg, "WEIGHT_DECAY", 0.0, "weight decay of that group")
-    return cfg
-
-
-def load_config(config_file: str, opts: list[str] | None = None) -> CN:
-    """Build a cfg with every Hyp2Former key, merge ``config_file`` then ``opts``.
-
-    ``config_file`` may be ``zoo://NAME``: the zoo model's training config, with
-    ``MODEL.WEIGHTS`` pointing at its packaged weights.
-
-    Raises:
-        UnknownConfigKeyError: a key in the file or ``opts`` does not exist; the message
-            says to call ``add_hyp2former_config`` when building the cfg by hand.
-    """
-    from detectron2.config import get_cfg
-
-    if config_file.startswith("zoo://"):
-        from .model_zoo import get_config
-
-        cfg = get_config(config_file[len("zoo://"):])
-        merge_into(cfg, None, opts or [])
-        return cfg
-    cfg = add_hyp2former_config(get_cfg())
-    merge_into(cfg, config_file, opts or [])
     return cfg
 
 

@@ -4,7 +4,7 @@ Parameter groups, decided per parameter (never by matching name substrings):
 
 * backbone parameters: ``lr * SOLVER.BACKBONE_MULTIPLIER``;
 * normalisation layers: ``SOLVER.WEIGHT_DECAY_NORM``; ``nn.Embedding``: ``WEIGHT_DECAY_EMBED``;
-* *tagged* parameters (:func:`tag_param_group`), e.g. Hyp2Former's proxies and curvature:
+* *tagged* parameters (:func:`hyp2former.param_tags.tag_param_group`), e.g. Hyp2Former's proxies and curvature:
   the overrides registered for their tag in ``extra_groups`` (``lr_mult``, ``weight_decay``).
 """
 
@@ -17,6 +17,9 @@ from typing import Any
 import torch
 from torch import nn
 
+from .hyperbolic.proxies import HYPERBOLIC_PARAM_GROUP
+from .param_tags import param_group_tag, tag_param_group
+
 __all__ = ["build_optimizer", "tag_param_group", "param_groups"]
 
 logger = logging.getLogger(__name__)
@@ -25,15 +28,6 @@ _NORMS = (
     nn.BatchNorm1d, nn.BatchNorm2d, nn.BatchNorm3d, nn.SyncBatchNorm, nn.GroupNorm,
     nn.InstanceNorm1d, nn.InstanceNorm2d, nn.InstanceNorm3d, nn.LayerNorm, nn.LocalResponseNorm,
 )
-_TAG = "_hyp2former_param_group"
-
-
-def tag_param_group(param: nn.Parameter, group: str) -> nn.Parameter:
-    """Mark ``param`` as a member of the named extra parameter group. Returns ``param``."""
-    setattr(param, _TAG, group)
-    return param
-
-
 def param_groups(
     model: nn.Module,
     base_lr: float,
@@ -64,7 +58,7 @@ def param_groups(
                 wd = weight_decay_norm
             elif isinstance(module, nn.Embedding):
                 wd = weight_decay_embed
-            tag = getattr(p, _TAG, None)
+            tag = param_group_tag(p)
             if tag is not None:
                 if tag not in extra_groups:
                     raise KeyError(f"parameter {mod_name}.{p_name} is tagged {tag!r}, not in {sorted(extra_groups)}")
@@ -91,8 +85,6 @@ def build_optimizer(cfg, model: nn.Module, extra_groups: dict[str, dict[str, flo
     ``BACKBONE_MULTIPLIER``, ``CLIP_GRADIENTS``) and ``MODEL.HYP2FORMER.PARAM_GROUP`` (the
     hyperbolic group: proxies, embedding scale, curvature)."""
     from detectron2.solver.build import maybe_add_gradient_clipping
-
-    from .hyperbolic.proxies import HYPERBOLIC_PARAM_GROUP
 
     s = cfg.SOLVER
     if extra_groups is None:

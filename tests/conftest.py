@@ -15,9 +15,11 @@ import hyp2former  # noqa: E402
 from hyp2former.data import ShapesOWSpec, register_shapes_ow  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-SHARED_DATA = REPO.parent / "shared" / "data"
+# Real data the tests need, inside the repository (a clone has no ../shared).
+TEST_DATA = REPO / "tests" / "data"
+COCO_CATEGORIES = REPO / "hyp2former" / "data" / "coco" / "panoptic_coco_categories.json"
 TINY_SPEC = ShapesOWSpec(
-    seed=7, image_size=64, num_images=(("train", 12), ("val_closed", 4), ("val_open", 4)),
+    seed=7, image_size=64, num_images=(("train", 12), ("val_closed", 4), ("val_open", 4), ("val_open_tune", 3)),
     min_scale=8.0, max_scale=16.0,
 )
 TINY_PREFIX = "shapes_ow_tiny"
@@ -61,3 +63,16 @@ def tiny_opts(output_dir: str = "", datasets: bool = True) -> list[str]:
 
 def tiny_cfg(extra: list[str] | None = None, base: str = "configs/shapes_ow/mask2former_mnv2.yaml"):
     return hyp2former.load_config(str(REPO / base), tiny_opts() + (extra or []))
+
+
+def two_segment_instances(classes=(0, 25), size: int = 64):
+    """GT ``Instances`` of a ``size``² image: a square of ``classes[0]`` and the rest as ``classes[1]``."""
+    from detectron2.structures import BitMasks, Instances
+
+    inst = Instances((size, size))
+    inst.gt_classes = torch.tensor(list(classes))
+    m = torch.zeros(2, size, size, dtype=torch.bool)
+    m[0, 10:30, 10:30] = True
+    m[1] = ~m[0]
+    inst.gt_masks = BitMasks(m)
+    return inst

@@ -1,4 +1,6 @@
 
+import re
+
 import pytest
 import torch
 from detectron2.config import CfgNode as CN
@@ -62,22 +64,114 @@ def test_unknown_key_mentions_the_config_function(tmp_path):
         hyp2former.load_config(str(bad))
 
 
-@pytest.mark.parametrize(
-    "opts, match",
-    [
-        (["MODEL.SEM_SEG_HEAD.NUM_CLASSES", "0"], "NUM_CLASSES"),
-        (["MODEL.MASK_FORMER.DEC_LAYERS", "1"], "DEC_LAYERS"),
-        (["MODEL.MASK_FORMER.TEST.OVERLAP_THRESHOLD", "2.0"], "overlap_threshold"),
-        (["MODEL.SEM_SEG_HEAD.DEFORMABLE_ATTENTION_BACKEND", "cuda"], "DEFORMABLE_ATTENTION_BACKEND"),
-        (["MODEL.MASK_FORMER.IMPORTANCE_SAMPLE_RATIO", "1.5"], "importance_sample_ratio"),
-        (["MODEL.MOBILENET_V2.NORM", "LN"], "MOBILENET_V2.NORM"),
-    ],
-)
-def test_impossible_values_rejected_at_build_time(opts, match):
+# One impossible value per key that add_hyp2former_config adds (and NUM_CLASSES).
+BAD_VALUES = {
+    "INPUT.DATASET_MAPPER_NAME": "", "INPUT.AUGMENTATION": "mixup", "INPUT.IMAGE_SIZE": 0,
+    "INPUT.MIN_SCALE": -0.5, "INPUT.MAX_SCALE": 0.0, "INPUT.COLOR_AUG_SSD": 1, "INPUT.SIZE_DIVISIBILITY": -2,
+    "INPUT.CROP.SINGLE_CATEGORY_MAX_AREA": 1.5, "SOLVER.OPTIMIZER": "LAMB", "SOLVER.BACKBONE_MULTIPLIER": -0.1,
+    "SOLVER.WEIGHT_DECAY_EMBED": -1.0, "SOLVER.AMP.PRECISION": "fp8", "MODEL.MASK_FORMER.TRANSFORMER_DECODER_NAME": "",
+    "MODEL.MASK_FORMER.TRANSFORMER_IN_FEATURE": "", "MODEL.MASK_FORMER.DEEP_SUPERVISION": "yes",
+    "MODEL.MASK_FORMER.NO_OBJECT_WEIGHT": -0.1, "MODEL.MASK_FORMER.CLASS_WEIGHT": -2.0,
+    "MODEL.MASK_FORMER.DICE_WEIGHT": float("nan"), "MODEL.MASK_FORMER.MASK_WEIGHT": -5.0,
+    "MODEL.MASK_FORMER.NHEADS": 0, "MODEL.MASK_FORMER.DROPOUT": 1.0, "MODEL.MASK_FORMER.DIM_FEEDFORWARD": 0,
+    "MODEL.MASK_FORMER.ENC_LAYERS": -1, "MODEL.MASK_FORMER.DEC_LAYERS": 0, "MODEL.MASK_FORMER.PRE_NORM": 0,
+    "MODEL.MASK_FORMER.HIDDEN_DIM": 0, "MODEL.MASK_FORMER.NUM_OBJECT_QUERIES": 0,
+    "MODEL.MASK_FORMER.ENFORCE_INPUT_PROJ": "no", "MODEL.MASK_FORMER.SIZE_DIVISIBILITY": -32,
+    "MODEL.MASK_FORMER.TRAIN_NUM_POINTS": 0, "MODEL.MASK_FORMER.OVERSAMPLE_RATIO": 0.5,
+    "MODEL.MASK_FORMER.IMPORTANCE_SAMPLE_RATIO": 1.5, "MODEL.MASK_FORMER.TEST.SEMANTIC_ON": 2,
+    "MODEL.MASK_FORMER.TEST.INSTANCE_ON": "on", "MODEL.MASK_FORMER.TEST.PANOPTIC_ON": None,
+    "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD": -0.1, "MODEL.MASK_FORMER.TEST.OVERLAP_THRESHOLD": 2.0,
+    "MODEL.MASK_FORMER.TEST.SEM_SEG_POSTPROCESSING_BEFORE_INFERENCE": 1,
+    "MODEL.SEM_SEG_HEAD.NUM_CLASSES": 0, "MODEL.SEM_SEG_HEAD.MASK_DIM": 0,
+    "MODEL.SEM_SEG_HEAD.TRANSFORMER_ENC_LAYERS": -1, "MODEL.SEM_SEG_HEAD.PIXEL_DECODER_NAME": "",
+    "MODEL.SEM_SEG_HEAD.DEFORMABLE_TRANSFORMER_ENCODER_IN_FEATURES": ["res6"],
+    "MODEL.SEM_SEG_HEAD.DEFORMABLE_TRANSFORMER_ENCODER_N_POINTS": 0,
+    "MODEL.SEM_SEG_HEAD.DEFORMABLE_TRANSFORMER_ENCODER_N_HEADS": 0,
+    "MODEL.SEM_SEG_HEAD.DEFORMABLE_TRANSFORMER_ENCODER_DIM_FEEDFORWARD": -4,
+    "MODEL.SEM_SEG_HEAD.DEFORMABLE_ATTENTION_BACKEND": "", "MODEL.MOBILENET_V2.OUT_FEATURES": [],
+    "MODEL.MOBILENET_V2.FREEZE_AT": -1, "MODEL.MOBILENET_V2.NORM": "LN", "MODEL.MOBILENET_V2.PRETRAINED": "imagenet",
+    "MODEL.HYP2FORMER.HYPERBOLIC_ON": "true", "MODEL.HYP2FORMER.CURVATURE": -0.1,
+    "MODEL.HYP2FORMER.LEARN_CURVATURE": 1, "MODEL.HYP2FORMER.HIERARCHY": 3, "MODEL.HYP2FORMER.PROXY_INIT_STD": -1.0,
+    "MODEL.HYP2FORMER.EMBED_HEAD.NAME": "", "MODEL.HYP2FORMER.EMBED_HEAD.DIM": 0,
+    "MODEL.HYP2FORMER.EMBED_HEAD.PROJECTION": "mlp", "MODEL.HYP2FORMER.EMBED_HEAD.LEARN_SCALE": "yes",
+    "MODEL.HYP2FORMER.LOSS.WEIGHT": -0.5, "MODEL.HYP2FORMER.LOSS.ALPHA_LEAF": 0.0,
+    "MODEL.HYP2FORMER.LOSS.ALPHA_ANC": -2.5, "MODEL.HYP2FORMER.LOSS.DELTA": -0.5,
+    "MODEL.HYP2FORMER.LOSS.LEAF_ONLY": 0, "MODEL.HYP2FORMER.LOSS.EXCLUDE_ROOT": "no",
+    "MODEL.HYP2FORMER.LOSS.USE_IGNORED": None, "MODEL.HYP2FORMER.MINING.MODE": "",
+    "MODEL.HYP2FORMER.MINING.TOP_K": -3, "MODEL.HYP2FORMER.MINING.TOP_K_SCOPE": "pixels",
+    "MODEL.HYP2FORMER.MINING.BETA": -1.0, "MODEL.HYP2FORMER.MINING.LEVEL_SCORES": [2.0, -4.0, 2.0],
+    "MODEL.HYP2FORMER.MINING.DIV_WEIGHTS": [], "MODEL.HYP2FORMER.MINING.DIAGNOSTICS": "no",
+    "MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE": 1.5, "MODEL.HYP2FORMER.PARAM_GROUP.LR_MULTIPLIER": -100.0,
+    "MODEL.HYP2FORMER.PARAM_GROUP.WEIGHT_DECAY": -0.05,
+}
+
+
+def _keys(node, prefix=""):
+    for k, v in node.items():
+        if isinstance(v, CN):
+            yield from _keys(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}"
+
+
+def test_every_added_key_has_a_rule_and_a_bad_value():
+    from hyp2former.config_check import RULES
+
+    added = set(_keys(hyp2former.add_hyp2former_config(get_cfg()))) - set(_keys(get_cfg()))
+    assert added <= set(RULES), sorted(added - set(RULES))
+    assert set(RULES) == set(BAD_VALUES)
+
+
+@pytest.mark.parametrize("key", sorted(BAD_VALUES))
+def test_each_impossible_value_is_refused_naming_key_and_range(key):
+    from hyp2former.config_check import ConfigValueError, validate_config
+
+    cfg = hyp2former.add_hyp2former_config(get_cfg())
+    node, leaf = cfg, key.split(".")
+    for part in leaf[:-1]:
+        node = node[part]
+    node[leaf[-1]] = BAD_VALUES[key]
+    with pytest.raises(ConfigValueError, match=re.escape(key) + " must be "):
+        validate_config(cfg)
+
+
+def test_defaults_and_every_config_file_pass_the_checks():
+    from hyp2former.config_check import validate_config
+
+    validate_config(hyp2former.add_hyp2former_config(get_cfg()))
+    for path in CONFIGS:
+        validate_config(hyp2former.load_config(str(REPO / path)))
+
+
+@pytest.mark.parametrize("opts, match", [
+    (["MODEL.HYP2FORMER.MINING.TOP_K", "-3"], "MINING.TOP_K must be an integer >= 0"),
+    (["MODEL.HYP2FORMER.LOSS.WEIGHT", "-0.5"], "LOSS.WEIGHT must be a finite number in"),
+    (["MODEL.SEM_SEG_HEAD.NUM_CLASSES", "10"], "NUM_CLASSES must equal the number of known classes"),
+    (["MODEL.SEM_SEG_HEAD.NUM_CLASSES", "5"], "NUM_CLASSES must equal the number of known classes"),
+    (["MODEL.MASK_FORMER.HIDDEN_DIM", "30", "MODEL.MASK_FORMER.NHEADS", "8"], "multiple of"),
+    (["MODEL.SEM_SEG_HEAD.DEFORMABLE_ATTENTION_BACKEND", "cuda"], "DEFORMABLE_ATTENTION_BACKEND"),
+])
+@pytest.mark.parametrize("base", ["configs/shapes_ow/mask2former_mnv2.yaml", "configs/shapes_ow/hyp2former_mnv2.yaml"])
+def test_impossible_values_rejected_when_the_model_is_built(tiny_root, opts, match, base):
     from conftest import tiny_cfg
 
     with pytest.raises((ValueError, NotImplementedError), match=match):
-        build_model(tiny_cfg(opts))
+        build_model(tiny_cfg(opts, base=base))
+
+
+def test_unknown_score_takes_a_number_from_yaml_and_the_command_line(tiny_root, tmp_path):
+    from conftest import tiny_cfg
+
+    f = tmp_path / "score.yaml"
+    f.write_text(f"_BASE_: {REPO / 'configs/shapes_ow/hyp2former_mnv2.yaml'}\n"
+                 "MODEL:\n  HYP2FORMER:\n    MINING:\n      MODE: all_remaining\n      UNKNOWN_SCORE: 0.5\n")
+    assert hyp2former.load_config(str(f)).MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE == 0.5
+    cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "all_remaining", "MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE", "0.5"],
+                   base="configs/shapes_ow/hyp2former_mnv2.yaml")
+    assert build_model(cfg).inference_hook.unknown_score == 0.5
+    cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "all_remaining", "MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE",
+                    "objectness"], base="configs/shapes_ow/hyp2former_mnv2.yaml")
+    assert build_model(cfg).inference_hook.unknown_score == "objectness"
 
 
 @pytest.mark.parametrize("base", ["configs/shapes_ow/mask2former_mnv2.yaml", "configs/shapes_ow/hyp2former_mnv2.yaml"])
@@ -91,12 +185,9 @@ def test_tiny_model_forward_backward_every_parameter_gets_a_gradient(tiny_root, 
     model.train()
     from detectron2.structures import BitMasks, Instances
 
-    inst = Instances((64, 64))
-    inst.gt_classes = torch.tensor([0, 9])
-    m = torch.zeros(2, 64, 64, dtype=torch.bool)
-    m[0, 10:30, 10:30] = True
-    m[1] = ~m[0]
-    inst.gt_masks = BitMasks(m)
+    from conftest import two_segment_instances
+
+    inst = two_segment_instances((0, 9))
     empty = Instances((64, 64))
     empty.gt_classes = torch.zeros(0, dtype=torch.long)
     empty.gt_masks = BitMasks(torch.zeros(0, 64, 64, dtype=torch.bool))

@@ -7,7 +7,7 @@ import pytest
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
-from conftest import SHARED_DATA, TINY_PREFIX, TINY_SPEC, tiny_cfg
+from conftest import COCO_CATEGORIES, TEST_DATA, TINY_PREFIX, TINY_SPEC, tiny_cfg
 from hyp2former.data import (
     DatasetMissingError,
     ImageDecodeError,
@@ -19,7 +19,7 @@ from hyp2former.data import (
 from hyp2former.data.dataset_mapper import read_panoptic_ids
 from hyp2former.data.shapes_ow.generator import load_categories
 
-COCO_SAMPLE = SHARED_DATA / "coco_panoptic_sample"
+COCO_SAMPLE = TEST_DATA / "coco_panoptic_sample"
 
 
 def _tree_digest(root: Path) -> dict:
@@ -91,7 +91,7 @@ def test_mapper_masks_match_the_png(tiny_root):
 
 
 def _coco_sample_meta():
-    cats = json.loads((SHARED_DATA / "panoptic_coco_categories.json").read_text())
+    cats = json.loads((COCO_CATEGORIES).read_text())
     return panoptic_metadata(cats)
 
 

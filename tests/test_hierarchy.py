@@ -5,7 +5,7 @@ import json
 import pytest
 import torch
 
-from conftest import SHARED_DATA
+from conftest import COCO_CATEGORIES
 from hyp2former.hyperbolic import HierarchyError, hierarchy_path, load_hierarchy
 
 CLASSES = ["cat", "dog", "car", "sky", "road"]
@@ -73,7 +73,7 @@ def test_held_out_classes_are_recorded_but_not_nodes():
 
 
 def _coco():
-    cats = json.loads((SHARED_DATA / "panoptic_coco_categories.json").read_text())
+    cats = json.loads((COCO_CATEGORIES).read_text())
     return [c["name"] for c in cats], [c["name"] for c in cats if c["isthing"]]
 
 
@@ -81,8 +81,12 @@ def test_packaged_shapes_and_coco_files():
     from hyp2former.data.shapes_ow.register import shapes_ow_metadata
 
     m = shapes_ow_metadata()
-    h = load_hierarchy("shapes_ow.yaml", m["known_classes"], [m["known_classes"][i] for i in m["thing_ids"]])
-    assert h.depth == 4 and set(h.held_out) == {"hexagon", "crescent", "letter_h"}
+    things = [m["known_classes"][i] for i in m["thing_ids"]]
+    within = {m["held_out_classes"][i] for i, k in m["held_out_kinds"].items() if k == "within"}
+    for name, depth, held in (("shapes_ow_h3.yaml", 3, set()), ("shapes_ow.yaml", 4, within),
+                              ("shapes_ow_h5.yaml", 5, within)):
+        h = load_hierarchy(name, m["known_classes"], things)
+        assert h.depth == depth and h.num_classes == 28 and set(h.held_out) == held, name
     names, things = _coco()
     h = load_hierarchy("coco_panoptic_h4.yaml", names, things)
     assert h.depth == 4 and h.num_classes == 133

@@ -9,13 +9,13 @@ import pytest
 from detectron2.data import DatasetCatalog
 from PIL import Image
 
-from conftest import REPO, SHARED_DATA
+from conftest import REPO, TEST_DATA
 from hyp2former.data import DatasetMissingError, register_panoptic_dataset
 from hyp2former.data.cityscapes import register_lostandfound
 from hyp2former.data.coco_openworld import coco_openworld_metadata
 from hyp2former.data.dataset_mapper import read_panoptic_ids
 
-SAMPLE = SHARED_DATA / "coco_panoptic_sample"
+SAMPLE = TEST_DATA / "coco_panoptic_sample"
 
 
 def _script(name):

@@ -7,6 +7,7 @@ import sys
 
 import cv2
 import numpy as np
+import pytest
 
 from conftest import REPO, tiny_opts
 
@@ -91,3 +92,53 @@ def test_run_demo_takes_a_training_output_folder_for_a_model(tmp_path):
     assert got.MODEL.HYP2FORMER.MINING.TOP_K_SCOPE == "queries" and got.DATASETS.TEST == ("shapes_ow_val_open",)
     zoo = rd.zoo_cfg(rd.HYP2FORMER, "closed", "shapes_ow_val_closed")
     assert zoo.MODEL.WEIGHTS == "zoo://" + rd.HYP2FORMER
+
+
+def test_gpu_check_dry_run_writes_every_stage(tmp_path):
+    out = tmp_path / "gpu_check.json"
+    r = _run(["benchmarks/gpu_check.py", "--dry-run", "--json", str(out)], tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert data["dry_run"] and data["device"].startswith("CPU")
+    assert data["amp_training"]["iterations"] == 2 and data["amp_training"]["precision"] == "bfloat16"
+    assert {(x["space"], x["mining"]) for x in data["inference"]} == {
+        (s, m) for s in ("euclidean (c = 0)", "hyperbolic (c = 0.1)") for m in ("closed", "hierarchy")}
+    assert all(x["fps"] > 0 for x in data["inference"])
+
+
+def _tool(name):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, REPO / "tools" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_tune_mining_writes_every_trial_and_refuses_the_report_split(tiny_root, tmp_path, monkeypatch):
+    import torch
+    from detectron2.modeling import build_model
+
+    import hyp2former
+    from conftest import TINY_PREFIX
+
+    cfg = hyp2former.load_config(str(REPO / "configs/shapes_ow/hyp2former_mnv2.yaml"),
+                                 tiny_opts() + ["MODEL.HYP2FORMER.EMBED_HEAD.DIM", "8"])
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text(cfg.dump())
+    torch.save({"model": build_model(cfg).state_dict()}, run / "model_final.pth")
+    tm = _tool("tune_mining")
+    out = tmp_path / "tune.json"
+    monkeypatch.setattr(sys, "argv", ["tune_mining.py", "--model", str(run), "--dataset",
+                                      f"{TINY_PREFIX}_val_open_tune", "--top-k", "1,3", "--beta", "1,4",
+                                      "--output", str(out)])
+    assert tm.main() == 0
+    data = json.loads(out.read_text())
+    assert [(t["top_k"], t["beta"]) for t in data["trials"]] == [(1, 1.0), (3, 1.0), (1, 4.0), (3, 4.0)]
+    best = max(t["PQ_unk"] for t in data["trials"])
+    assert any(t["PQ_unk"] == best and (t["top_k"], t["beta"]) == (data["chosen"]["top_k"], data["chosen"]["beta"])
+               for t in data["trials"])
+    monkeypatch.setattr(sys, "argv", ["tune_mining.py", "--model", str(run), "--dataset", "shapes_ow_val_open"])
+    with pytest.raises(SystemExit, match="report split"):
+        tm.main()

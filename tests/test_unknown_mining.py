@@ -4,6 +4,7 @@ import math
 
 import pytest
 import torch
+from detectron2.data import MetadataCatalog
 from detectron2.modeling import build_model
 
 from conftest import tiny_cfg
@@ -135,13 +136,15 @@ def test_each_mode_end_to_end(tiny_root, mode):
         model.panoptic_inference.object_mask_threshold = 0.99
         out = model([{"image": torch.randint(0, 255, (3, 64, 64), dtype=torch.uint8)}])[0]
     pan, info = out["panoptic_seg"]
-    unknown = 13  # shapes_ow: 12 known, no-object 12, unknown 13
+    k = model.panoptic_inference.num_classes  # shapes_ow: K known, no-object K, unknown K + 1
+    assert k == len(MetadataCatalog.get(cfg.DATASETS.TRAIN[0]).known_classes)
+    unknown = k + 1
     has_unknown = any(s["category_id"] == unknown for s in info)
     assert has_unknown == (mode != "closed")
     assert all(s["isthing"] for s in info if s["category_id"] == unknown)
     assert out["proxy_distances"].shape == (8, model.hyperbolic.proxies.num_nodes)
     sem = out["sem_seg"]
-    assert sem.shape[0] == (12 if mode == "closed" else 14)
+    assert sem.shape[0] == (k if mode == "closed" else k + 2)
     inst = out["instances"]
     assert ((inst.pred_classes == unknown).any().item()) == (mode != "closed")
     if mode != "closed":

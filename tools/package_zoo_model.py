@@ -6,7 +6,8 @@
 
 Writes ``hyp2former/model_zoo/checkpoints/<name with / as __>/`` with ``config.yaml`` (the run's
 full config, as detectron2 saved it), ``model_final_fp16.pth``, ``log.txt``, ``metrics.json``
-and ``train_info.json`` (command, iterations, wall time, hardware, final PQ).
+``train_info.json`` (command, iterations, wall time, hardware, final PQ) and ``regression.json``
+(the regression gate's reports on a fixed subset, :mod:`hyp2former.model_zoo.regression`).
 """
 
 from __future__ import annotations
@@ -84,6 +85,14 @@ def main() -> int:
     }
     (dest / "train_info.json").write_text(json.dumps(info, indent=2) + "\n")
     print(json.dumps(info, indent=2))
+    # The regression gate's stored reports (tests/test_zoo_regression.py compares against them).
+    import tempfile
+
+    import hyp2former  # noqa: F401  (registers the model and datasets)
+    from hyp2former.model_zoo.regression import write_stored_reports
+
+    with tempfile.TemporaryDirectory() as tmp:
+        print(f"wrote {write_stored_reports(args.name, tmp)}")
     return 0
 
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""The main job (``make demo``): evaluate the shipped model zoo on ``shapes_ow`` and draw it.
+"""The main job (``make demo``): evaluate the shipped model zoo on ``shapes_ow`` v2 and draw it.
 
     python tools/run_demo.py [--output output/demo] [--num-vis 4]
         [--baseline NAME_OR_RUN_DIR] [--hyp2former NAME_OR_RUN_DIR]
@@ -8,17 +8,20 @@
 training output folder of ``tools/train_net.py`` (its ``config.yaml`` and ``model_final.pth``),
 e.g. to build the same tables for your own runs.
 
-1. Generates ``shapes_ow`` under ``$DETECTRON2_DATASETS`` on first use.
-2. Closed world: every zoo model on ``val_closed`` (PQ/SQ/RQ of things, stuff, all; s/image).
-3. The paper's Table 5 for ``shapes_ow``: (no hierarchy, all_remaining) from the baseline,
-   (hierarchy, all_remaining) and (hierarchy, hierarchy mining) from Hyp2Former; unknown
-   PQ/SQ/RQ on ``val_open`` and known PQ/SQ/RQ on ``val_closed`` with mining on (the open-world
-   setting), plus ΔPQ = closed-world − open-world known PQ. ``table5_extra``: hierarchy mining
-   with K counting queries (``MINING.TOP_K_SCOPE queries``) and/or K = the most thing segments
-   in one training image instead of ceil(Q / 10).
+1. Generates ``shapes_ow`` under ``$DETECTRON2_DATASETS`` on first use (a line per 10 % of
+   each split).
+2. Closed world: both models on ``val_closed`` (PQ/SQ/RQ of things, stuff, all; s/image).
+3. The paper's Table 5 for ``shapes_ow`` from these weights (``hyp2former.evaluation.
+   open_world_protocol``): (no hierarchy, all_remaining) from the baseline, (hierarchy,
+   all_remaining) and (hierarchy, hierarchy mining) from Hyp2Former; unknown PQ/SQ/RQ (all,
+   within-taxonomy, out-of-taxonomy), known PQ on ``val_closed`` with mining on and on
+   ``val_open``, ΔPQ, AUROC of ``s``, false unknowns on stuff / clutter / known things, and
+   unknown recall per held-out class. Beside it, the mean ± sd over the seeds of
+   ``docs/paper_tables/tables.json`` (stored metrics of ``make paper-tables``).
 4. Pictures: overlays of ``val_open`` images (unknown in red) and one hierarchy-distance tree.
 
-Writes ``summary.json`` and ``summary.md`` (with the pictures) in the output folder.
+Writes ``summary.json`` and ``summary.md`` (with the pictures) in the output folder. A line per
+stage says what is being evaluated, on how many images, and how long it took.
 """
 
 from __future__ import annotations
@@ -27,46 +30,38 @@ import argparse
 import json
 import logging
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
-from detectron2.data import DatasetCatalog, MetadataCatalog, build_detection_test_loader
-from detectron2.evaluation import inference_on_dataset
-from detectron2.modeling import build_model
+from detectron2.data import DatasetCatalog, MetadataCatalog
 from detectron2.utils.logger import setup_logger
 
-import hyp2former
+import hyp2former  # noqa: F401  (registers the datasets and the model)
 from hyp2former import model_zoo
+from hyp2former.evaluation import open_world_protocol as owp
 from hyp2former.predictor import Predictor, draw_panoptic
 
+REPO = Path(__file__).resolve().parent.parent
 BASELINE = "shapes_ow/mask2former_mnv2"
 HYP2FORMER = "shapes_ow/hyp2former_mnv2"
 CLOSED, OPEN = "shapes_ow_val_closed", "shapes_ow_val_open"
 KEYS = ("PQ", "SQ", "RQ", "PQ_th", "SQ_th", "RQ_th", "PQ_st", "SQ_st", "RQ_st")
 TABLE5 = (
-    {"row": "no hierarchy, all_remaining", "model": "baseline", "hierarchy": False, "mining": "all_remaining"},
-    {"row": "hierarchy, all_remaining", "model": "hyp2former", "hierarchy": True, "mining": "all_remaining"},
-    {"row": "hierarchy, hierarchy mining", "model": "hyp2former", "hierarchy": True, "mining": "hierarchy",
-     "top_k": 0, "scope": "segments"},
+    {"row": "no hierarchy, all remaining", "model": "baseline", "hierarchy": False, "mining": "all_remaining"},
+    {"row": "hierarchy, all remaining", "model": "hyp2former", "hierarchy": True, "mining": "all_remaining"},
+    {"row": "hierarchy, hierarchy mining", "model": "hyp2former", "hierarchy": True, "mining": "hierarchy"},
 )
-
-
-def model_cfg(name: str):
-    """Config of a zoo model, or of a training output folder (``config.yaml``, ``model_final.pth``)."""
-    run = Path(name)
-    if run.is_dir():
-        cfg = hyp2former.load_config(str(run / "config.yaml"))
-        cfg.defrost()
-        cfg.MODEL.WEIGHTS = str(run / "model_final.pth")
-        return cfg
-    return model_zoo.get_config(name)
+STORED_TABLES = REPO / "docs" / "paper_tables" / "tables.json"
 
 
 def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0, scope: str = "segments"):
-    cfg = model_cfg(name)
+    """Config of zoo model / run folder ``name`` with ``mining`` on ``dataset``."""
+    cfg = owp.model_config(name)
     cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
     cfg.MODEL.HYP2FORMER.MINING.MODE = mining
@@ -77,32 +72,24 @@ def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0, scope: str = "
     return cfg
 
 
-def max_things_per_training_image() -> int:
-    """Most thing segments in one ``shapes_ow_train`` image (a property of the training split)."""
-    return max(sum(s["isthing"] for s in r["segments_info"]) for r in DatasetCatalog.get("shapes_ow_train"))
+class Stages:
+    """Prints ``[demo] i/n what (images)`` before a stage and its time after."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.done = total, 0
+
+    def run(self, what: str, images: int, fn):
+        self.done += 1
+        print(f"[demo] {self.done}/{self.total} {what} ({images} images) ...", flush=True)
+        start = time.perf_counter()
+        out = fn()
+        print(f"[demo] {self.done}/{self.total} done in {time.perf_counter() - start:.1f} s", flush=True)
+        return out
 
 
-def evaluate(name: str, mining: str, dataset: str, out_dir: Path, top_k: int = 0, scope: str = "segments") -> dict:
-    """Metrics of zoo model ``name`` with ``mining`` on ``dataset`` and seconds per image."""
-    cfg = zoo_cfg(name, mining, dataset, top_k, scope)
-    model = build_model(cfg)
-    model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
-    model.eval()
-    loader = build_detection_test_loader(cfg, dataset, mapper=hyp2former.build_mapper(cfg, False))
-    tag = f"{name.replace('/', '__')}__{mining}{top_k or ''}{'' if scope == 'segments' else '_' + scope}__{dataset}"
-    evaluator = hyp2former.build_evaluator(cfg, dataset, str(out_dir / "inference" / tag))
-    start = time.perf_counter()
-    res = inference_on_dataset(model, loader, evaluator)["panoptic_seg"]
-    seconds = (time.perf_counter() - start) / len(DatasetCatalog.get(dataset))
-    return {"metrics": {k: round(float(v), 2) for k, v in res.items()}, "s_per_image": round(seconds, 4)}
-
-
-def pictures(out_dir: Path, num: int) -> dict:
-    """Overlays of val_open with the full method (zoo model), and one hierarchy-distance tree."""
-    import subprocess
-    import sys
-
-    cfg = zoo_cfg(HYP2FORMER, "hierarchy", OPEN)
+def pictures(out_dir: Path, model: str, num: int) -> dict:
+    """Overlays of val_open with the full method, and one hierarchy-distance tree."""
+    cfg = zoo_cfg(model, "hierarchy", OPEN)
     predictor = Predictor(cfg)
     meta = MetadataCatalog.get(OPEN)
     paths, tree_input = [], None
@@ -119,36 +106,68 @@ def pictures(out_dir: Path, num: int) -> dict:
     out = {"overlays": paths}
     if tree_input is not None:
         tree = out_dir / "hierarchy_distances.png"
+        run = Path(model)
+        config = str(run / "config.yaml") if run.is_dir() else f"zoo://{model}"
         cmd = [sys.executable, str(Path(__file__).with_name("plot_hierarchy_distances.py")), "--config-file",
-               f"zoo://{HYP2FORMER}", "--input", tree_input, "--output", str(tree),
+               config, "--input", tree_input, "--output", str(tree),
                "--opts", "MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.DEVICE", "cpu"]
+        if run.is_dir():
+            cmd += ["MODEL.WEIGHTS", str(run / "model_final.pth")]
         res = subprocess.run(cmd, check=True, capture_output=True, text=True)
         out["hierarchy_distances"] = {"picture": tree.name, **json.loads(res.stdout.strip().splitlines()[-1])}
     return out
 
 
-def fmt(v: float) -> str:
-    return f"{v:.1f}"
+def fmt(v: float, digits: int = 1) -> str:
+    return "—" if v != v else f"{v:.{digits}f}"
+
+
+def stored_seed_rows() -> dict[str, dict]:
+    """Table 5's mean ± sd over seeds from ``docs/paper_tables/tables.json`` (empty if absent)."""
+    if not STORED_TABLES.is_file():
+        return {}
+    data = json.loads(STORED_TABLES.read_text())
+    return {r["label"]: r["summary"] for r in data["tables"]["table5"]["rows"]}
 
 
 def markdown(s: dict) -> str:
-    lines = ["# Hyp2Former demo: the model zoo on shapes_ow", "",
+    lines = ["# Hyp2Former demo: the model zoo on shapes_ow v2", "",
              "## Closed world (`val_closed`, mining off)", "",
-             "| model | PQ | SQ | RQ | PQ_th | PQ_st | s / image (2 CPU threads) |", "|---|---|---|---|---|---|---|"]
+             "| model | PQ | SQ | RQ | PQ_th | PQ_st | s / image |", "|---|---|---|---|---|---|---|"]
     for name, m in s["models"].items():
         v = m["val_closed"]
         lines.append(f"| {name} | {fmt(v['PQ'])} | {fmt(v['SQ'])} | {fmt(v['RQ'])} | {fmt(v['PQ_th'])} | "
                      f"{fmt(v['PQ_st'])} | {m['infer_s_per_image']:.3f} |")
-    lines += ["", "## Table 5 on shapes_ow (unknown: `val_open`; known: `val_closed`, mining on)", "",
-              "| hierarchy | mining | model | PQ_unk | RQ_unk | SQ_unk | PQ_known | RQ_known | SQ_known | ΔPQ |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in s["table5"] + s.get("table5_extra", []):
-        mining = r["mining"]
-        if r["mining"] == "hierarchy":
-            mining += f" (K = {r.get('top_k') or 'ceil(Q/10)'}, K counts {r.get('scope', 'segments')})"
-        lines.append(f"| {'yes' if r['hierarchy'] else 'no'} | {mining} | {r['model']} | {fmt(r['PQ_unk'])} | "
-                     f"{fmt(r['RQ_unk'])} | {fmt(r['SQ_unk'])} | {fmt(r['PQ_known'])} | {fmt(r['RQ_known'])} | "
-                     f"{fmt(r['SQ_known'])} | {fmt(r['delta_PQ'])} |")
+    lines += ["", "## Table 5 on shapes_ow v2, zoo weights (seed 42)", "",
+              "Unknown: `val_open` (all / within-taxonomy / out-of-taxonomy); known: `val_closed` with the "
+              "row's mining, and on `val_open`; FU: false unknowns on stuff / clutter / known things.", "",
+              "| hierarchy | mining | PQ_unk | within | outside | SQ_unk | RQ_unk | PQ_known | PQ_known open | "
+              "ΔPQ | AUROC s | FU stuff / clutter / things |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in s["table5"]:
+        lines.append(
+            f"| {'yes' if r['hierarchy'] else 'no'} | {r['mining']} | {fmt(r['PQ_unk'])} | {fmt(r['PQ_unk_within'])} | "
+            f"{fmt(r['PQ_unk_outside'])} | {fmt(r['SQ_unk'])} | {fmt(r['RQ_unk'])} | {fmt(r['PQ_known'])} | "
+            f"{fmt(r['PQ_known_open'])} | {fmt(r['delta_PQ'], 2)} | {fmt(r['AUROC_s'])} | "
+            + " / ".join(f"{r[k]:.0f}" for k in ("false_unknown_stuff", "false_unknown_clutter",
+                                                 "false_unknown_known_thing")) + " |")
+    classes = sorted({c for r in s["table5"] for c in r["unknown_recall"]})
+    if classes:
+        lines += ["", "Unknown recall per held-out class (%):", "", "| row | " + " | ".join(classes) + " |",
+                  "|---" * (len(classes) + 1) + "|"]
+        for r in s["table5"]:
+            rec = r["unknown_recall"]
+            lines.append(f"| {r['row']} | " + " | ".join(fmt(rec.get(c, float("nan"))) for c in classes) + " |")
+    seeds = s.get("seeds_table5", {})
+    if seeds:
+        lines += ["", "## Table 5 over seeds (stored metrics, `docs/paper_tables/tables.json`)", "",
+                  "| row | seeds | PQ_unk | PQ_known | ΔPQ | AUROC s |", "|---|---|---|---|---|---|"]
+        for label, sm in seeds.items():
+            if not sm["seeds"]:
+                lines.append(f"| {label} | none yet | — | — | — | — |")
+                continue
+            cells = [f"{fmt(sm[k]['mean'], d)} ± {fmt(sm[k]['sd'], d)}"
+                     for k, d in (("PQ_unk", 1), ("PQ_known", 1), ("delta_PQ", 2), ("AUROC_s", 1))]
+            lines.append(f"| {label} | {', '.join(map(str, sm['seeds']))} | " + " | ".join(cells) + " |")
     pics = s.get("pictures", {})
     if pics:
         lines += ["", "## Pictures (input | prediction, unknown in red)", ""]
@@ -168,6 +187,7 @@ def main() -> int:
     roles = {"baseline": args.baseline, "hyp2former": args.hyp2former}
     setup_logger(name="hyp2former")
     logging.getLogger("detectron2").setLevel(logging.WARNING)
+    logging.getLogger("hyp2former").setLevel(logging.WARNING)
     torch.set_num_threads(os.cpu_count() or 1)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -175,45 +195,39 @@ def main() -> int:
     if missing:
         raise SystemExit(f"{missing}: neither packaged zoo models ({model_zoo.list_models()}) nor training "
                          "output folders")
-    print("[demo] shapes_ow is generated under $DETECTRON2_DATASETS on first use")
-    for d in (CLOSED, OPEN):
-        DatasetCatalog.get(d)
+    os.environ.setdefault("HYP2FORMER_PROGRESS", "1")
+    print("[demo] shapes_ow v2 under $DETECTRON2_DATASETS (generated on first use, ~1 min)", flush=True)
+    n_closed, n_open = len(DatasetCatalog.get(CLOSED)), len(DatasetCatalog.get(OPEN))
+    stages = Stages(2 + 2 * len(TABLE5) + (1 if args.num_vis > 0 else 0))
     summary: dict = {"models": {}, "table5": []}
-    closed_pq = {}
-    for name in roles.values():
-        r = evaluate(name, "closed", CLOSED, out)
-        closed_pq[name] = r["metrics"]["PQ"]
+    closed = {}
+    for role, name in roles.items():
+        r = stages.run(f"{role} ({name}), closed mode, val_closed", n_closed,
+                       lambda name=name: owp.evaluate(name, "closed", CLOSED))
+        closed[role] = r
         summary["models"][name] = {"val_closed": {k: r["metrics"][k] for k in KEYS},
                                    "infer_s_per_image": r["s_per_image"],
                                    "train_info": None if Path(name).is_dir() else model_zoo.zoo.train_info(name)}
-        print(f"[demo] {name}: val_closed PQ {r['metrics']['PQ']:.1f} ({r['s_per_image']:.3f} s/image)")
-    # The three rows use the defaults (K = ceil(Q / 10), K counts segments). The extra rows:
-    # K counting queries (the paper's wording: the top-K queries enter the competition), and
-    # K = the most thing segments in one training image (a rule on the training split).
-    k_train = max_things_per_training_image()
-    extra_rows = [
-        {"row": f"hierarchy, hierarchy mining, K = {k}, {scope}", "model": "hyp2former", "hierarchy": True,
-         "mining": "hierarchy", "top_k": k, "scope": scope}
-        for k, scope in ((0, "queries"), (k_train, "segments"))
-    ]
-    summary["table5_extra"] = []
-    for table, row in [("table5", r) for r in TABLE5] + [("table5_extra", r) for r in extra_rows]:
-        row = {**row, "model": roles[row["model"]]}
-        k, scope = row.get("top_k", 0), row.get("scope", "segments")
-        unk = evaluate(row["model"], row["mining"], OPEN, out, k, scope)["metrics"]
-        known = evaluate(row["model"], row["mining"], CLOSED, out, k, scope)["metrics"]
-        entry = {**row, "PQ_unk": unk["PQ_unk"], "RQ_unk": unk["RQ_unk"], "SQ_unk": unk["SQ_unk"],
-                 "PQ_known": known["PQ"], "RQ_known": known["RQ"], "SQ_known": known["SQ"],
-                 "delta_PQ": round(closed_pq[row["model"]] - known["PQ"], 2),
-                 "unknown_recall": {k.split("/", 1)[1]: v for k, v in unk.items() if k.startswith("unknown_recall/")}}
-        summary[table].append(entry)
-        print(f"[demo] Table 5 row ({row['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}")
+        print(f"[demo] {name}: val_closed PQ {r['metrics']['PQ']:.1f}, PQ_th {r['metrics']['PQ_th']:.1f}, "
+              f"PQ_st {r['metrics']['PQ_st']:.1f}", flush=True)
+    for spec in TABLE5:
+        name = roles[spec["model"]]
+        known = stages.run(f"{spec['model']}, {spec['mining']}, val_closed", n_closed,
+                           lambda n=name, m=spec["mining"]: owp.evaluate(n, m, CLOSED))
+        opened = stages.run(f"{spec['model']}, {spec['mining']}, val_open", n_open,
+                            lambda n=name, m=spec["mining"]: owp.evaluate(n, m, OPEN, diagnostics=True))
+        entry = {**spec, "model": name, **owp.row(closed[spec["model"]], known, opened)}
+        summary["table5"].append(entry)
+        print(f"[demo] Table 5 row ({spec['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}, "
+              f"AUROC s {fmt(entry['AUROC_s'])}", flush=True)
+    summary["seeds_table5"] = stored_seed_rows()
     first = summary["models"][args.baseline]
     summary["val_closed"] = first["val_closed"]
     summary["infer_s_per_image"] = first["infer_s_per_image"]
     if args.num_vis > 0:
-        summary["pictures"] = pictures(out, args.num_vis)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        summary["pictures"] = stages.run("pictures (hyp2former, hierarchy mining, val_open)", args.num_vis,
+                                         lambda: pictures(out, args.hyp2former, args.num_vis))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     md = markdown(summary)
     (out / "summary.md").write_text(md)
     print(md.split("## Pictures")[0])

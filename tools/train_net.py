@@ -2,8 +2,15 @@
 """Train and evaluate Hyp2Former (detectron2-style, thin).
 
     python tools/train_net.py --config-file configs/shapes_ow/mask2former_mnv2.yaml
-    python tools/train_net.py --config-file ... --resume          # continue from last_checkpoint
+    python tools/train_net.py --config-file ... --resume          # continue exactly from last_checkpoint
     python tools/train_net.py --config-file ... --eval-only MODEL.WEIGHTS path/to/model.pth
+    python tools/train_net.py --config-file ... SOLVER.AMP.ENABLED True   # bf16 on CPU, fp16 on CUDA
+    python tools/train_net.py --config-file ... --num-gpus 2             # 2 processes (NCCL, or gloo on CPU)
+    python tools/train_net.py --config-file ... --num-processes 2        # the same, said for a CPU
+    python tools/train_net.py --config-file ... --num-machines 2 --machine-rank R --dist-url tcp://HOST:PORT
+
+The trainer is :class:`hyp2former.engine.Trainer` (exact resume, mixed precision, named
+non-finite losses).
 """
 
 from __future__ import annotations
@@ -11,34 +18,15 @@ from __future__ import annotations
 import json
 import os
 
-from detectron2.data import build_detection_test_loader, build_detection_train_loader
-from detectron2.engine import DefaultTrainer, default_argument_parser, default_setup, launch
+from detectron2.engine import default_argument_parser, default_setup
 from detectron2.evaluation import verify_results
 from detectron2.utils import comm
 
 import hyp2former
 from hyp2former.config import merge_into
+from hyp2former.engine import Trainer
+from hyp2former.engine.launch import launch
 from hyp2former.model_zoo import load_checkpoint
-
-
-class Trainer(DefaultTrainer):
-    """DefaultTrainer with Hyp2Former's builders; everything else is detectron2's."""
-
-    @classmethod
-    def build_train_loader(cls, cfg):
-        return build_detection_train_loader(cfg, mapper=hyp2former.build_mapper(cfg, True))
-
-    @classmethod
-    def build_test_loader(cls, cfg, dataset_name):
-        return build_detection_test_loader(cfg, dataset_name, mapper=hyp2former.build_mapper(cfg, False))
-
-    @classmethod
-    def build_evaluator(cls, cfg, dataset_name, output_folder=None):
-        return hyp2former.build_evaluator(cfg, dataset_name, output_folder)
-
-    @classmethod
-    def build_optimizer(cls, cfg, model):
-        return hyp2former.build_optimizer(cfg, model)
 
 
 def setup(args):
@@ -68,7 +56,19 @@ def main(args):
     return trainer.train()
 
 
+def parse_args(argv: list[str] | None = None):
+    parser = default_argument_parser()
+    parser.add_argument("--num-processes", type=int, default=0,
+                        help="processes per machine (default: --num-gpus); CPU processes use gloo")
+    args = parser.parse_args(argv)
+    if args.num_processes:
+        args.num_gpus = args.num_processes
+    if args.dist_url.startswith("tcp://127.0.0.1") and args.num_machines == 1:
+        args.dist_url = "auto"  # detectron2's default port may be taken: pick a free one
+    return args
+
+
 if __name__ == "__main__":
-    args = default_argument_parser().parse_args()
+    args = parse_args()
     launch(main, args.num_gpus, num_machines=args.num_machines, machine_rank=args.machine_rank,
            dist_url=args.dist_url, args=(args,))

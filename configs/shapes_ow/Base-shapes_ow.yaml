@@ -13,7 +13,7 @@ MODEL:
   SEM_SEG_HEAD:
     NAME: "Hyp2FormerHead"
     IN_FEATURES: ["res2", "res3", "res4", "res5"]
-    NUM_CLASSES: 12          # 9 known things + 3 stuff
+    NUM_CLASSES: 28          # shapes_ow v2: 20 known things + 8 stuff
     IGNORE_VALUE: 255
     COMMON_STRIDE: 4
     CONVS_DIM: 128
@@ -24,6 +24,9 @@ MODEL:
     DEFORMABLE_TRANSFORMER_ENCODER_N_HEADS: 4
     DEFORMABLE_TRANSFORMER_ENCODER_DIM_FEEDFORWARD: 512
     TRANSFORMER_ENC_LAYERS: 2
+  HYP2FORMER:
+    MINING:
+      BETA: 1.0              # the paper's rule for a small class set (Cityscapes: 1; COCO: 4)
   MASK_FORMER:
     TRANSFORMER_DECODER_NAME: "H2FMaskedTransformerDecoder"
     TRANSFORMER_IN_FEATURE: "multi_scale_pixel_decoder"

@@ -9,7 +9,7 @@ MODEL:
     NORM: "FrozenBN"
     FREEZE_AT: 1
 SOLVER:
-  MAX_ITER: 4000
+  MAX_ITER: 5000
 TEST:
   EVAL_PERIOD: 1000
 OUTPUT_DIR: "output/shapes_ow/mask2former_mnv2"

@@ -1,31 +1,65 @@
-"""Open-set panoptic evaluator: PQ/SQ/RQ for known things, known stuff, all known and
-``unknown``, and the recall of each held-out class among the GT ``unknown`` segments.
+"""Open-set panoptic evaluator: the :class:`~.open_set_report.OpenSetAccumulator` report inside
+a detectron2 run, plus the ranking diagnostics of unknown mining.
 
 Chosen through metadata (``evaluator_type``), see ``build.py``. GT is read from the dataset's
 ``panoptic_json`` / ``panoptic_root`` metadata; predictions are the model's ``panoptic_seg``
 (contiguous ids, converted to dataset ids here, ``unknown`` included). Numbers equal
 panopticapi's ``pq_compute`` on the same data (``pq.py``), computed in memory, and a split
 without any category of a group reports zeros for it instead of dividing by zero.
+
+Results (percent), in detectron2's ``{"panoptic_seg": {...}}``: ``PQ``/``SQ``/``RQ`` (all known),
+``*_th`` (known things), ``*_st`` (known stuff), ``*_unk``, ``*_unk_within``,
+``*_unk_outside``, ``*_all`` and ``*_things`` (panopticapi's All / Things, ``unknown``
+included), ``unknown_recall/<held-out class>``, ``false_unknown/<place>`` (counts) and, when the
+model returns ``mining_candidates`` (``MODEL.HYP2FORMER.MINING.DIAGNOSTICS``):
+
+* ``AUROC_s`` (and ``_within`` / ``_outside``): AUROC of the mining score ``s`` for true
+  unknowns (a candidate query whose mask has IoU > 0.5 with a GT ``unknown`` segment) against
+  the other object-consistent candidates; threshold-free, from the same pass;
+* ``candidates/*``: how many candidates there were, how many were object-consistent, how many
+  lay mostly on stuff and how many of those object consistency rejected.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-from collections import OrderedDict, defaultdict
+import math
+from collections import OrderedDict
 from pathlib import Path
 
+import numpy as np
 from detectron2.data import MetadataCatalog
 from detectron2.evaluation import DatasetEvaluator
 from detectron2.utils import comm
 from tabulate import tabulate
 
 from ..data.dataset_mapper import read_panoptic_ids
-from .pq import PQStat, pq_image
+from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc
 
-__all__ = ["OpenSetPanopticEvaluator", "delta_pq"]
+__all__ = ["OpenSetPanopticEvaluator", "delta_pq", "spec_from_metadata"]
 
 logger = logging.getLogger(__name__)
+
+# Flat report name -> detectron2 result key (the keys earlier versions reported keep their names).
+_RESULT_KEYS = {"known": "", "known_th": "_th", "known_st": "_st", "unk": "_unk", "unk_within": "_unk_within",
+                "unk_outside": "_unk_outside", "all": "_all", "things": "_things"}
+
+
+def spec_from_metadata(meta) -> OpenSetSpec:
+    """The :class:`OpenSetSpec` of a registered panoptic dataset (dataset ids)."""
+    things = frozenset(meta.thing_dataset_id_to_contiguous_id)
+    stuff = frozenset(meta.stuff_dataset_id_to_contiguous_id) - things
+    contig_names = list(meta.stuff_classes)
+    names = {d: contig_names[c] for d, c in {**meta.stuff_dataset_id_to_contiguous_id,
+                                               **meta.thing_dataset_id_to_contiguous_id}.items()}
+    unknown = getattr(meta, "unknown_dataset_id", None)
+    if unknown is not None:
+        names[unknown] = "unknown"
+    held = {int(k): v for k, v in (getattr(meta, "held_out_classes", {}) or {}).items()}
+    kinds = {int(k): v for k, v in (getattr(meta, "held_out_kinds", {}) or {}).items()}
+    clutter = frozenset(int(i) for i in (getattr(meta, "clutter_dataset_ids", []) or []))
+    return OpenSetSpec(things, stuff, unknown, names, held, kinds, clutter)
 
 
 class OpenSetPanopticEvaluator(DatasetEvaluator):
@@ -33,22 +67,19 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
 
     Args:
         dataset_name: a registered dataset with panoptic metadata.
-        output_dir: where ``open_set_pq.json`` goes (``None``: nowhere).
+        output_dir: where ``open_set_pq.json`` (the full report) goes (``None``: nowhere).
     """
 
     def __init__(self, dataset_name: str, output_dir: str | None = None) -> None:
         meta = MetadataCatalog.get(dataset_name)
         self.dataset_name = dataset_name
         self.output_dir = output_dir
+        self.spec = spec_from_metadata(meta)
         self._contig_to_dataset = {v: k for k, v in meta.thing_dataset_id_to_contiguous_id.items()}
         self._contig_to_dataset.update({v: k for k, v in meta.stuff_dataset_id_to_contiguous_id.items()})
-        self._thing_ids = set(meta.thing_dataset_id_to_contiguous_id)
-        self._stuff_ids = set(meta.stuff_dataset_id_to_contiguous_id) - self._thing_ids
-        self._unknown_contig = getattr(meta, "unknown_contiguous_id", None)
-        self._unknown_id = getattr(meta, "unknown_dataset_id", None)
-        if self._unknown_contig is not None and self._unknown_id is not None:
-            self._contig_to_dataset[self._unknown_contig] = self._unknown_id
-        self._held_out = {int(k): v for k, v in (getattr(meta, "held_out_classes", {}) or {}).items()}
+        unknown_contig = getattr(meta, "unknown_contiguous_id", None)
+        if unknown_contig is not None and self.spec.unknown is not None:
+            self._contig_to_dataset[unknown_contig] = self.spec.unknown
         self._panoptic_root = Path(meta.panoptic_root)
         with open(meta.panoptic_json) as f:
             gt = json.load(f)
@@ -56,9 +87,8 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         self.reset()
 
     def reset(self) -> None:
-        self._stat = PQStat()
-        self._recall = defaultdict(lambda: [0, 0])  # original class id -> [matched, total]
-        self._images = 0
+        self._acc = OpenSetAccumulator(self.spec)
+        self._candidates: list[tuple[float, bool, str | None, bool, bool]] = []  # s, true, kind, consistent, on stuff
 
     def process(self, inputs: list[dict], outputs: list[dict]) -> None:
         for inp, out in zip(inputs, outputs):
@@ -72,60 +102,106 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                 pred_segments.append({"id": s["id"], "category_id": self._contig_to_dataset[cid]})
             ann = self._gt[inp["image_id"]]
             gt_ids = read_panoptic_ids(str(self._panoptic_root / ann["file_name"]))
-            stat, matched = pq_image(gt_ids, ann["segments_info"], pred_ids, pred_segments)
-            self._stat += stat
-            for seg in ann["segments_info"]:
-                if "original_category_id" in seg and not seg.get("iscrowd", 0):
-                    r = self._recall[seg["original_category_id"]]
-                    r[0] += seg["id"] in matched
-                    r[1] += 1
-            self._images += 1
+            self._acc.add(gt_ids, ann["segments_info"], pred_ids, pred_segments)
+            if "mining_candidates" in out:
+                self._process_candidates(gt_ids, ann["segments_info"], out["mining_candidates"])
+
+    def _process_candidates(self, gt_ids: np.ndarray, gt_segments: list[dict], cand: dict) -> None:
+        """Label each candidate query: true unknown (IoU > 0.5 with a GT unknown), its kind,
+        object-consistent or not, lying mostly (> 50 %) on GT stuff or not."""
+        masks = cand["masks"].cpu().numpy()  # [N, H, W] bool
+        if masks.shape[0] == 0:
+            return
+        s = cand["s"].cpu().numpy() if cand.get("s") is not None else np.full(masks.shape[0], np.nan)
+        consistent = (cand["consistent"].cpu().numpy() if cand.get("consistent") is not None
+                      else np.ones(masks.shape[0], bool))
+        flat = masks.reshape(masks.shape[0], -1).astype(np.float32)  # [N, HW]
+        area = flat.sum(1)
+        gt_flat = gt_ids.reshape(-1)
+        # One product gives every (GT segment or VOID, candidate) intersection.
+        seg_ids = np.array([0] + [seg["id"] for seg in gt_segments])
+        onehot = (gt_flat[None] == seg_ids[:, None]).astype(np.float32)  # [S + 1, HW]
+        inter = onehot @ flat.T  # [S + 1, N]
+        gt_area = onehot.sum(1)
+        on_void = inter[0]
+        true = np.zeros(masks.shape[0], bool)
+        kind = [None] * masks.shape[0]
+        stuff_px = np.zeros(masks.shape[0], np.float32)
+        for j, seg in enumerate(gt_segments, start=1):
+            if seg["category_id"] in self.spec.stuff:
+                stuff_px += inter[j]
+            if seg["category_id"] != self.spec.unknown or seg.get("iscrowd", 0):
+                continue
+            union = area + gt_area[j] - inter[j] - on_void
+            hit = inter[j] / np.maximum(union, 1) > 0.5
+            for i in np.nonzero(hit & ~true)[0]:
+                kind[i] = seg.get("unknown_kind", self.spec.held_out_kinds.get(seg.get("original_category_id")))
+            true |= hit
+        on_stuff = stuff_px > 0.5 * np.maximum(area, 1)
+        for i in range(masks.shape[0]):
+            if area[i] == 0:
+                continue
+            self._candidates.append((float(s[i]), bool(true[i]), kind[i], bool(consistent[i]), bool(on_stuff[i])))
+
+    def _candidate_results(self, cands: list[tuple]) -> dict[str, float]:
+        if not cands:
+            return {}
+        res: dict[str, float] = {
+            "candidates/total": len(cands),
+            "candidates/object_consistent": sum(c[3] for c in cands),
+            "candidates/true_unknown": sum(c[1] for c in cands),
+            "candidates/true_unknown_consistent": sum(c[1] and c[3] for c in cands),
+            "candidates/on_stuff": sum(c[4] for c in cands),
+            "candidates/on_stuff_rejected": sum(c[4] and not c[3] for c in cands),
+        }
+        cons = [c for c in cands if c[3] and not math.isnan(c[0])]
+        if cons and self.spec.unknown is not None:
+            res["AUROC_s"] = 100 * auroc([c[0] for c in cons], [c[1] for c in cons])
+            for k in ("within", "outside"):
+                sub = [c for c in cons if not c[1] or c[2] == k]
+                res[f"AUROC_s_{k}"] = 100 * auroc([c[0] for c in sub], [c[1] for c in sub])
+        return res
 
     def evaluate(self) -> OrderedDict:
         comm.synchronize()
-        stats = comm.gather(self._stat, dst=0)
-        recalls = comm.gather(dict(self._recall), dst=0)
+        accs = comm.gather(self._acc, dst=0)
+        cands = comm.gather(self._candidates, dst=0)
         if not comm.is_main_process():
             return OrderedDict()
-        total = PQStat()
-        for s in stats:
-            total += s
-        recall = defaultdict(lambda: [0, 0])
-        for r in recalls:
-            for k, (m, n) in r.items():
-                recall[k][0] += m
-                recall[k][1] += n
-        groups = {
-            "": self._thing_ids | self._stuff_ids,
-            "_th": self._thing_ids,
-            "_st": self._stuff_ids,
-        }
+        total = OpenSetAccumulator(self.spec)
+        for a in accs:
+            total += a
+        report = total.report()
+        pct = report["percent"]
         res: dict[str, float] = {}
-        for suffix, ids in groups.items():
-            avg = total.average(ids)
-            res.update({f"PQ{suffix}": 100 * avg["pq"], f"SQ{suffix}": 100 * avg["sq"], f"RQ{suffix}": 100 * avg["rq"]})
-        if self._unknown_id is not None:
-            avg = total.average([self._unknown_id])
-            res.update({"PQ_unk": 100 * avg["pq"], "SQ_unk": 100 * avg["sq"], "RQ_unk": 100 * avg["rq"]})
-            for k, (m, n) in sorted(recall.items()):
-                name = self._held_out.get(k, str(k))
-                res[f"unknown_recall/{name}"] = 100.0 * m / max(n, 1)
+        for flat, key in _RESULT_KEYS.items():
+            if flat.startswith("unk") and self.spec.unknown is None:
+                continue
+            for m in ("PQ", "SQ", "RQ"):
+                res[f"{m}{key}"] = pct[f"{m}_{flat}"]
+        if self.spec.unknown is not None:
+            for name, r in report["unknown_recall"].items():
+                res[f"unknown_recall/{name}"] = r["recall_percent"]
+            for place, n in report["false_unknowns"].items():
+                res[f"false_unknown/{place}"] = n
+        diag = self._candidate_results([c for part in cands for c in part])
+        res.update(diag)
+        report["mining_diagnostics"] = diag
         self._log(res)
         if self.output_dir:
-            ids = sorted(self._thing_ids | self._stuff_ids | ({self._unknown_id} if self._unknown_id else set()))
-            per_class = {str(k): {m: 100 * v for m, v in d.items()} for k, d in total.per_category(ids).items()}
             Path(self.output_dir).mkdir(parents=True, exist_ok=True)
-            (Path(self.output_dir) / "open_set_pq.json").write_text(
-                json.dumps({**res, "per_class": per_class, "images": self._images}, indent=2))
+            (Path(self.output_dir) / "open_set_pq.json").write_text(json.dumps(report, indent=2))
         return OrderedDict({"panoptic_seg": res})
 
     def _log(self, res: dict) -> None:
         rows = []
-        for label, suf in (("All known", ""), ("Things", "_th"), ("Stuff", "_st"), ("Unknown", "_unk")):
+        for label, suf in (("All known", ""), ("Known things", "_th"), ("Known stuff", "_st"), ("Unknown", "_unk"),
+                           ("Unknown (within)", "_unk_within"), ("Unknown (outside)", "_unk_outside")):
             if f"PQ{suf}" in res:
                 rows.append([label, res[f"PQ{suf}"], res[f"SQ{suf}"], res[f"RQ{suf}"]])
         table = tabulate(rows, headers=["", "PQ", "SQ", "RQ"], tablefmt="pipe", floatfmt=".3f")
-        logger.info("Open-set panoptic evaluation on %s (%d images):\n%s", self.dataset_name, self._images, table)
+        logger.info("Open-set panoptic evaluation on %s (%d images):\n%s", self.dataset_name,
+                    self._acc.images, table)
         rec = {k: v for k, v in res.items() if k.startswith("unknown_recall/")}
         if rec:
             logger.info("Unknown recall per held-out class: %s",
@@ -135,4 +211,3 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
 def delta_pq(closed_world: dict, open_world: dict) -> float:
     """ΔPQ = PQ(closed-world) − PQ(open-world) on known classes (``panoptic_seg`` results)."""
     return closed_world["PQ"] - open_world["PQ"]
-

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["PQStat", "pq_image", "OFFSET", "VOID"]
+__all__ = ["ImageMatch", "Overlaps", "PQStat", "match_image", "overlaps", "pq_image", "OFFSET", "VOID"]
 
 OFFSET = 256 * 256 * 256
 VOID = 0
@@ -60,48 +60,116 @@ class PQStat:
         return {k: sum(v[k] for v in per.values()) / n for k in ("pq", "sq", "rq")} | {"n": n}
 
 
+@dataclass
+class ImageMatch:
+    """Everything :func:`match_image` learns about one image.
+
+    Attributes:
+        stat: the image's TP/FP/FN/IoU per category.
+        gt_matched / pred_matched: ids of the matched GT / predicted segments.
+        false_positives: ids of the predicted segments counted as FP.
+        intersections: ``{(gt_id, pred_id): pixels}`` for every overlapping pair (gt_id 0 = VOID).
+        pred_area: ``{pred_id: pixels}``.
+    """
+
+    stat: PQStat
+    gt_matched: set[int]
+    pred_matched: set[int]
+    false_positives: set[int]
+    intersections: dict[tuple[int, int], int]
+    pred_area: dict[int, int]
+
+
 def pq_image(
     gt_ids: np.ndarray,
     gt_segments: list[dict],
     pred_ids: np.ndarray,
     pred_segments: list[dict],
 ) -> tuple[PQStat, set[int]]:
-    """PQ statistics of one image.
+    """PQ statistics of one image: the :class:`PQStat` and the ids of matched GT segments
+    (:func:`match_image` has the details)."""
+    m = match_image(gt_ids, gt_segments, pred_ids, pred_segments)
+    return m.stat, m.gt_matched
+
+
+@dataclass
+class Overlaps:
+    """Pixel counts of one GT / prediction pair: ``intersections[(gt_id, pred_id)]`` (gt_id 0 =
+    VOID; GT pixels of ids missing from segments_info are left out), ``gt_png_area`` and
+    ``pred_area`` per id."""
+
+    intersections: dict[tuple[int, int], int]
+    gt_png_area: dict[int, int]
+    pred_area: dict[int, int]
+
+
+def _dense(ids: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions of ``ids`` in the sorted ``keys`` and whether each id is one of them."""
+    pos = np.minimum(np.searchsorted(keys, ids), len(keys) - 1)
+    return pos, keys[pos] == ids
+
+
+def overlaps(gt_ids: np.ndarray, gt_segments: list[dict], pred_ids: np.ndarray,
+             pred_segments: list[dict]) -> Overlaps:
+    """Count every (GT segment, predicted segment) overlap in one pass (no sort of the pixels:
+    ids are looked up among the listed segments and counted with ``bincount``).
+
+    Raises:
+        ValueError: the maps' sizes differ, or a predicted id is in the map but not in
+            ``pred_segments`` (or listed without pixels).
+    """
+    if gt_ids.shape != pred_ids.shape:  # panopticapi would fail too
+        raise ValueError(f"GT {gt_ids.shape} and prediction {pred_ids.shape} sizes differ")
+    gt_flat = gt_ids.reshape(-1).astype(np.int64, copy=False)
+    pr_flat = pred_ids.reshape(-1).astype(np.int64, copy=False)
+    gkeys = np.unique(np.array([VOID] + [s["id"] for s in gt_segments], np.int64))
+    pkeys = np.unique(np.array([VOID] + [s["id"] for s in pred_segments], np.int64))
+    gpos, gknown = _dense(gt_flat, gkeys)
+    ppos, pknown = _dense(pr_flat, pkeys)
+    if not pknown.all():
+        missing = np.unique(pr_flat[~pknown]).tolist()
+        raise ValueError(f"predicted segment ids {missing} are in the map but not in segments_info")
+    gpos = np.where(gknown, gpos, len(gkeys))  # GT ids missing from segments_info: an extra row
+    counts = np.bincount(gpos * len(pkeys) + ppos, minlength=(len(gkeys) + 1) * len(pkeys))
+    counts = counts.reshape(len(gkeys) + 1, len(pkeys))
+    pred_area = dict(zip(pkeys.tolist(), counts.sum(0).tolist()))
+    absent = [s["id"] for s in pred_segments if pred_area.get(s["id"], 0) == 0]
+    if absent:
+        raise ValueError(f"predicted segment ids {absent} are in segments_info but have no pixels")
+    pred_area = {k: v for k, v in pred_area.items() if v > 0}
+    gt_png_area = dict(zip(gkeys.tolist(), counts[:-1].sum(1).tolist()))
+    rows, cols = np.nonzero(counts[:-1])
+    inter = {(int(gkeys[r]), int(pkeys[c])): int(counts[r, c]) for r, c in zip(rows, cols)}
+    return Overlaps(inter, gt_png_area, pred_area)
+
+
+def match_image(
+    gt_ids: np.ndarray,
+    gt_segments: list[dict],
+    pred_ids: np.ndarray,
+    pred_segments: list[dict],
+    precomputed: Overlaps | None = None,
+) -> ImageMatch:
+    """Match one image's prediction to its GT with panopticapi's rules.
 
     Args:
         gt_ids / pred_ids: ``[H, W]`` segment-id maps (0 = VOID).
         gt_segments: ``id``, ``category_id``, ``iscrowd`` (dataset category ids).
         pred_segments: ``id``, ``category_id``.
-
-    Returns:
-        The image's :class:`PQStat` and the ids of matched GT segments.
+        precomputed: :func:`overlaps` of the same maps (e.g. to score the image again with
+            other ``iscrowd`` flags without counting pixels again).
 
     Raises:
         ValueError: a map holds a segment id that its segment list lacks, or vice versa.
     """
-    if gt_ids.shape != pred_ids.shape:  # panopticapi would fail too
-        raise ValueError(f"GT {gt_ids.shape} and prediction {pred_ids.shape} sizes differ")
-    gt_ids = gt_ids.astype(np.int64)
-    pred_ids = pred_ids.astype(np.int64)
+    ov = precomputed if precomputed is not None else overlaps(gt_ids, gt_segments, pred_ids, pred_segments)
     gt = {s["id"]: s for s in gt_segments}
     pred = {s["id"]: s for s in pred_segments}
-    gt_u, gt_a = np.unique(gt_ids, return_counts=True)
-    pr_u, pr_a = np.unique(pred_ids, return_counts=True)
     # As panopticapi: GT areas come from segments_info ("area"; the PNG count if absent), GT ids
     # missing from segments_info are ignored, and every unmatched non-crowd GT segment is a FN.
-    png_area = dict(zip(gt_u.tolist(), gt_a.tolist()))
-    gt_area = {g: s.get("area", png_area.get(g, 0)) for g, s in gt.items()}
-    pred_area = dict(zip(pr_u.tolist(), pr_a.tolist()))
-    missing = [i for i in pred_area if i != VOID and i not in pred]
-    if missing:
-        raise ValueError(f"predicted segment ids {missing} are in the map but not in segments_info")
-    absent = [i for i in pred if i not in pred_area]
-    if absent:
-        raise ValueError(f"predicted segment ids {absent} are in segments_info but have no pixels")
-
-    joint = gt_ids * OFFSET + pred_ids
-    ju, jc = np.unique(joint, return_counts=True)
-    inter = {(int(k // OFFSET), int(k % OFFSET)): int(c) for k, c in zip(ju, jc)}
+    gt_area = {g: s.get("area", ov.gt_png_area.get(g, 0)) for g, s in gt.items()}
+    pred_area = ov.pred_area
+    inter = ov.intersections
 
     stat = PQStat()
     gt_matched, pred_matched = set(), set()
@@ -128,6 +196,7 @@ def pq_image(
             crowd_by_cat[gs["category_id"]] = g  # panopticapi keeps one crowd id per category
             continue
         stat.cats[gs["category_id"]].fn += 1
+    false_positives = set()
     for p, ps in pred.items():
         if p in pred_matched:
             continue
@@ -138,4 +207,5 @@ def pq_image(
         if ignored / pred_area[p] > 0.5:
             continue
         stat.cats[ps["category_id"]].fp += 1
-    return stat, gt_matched
+        false_positives.add(p)
+    return ImageMatch(stat, gt_matched, pred_matched, false_positives, inter, pred_area)

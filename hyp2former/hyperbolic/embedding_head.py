@@ -8,7 +8,7 @@ import torch
 from detectron2.utils.registry import Registry
 from torch import Tensor, nn
 
-from ..solver import tag_param_group
+from ..param_tags import tag_param_group
 from .lorentz import exp_map0
 from .proxies import HYPERBOLIC_PARAM_GROUP
 

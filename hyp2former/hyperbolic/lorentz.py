@@ -7,12 +7,16 @@ paper's ``R, c=0`` ablation is one config value away.
 
 Numerics (every op runs in float32 with autocast disabled, whatever the caller's precision):
 
-* distance uses ``d = (2/√c)·asinh(√c·‖x − y‖_L / 2)`` with ``‖x − y‖_L² = |x̃ − ỹ|² − (x_t − y_t)²``.
-  On the hyperboloid this equals the textbook ``acosh(−c<x,y>_L)/√c`` (because
-  ``c‖x − y‖_L² = 2(−c<x,y>_L − 1)``) but keeps full precision for nearby points, is exactly 0 at
-  ``x = y`` and has finite gradients there; ``x_t − y_t`` is computed as
-  ``(|x̃|² − |ỹ|²)/(x_t + y_t)`` to avoid cancellation;
-* the ``sinh`` argument of the exponential map is clamped to ``asinh(2**15)`` (points stay
+* distance uses ``d = (2/√c)·asinh(√c·‖x − y‖_L / 2)`` with the squared chord
+  ``L = ‖x − y‖_L² = |x̃ − ỹ|² − (x_t − y_t)²``. On the hyperboloid this equals the textbook
+  ``acosh(−c<x,y>_L)/√c`` (because ``c·L = 2(−c<x,y>_L − 1)``) but keeps full precision for
+  nearby points, is exactly 0 at ``x = y`` (no clamp: a safe square root with gradient 0 there);
+  ``L`` itself comes from an identity with non-negative terms only (:func:`_chord_sq`), so
+  nothing cancels at any norm; ``pairwise_dist`` uses one matrix product and recomputes
+  element-wise just the pairs where that product would cancel;
+* the centroid's normaliser ``−<s, s>_L`` is a sum of non-negative terms (the squared chords
+  between the points), exact for coinciding points at any norm;
+* the ``sinh`` argument of the exponential map is clamped to ``asinh(2**30)`` (points stay
   finite in float32) and ``|v|`` is clamped away from 0.
 """
 
@@ -27,6 +31,7 @@ from torch import Tensor
 
 __all__ = [
     "EPS",
+    "FAR",
     "MAX_SINH_ARG",
     "MIN_NORM",
     "time_component",
@@ -41,7 +46,7 @@ __all__ = [
 
 EPS = 1e-8  # floor of squared norms under a square root
 MIN_NORM = 1e-12  # |v| below this counts as the origin in the exp/log maps
-MAX_SINH_ARG = math.asinh(2.0**15)  # sinh(·) stays below 2**15
+MAX_SINH_ARG = math.asinh(2.0**30)  # sinh(·) stays below 2**30: tangent norms up to 20 stay exact for c <= 1
 
 
 def _up(a):
@@ -96,6 +101,18 @@ def lorentz_inner(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
 
 
 SQ_MAX = 1e36  # ceiling of squared norms (norm <= 1e18): squares of asinh's argument stay finite
+# pairwise_dist's matrix-product path is exact enough where the squared chord is at least
+# FAR · (|x̃|² + |ỹ|²); other pairs take the element-wise formula.
+FAR = 1.0 / 64.0
+
+
+def _safe_sqrt(sq: Tensor) -> Tensor:
+    """``sqrt`` of ``sq`` in ``[0, SQ_MAX]``: exactly 0 at 0, with gradient 0 there (the plain
+    ``sqrt`` when no gradient is needed)."""
+    if not sq.requires_grad:
+        return sq.sqrt()
+    pos = sq > 0
+    return torch.where(pos, torch.where(pos, sq, 1.0).sqrt(), 0.0)
 
 
 def _asinh(z: Tensor, z2: Tensor) -> Tensor:
@@ -106,48 +123,98 @@ def _asinh(z: Tensor, z2: Tensor) -> Tensor:
 
 
 def _dist_from_sq(sq: Tensor, c: float | Tensor) -> Tensor:
-    """Distance from the squared Lorentzian (or Euclidean, c = 0) chord length."""
-    sq = sq.clamp(EPS, SQ_MAX)
+    """Distance from the squared Lorentzian (or Euclidean, c = 0) chord length ``sq >= 0``."""
+    sq = sq.clamp(0.0, SQ_MAX)
     if _is_euclidean(c):
-        return sq.sqrt()
+        return _safe_sqrt(sq)
     sc = _sqrt_c(c, sq)
-    z2 = sq * (sc * sc / 4.0)  # z = √c·‖x − y‖_L / 2
-    return _asinh(z2.sqrt(), z2) * (2.0 / sc)
+    z2 = sq.mul_(sc * sc / 4.0) if not sq.requires_grad else sq * (sc * sc / 4.0)  # z = √c·‖x − y‖_L / 2
+    return _asinh(_safe_sqrt(z2), z2).mul_(2.0 / sc)
+
+
+def _chord_sq(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
+    """Squared Lorentzian chord ``L = ‖x − y‖_L² = |x̃ − ỹ|² − (x_t − y_t)²`` of ``[..., n]``
+    points (broadcast) -> ``[...]``, without cancellation at any scale.
+
+    With ``δ = x̃ − ỹ``, ``σ = x̃ + ỹ`` and ``G = |σ|²·|δ_⊥|²`` (``δ_⊥``: ``δ`` without its
+    component along ``σ``), the identity ``L·(τ² − |δ|²) = 4|δ|²/c + G``, ``τ = x_t + y_t``, has
+    only non-negative terms; ``τ² − |δ|² = 2/c + 2(x_t y_t + x̃·ỹ)`` is a sum of positives, or,
+    when ``x̃·ỹ < 0``, ``2/c + 2((x_t y_t)² − (x̃·ỹ)²)/(x_t y_t − x̃·ỹ)`` with
+    ``(x_t y_t)² − (x̃·ỹ)² = G/4 + (|x̃|² + |ỹ|²)/c + 1/c²``. ``c = 0``: ``|δ|²``.
+    """
+    delta = x - y
+    dd = (delta * delta).sum(-1)
+    if _is_euclidean(c):
+        return dd
+    inv_c = 1.0 / torch.as_tensor(c, dtype=x.dtype, device=x.device)
+    sigma = x + y
+    ss = (sigma * sigma).sum(-1)
+    proj = (delta * sigma).sum(-1) / torch.where(ss > 0, ss, 1.0)
+    perp = delta - proj[..., None] * sigma
+    pp = (perp * perp).sum(-1)  # |δ_⊥|²; G = |σ|²·|δ_⊥|²
+    xx, yy = (x * x).sum(-1), (y * y).sum(-1)
+    xy = (ss - dd) / 4.0  # x̃·ỹ
+    txty = torch.sqrt(inv_c + xx) * torch.sqrt(inv_c + yy)
+    same_side = xy >= 0
+    # x_t y_t + x̃·ỹ (the unused branch gets a safe denominator, so its gradient stays finite);
+    # (x_t y_t)² − (x̃·ỹ)² = G/4 + (|x̃|² + |ỹ|²)/c + 1/c², divided term by term (no overflow).
+    far_den = torch.where(same_side, 1.0, txty - xy)
+    plus = torch.where(same_side, txty + xy,
+                       (ss / far_den) * pp / 4.0 + ((xx + yy) * inv_c + inv_c * inv_c) / far_den)
+    den = 2.0 * inv_c + 2.0 * plus
+    return 4.0 * dd * inv_c / den + (ss / den) * pp
 
 
 @_fp32
 def dist(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
-    """Geodesic distance of ``[..., n]`` points (broadcast) -> ``[...]``."""
-    diff = ((x - y) ** 2).sum(-1)
-    if _is_euclidean(c):
-        return _dist_from_sq(diff, c)
-    xx, yy = (x * x).sum(-1), (y * y).sum(-1)
-    dt = (xx - yy) / (time_component(x, c) + time_component(y, c))
-    return _dist_from_sq(diff - dt * dt, c)
+    """Geodesic distance of ``[..., n]`` points (broadcast) -> ``[...]``; exactly 0 at ``x = y``."""
+    return _dist_from_sq(_chord_sq(x, y, c), c)
+
+
+def _pairwise_chord_sq(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
+    """``L`` for all pairs of ``x`` ``[..., N, n]`` and ``y`` ``[..., M, n]`` -> ``[..., N, M]``.
+
+    One matrix product gives every pair (memory ``O(NM)``); the pairs where it would cancel
+    (near each other relative to their norms, or with a Lorentzian chord much shorter than the
+    Euclidean one) are recomputed element-wise with :func:`_chord_sq`.
+    """
+    xx = (x * x).sum(-1)
+    yy = (y * y).sum(-1)
+    norms = xx[..., :, None] + yy[..., None, :]
+    chord = (x @ y.transpose(-1, -2)).mul_(-2.0).add_(norms)  # |x̃ − ỹ|²
+    if not _is_euclidean(c):
+        inv_c = 1.0 / torch.as_tensor(c, dtype=x.dtype, device=x.device)
+        tx, ty = torch.sqrt(inv_c + xx), torch.sqrt(inv_c + yy)  # [..., N], [..., M]
+        dt = (xx[..., :, None] - yy[..., None, :]).div_(tx[..., :, None] + ty[..., None, :])  # x_t − y_t
+        chord.addcmul_(dt, dt, value=-1.0)
+    # Both subtractions err by about eps · (|x̃|² + |ỹ|²): exact enough where the chord is larger.
+    # One reduction settles the common case where every pair is far enough.
+    if chord.numel() == 0 or float(chord.amin()) >= FAR * float(xx.amax() + yy.amax()):
+        return chord
+    bad = chord < norms.mul_(FAR)
+    idx = bad.nonzero(as_tuple=True)
+    if idx[0].numel() == 0:
+        return chord
+    batch = torch.broadcast_shapes(x.shape[:-2], y.shape[:-2])
+    xb = x.expand(*batch, *x.shape[-2:])
+    yb = y.expand(*batch, *y.shape[-2:])
+    lead, i, j = idx[:-2], idx[-2], idx[-1]
+    exact = _chord_sq(xb[(*lead, i)], yb[(*lead, j)], c)
+    return chord.expand(*batch, *chord.shape[-2:]).index_put(idx, exact)
 
 
 @_fp32
 def pairwise_dist(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
-    """All distances between ``x`` ``[..., N, n]`` and ``y`` ``[..., M, n]`` -> ``[..., N, M]``.
-
-    Uses one matrix product (memory ``O(NM)``, not ``O(NMn)``) and few ``[N, M]`` ops.
-    """
-    xx = (x * x).sum(-1)
-    yy = (y * y).sum(-1)
-    sq = (xx[..., :, None] + yy[..., None, :]).sub_(x @ y.transpose(-1, -2), alpha=2.0)  # |x̃ − ỹ|²
-    if _is_euclidean(c):
-        return _dist_from_sq(sq, c)
-    inv_c = 1.0 / torch.as_tensor(c, dtype=x.dtype, device=x.device)
-    tx, ty = torch.sqrt(inv_c + xx), torch.sqrt(inv_c + yy)  # [..., N], [..., M]
-    dt = (xx[..., :, None] - yy[..., None, :]).div_(tx[..., :, None] + ty[..., None, :])  # x_t − y_t
-    return _dist_from_sq(sq.addcmul_(dt, dt, value=-1.0), c)
+    """All distances between ``x`` ``[..., N, n]`` and ``y`` ``[..., M, n]`` -> ``[..., N, M]``,
+    as accurate as :func:`dist` (exactly 0 for equal points)."""
+    return _dist_from_sq(_pairwise_chord_sq(x, y, c), c)
 
 
 @_fp32
 def dist0(x: Tensor, c: float | Tensor) -> Tensor:
-    """Distance to the origin: ``asinh(√c|x̃|)/√c`` -> ``[...]``."""
-    sq = (x * x).sum(-1).clamp(EPS, SQ_MAX)
-    norm = sq.sqrt()
+    """Distance to the origin: ``asinh(√c|x̃|)/√c`` -> ``[...]``; exactly 0 at the origin."""
+    sq = (x * x).sum(-1).clamp(0.0, SQ_MAX)
+    norm = _safe_sqrt(sq)  # exactly 0 at the origin
     if _is_euclidean(c):
         return norm
     sc = _sqrt_c(c, x)
@@ -200,7 +267,10 @@ def centroid(x: Tensor, weights: Tensor, c: float | Tensor) -> Tensor:
         raise ValueError("every centroid needs a positive total weight")
     if _is_euclidean(c):
         return (weights @ x) / total
-    s_space = weights @ x  # [..., M, n]
-    s_time = weights @ time_component(x, c)[..., None]  # [..., M, 1]
-    sq = (s_time * s_time - (s_space * s_space).sum(-1, keepdim=True)).clamp_min(EPS)
-    return s_space / (_sqrt_c(c, x) * sq.sqrt())
+    # −<s, s>_L = Σ_ij w_i w_j (−<x_i, x_j>_L) = (Σ w)²/c + ½ Σ_ij w_i w_j L_ij with L_ij >= 0 the
+    # squared chords: no cancellation, however large the points.
+    inv_c = 1.0 / torch.as_tensor(c, dtype=x.dtype, device=x.device)
+    chords = _pairwise_chord_sq(x, x, c)  # [..., N, N]
+    spread = ((weights @ chords) * weights).sum(-1, keepdim=True)  # [..., M, 1]
+    minus_ss = total * total * inv_c + 0.5 * spread
+    return (weights @ x) / (_sqrt_c(c, x) * minus_ss.sqrt())

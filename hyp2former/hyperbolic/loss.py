@@ -39,8 +39,9 @@ def hierarchical_proxy_anchor_loss(
     alpha: Tensor,
     delta: float,
     c: float | Tensor,
-) -> Tensor:
-    """Batch ``L_hyp``.
+    return_terms: bool = False,
+) -> Tensor | tuple[Tensor, Tensor]:
+    """Batch ``L_hyp`` (``return_terms``: its positive and negative terms, which sum to it).
 
     Args:
         emb: ``[N, D]`` embeddings (space components).
@@ -56,7 +57,8 @@ def hierarchical_proxy_anchor_loss(
         Scalar loss (0 with a gradient path when ``N == 0``).
     """
     if emb.shape[0] == 0:
-        return proxies.sum() * 0.0 + emb.sum() * 0.0
+        zero = proxies.sum() * 0.0 + emb.sum() * 0.0
+        return (zero, zero) if return_terms else zero
     with torch.autocast(device_type=emb.device.type, enabled=False):
         s = -pairwise_dist(emb.float(), proxies.float(), c)  # [N, P]
         pos = positive[labels]
@@ -67,7 +69,7 @@ def hierarchical_proxy_anchor_loss(
         has_pos, has_neg = pos.any(0), neg.any(0)
         pos_term = F.softplus(torch.logsumexp(z_pos, 0))[has_pos].sum() / has_pos.sum().clamp_min(1)
         neg_term = F.softplus(torch.logsumexp(z_neg, 0))[has_neg].sum() / has_neg.sum().clamp_min(1)
-        return pos_term + neg_term
+        return (pos_term, neg_term) if return_terms else pos_term + neg_term
 
 
 class HierarchicalProxyAnchorLoss(nn.Module):
@@ -120,6 +122,12 @@ class HierarchicalProxyAnchorLoss(nn.Module):
         self.num_classes = h.num_classes
         self.ignored = h.ignored
         self.use_ignored = use_ignored
+        # Detached (positive, negative) terms of each call since the last clear_diagnostics(),
+        # in call order (final stage, then the auxiliary ones): named in non-finite loss errors.
+        self.last_terms: list[tuple[Tensor, Tensor]] = []
+
+    def clear_diagnostics(self) -> None:
+        self.last_terms = []
 
     def node_labels(self, num_queries: int, targets: list[dict], indices) -> tuple[Tensor, Tensor]:
         """Per image-query node labels ``[B, Q]`` and the mask of queries that take part."""
@@ -140,8 +148,9 @@ class HierarchicalProxyAnchorLoss(nn.Module):
     def forward(self, stage: dict, targets: list[dict], indices, num_masks: float) -> dict[str, Tensor]:
         emb = stage["hyp_embed"]
         labels, valid = self.node_labels(emb.shape[1], targets, indices)
-        loss = hierarchical_proxy_anchor_loss(
+        pos, neg = hierarchical_proxy_anchor_loss(
             emb[valid], labels[valid], stage["hyp_proxies"], self.positive, self.negative,
-            self.alpha, self.delta, stage["hyp_curvature"],
+            self.alpha, self.delta, stage["hyp_curvature"], return_terms=True,
         )
-        return {"loss_hyp": loss}
+        self.last_terms.append((pos.detach(), neg.detach()))
+        return {"loss_hyp": pos + neg}

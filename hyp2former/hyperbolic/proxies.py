@@ -14,7 +14,7 @@ import math
 import torch
 from torch import Tensor, nn
 
-from ..solver import tag_param_group
+from ..param_tags import tag_param_group
 from .hierarchy import Hierarchy
 from .lorentz import centroid, exp_map0
 

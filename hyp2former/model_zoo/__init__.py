@@ -11,6 +11,6 @@ training config), ``model_final_fp16.pth`` (weights stored as fp16), ``log.txt``
 ``MODEL.WEIGHTS: "zoo://shapes_ow/mask2former_mnv2"`` resolves to the packaged file.
 """
 
-from .zoo import ZOO_MODELS, get, get_checkpoint_path, get_config, list_models, load_checkpoint
+from .zoo import ZOO_MODELS, get, get_checkpoint_path, get_config, list_models, load_checkpoint, load_config
 
-__all__ = ["ZOO_MODELS", "get", "get_checkpoint_path", "get_config", "list_models", "load_checkpoint"]
+__all__ = ["ZOO_MODELS", "get", "get_checkpoint_path", "get_config", "list_models", "load_checkpoint", "load_config"]

@@ -9,7 +9,10 @@ from pathlib import Path
 import torch
 from torch import nn
 
-__all__ = ["ZOO_MODELS", "get", "get_checkpoint_path", "get_config", "list_models", "load_checkpoint"]
+from ..config import add_hyp2former_config, merge_into
+
+__all__ = ["ZOO_MODELS", "get", "get_checkpoint_path", "get_config", "list_models", "load_checkpoint",
+           "load_config"]
 
 logger = logging.getLogger(__name__)
 
@@ -50,11 +53,30 @@ def get_checkpoint_path(name: str) -> Path:
     return path
 
 
+def load_config(config_file: str, opts: list[str] | None = None):
+    """Build a cfg with every Hyp2Former key, merge ``config_file`` then ``opts``.
+
+    ``config_file`` may be ``zoo://NAME``: the zoo model's training config, with
+    ``MODEL.WEIGHTS`` pointing at its packaged weights.
+
+    Raises:
+        UnknownConfigKeyError: a key in the file or ``opts`` does not exist; the message
+            says to call ``add_hyp2former_config`` when building the cfg by hand.
+    """
+    from detectron2.config import get_cfg
+
+    if config_file.startswith(URI):
+        cfg = get_config(config_file[len(URI):])
+        merge_into(cfg, None, opts or [])
+        return cfg
+    cfg = add_hyp2former_config(get_cfg())
+    merge_into(cfg, config_file, opts or [])
+    return cfg
+
+
 def get_config(name: str, trained: bool = True):
     """The model's training config (a detectron2 CfgNode); ``MODEL.WEIGHTS`` set if ``trained``."""
     from detectron2.config import get_cfg
-
-    from ..config import add_hyp2former_config, merge_into
 
     cfg = add_hyp2former_config(get_cfg())
     merge_into(cfg, str(_check(name) / "config.yaml"), [])

@@ -84,7 +84,11 @@ class SetCriterion(nn.Module):
         self.num_points = num_points
         self.oversample_ratio = oversample_ratio
         self.importance_sample_ratio = importance_sample_ratio
-        self.extra_losses = dict(extra_losses or {})
+        extra = dict(extra_losses or {})
+        # Loss modules are submodules (their buffers follow the model's device); plain callables too.
+        self.extra_loss_modules = nn.ModuleDict({k: v for k, v in extra.items() if isinstance(v, nn.Module)})
+        self._extra_callables = {k: v for k, v in extra.items() if not isinstance(v, nn.Module)}
+        self._extra_order = list(extra)
         empty_weight = torch.ones(num_classes + 1)
         empty_weight[-1] = eos_coef
         self.register_buffer("empty_weight", empty_weight)
@@ -126,7 +130,8 @@ class SetCriterion(nn.Module):
         losses = {}
         losses.update(self.loss_labels(stage, targets, indices, num_masks))
         losses.update(self.loss_masks(stage, targets, indices, num_masks))
-        for fn in self.extra_losses.values():
+        for name in self._extra_order:
+            fn = self.extra_loss_modules[name] if name in self.extra_loss_modules else self._extra_callables[name]
             losses.update(fn(stage, targets, indices, num_masks))
         return losses
 
@@ -145,9 +150,11 @@ class SetCriterion(nn.Module):
             torch.distributed.all_reduce(num_masks_t)
         num_masks = max(num_masks_t.item() / get_world_size(), 1.0)
         final = {k: v for k, v in outputs.items() if k != "aux_outputs"}
-        losses = self._stage_losses(final, targets, num_masks)
-        for i, aux in enumerate(outputs.get("aux_outputs", [])):
-            losses.update(
-                {f"{k}_{i}": v for k, v in self._stage_losses(aux, targets, num_masks).items()}
-            )
+        # Losses (point sampling, BCE, dice, CE, L_hyp) in fp32 whatever the training precision.
+        with torch.autocast(device_type=outputs["pred_logits"].device.type, enabled=False):
+            losses = self._stage_losses(final, targets, num_masks)
+            for i, aux in enumerate(outputs.get("aux_outputs", [])):
+                losses.update(
+                    {f"{k}_{i}": v for k, v in self._stage_losses(aux, targets, num_masks).items()}
+                )
         return losses

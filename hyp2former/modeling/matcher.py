@@ -87,7 +87,10 @@ class HungarianMatcher(nn.Module):
             Per image ``(query_idx [n], target_idx [n])`` (long), ``n = min(Q, M)``.
         """
         result = []
-        for c in self.cost_matrices(outputs, targets):
+        # The costs in fp32 whatever the training precision (an fp32 island under autocast).
+        with torch.autocast(device_type=outputs["pred_logits"].device.type, enabled=False):
+            costs = self.cost_matrices(outputs, targets)
+        for c in costs:
             if not torch.isfinite(c).all():
                 raise FloatingPointError("non-finite matching cost (NaN/inf predictions)")
             rows, cols = linear_sum_assignment(c.numpy())

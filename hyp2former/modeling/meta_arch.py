@@ -6,8 +6,6 @@ pixel decoder, masked-attention decoder, set criterion, and panoptic inference.
 
 from __future__ import annotations
 
-import math
-
 import torch
 import torch.nn.functional as F
 from detectron2.config import configurable
@@ -18,11 +16,12 @@ from detectron2.modeling.postprocessing import sem_seg_postprocess
 from detectron2.structures import BitMasks, ImageList, Instances
 from torch import Tensor, nn
 
+from ..config_check import check_num_classes, validate_config
 from ..hyperbolic import HyperbolicBranch, build_hyperbolic_branch
 from .criterion import SetCriterion
 from .matcher import HungarianMatcher
 from .panoptic_inference import PanopticInference, QuerySelection
-from .unknown_mining import build_inference_hook
+from .unknown_mining import HierarchyMining, build_inference_hook
 
 __all__ = ["Hyp2Former", "build_criterion"]
 
@@ -73,6 +72,10 @@ class Hyp2Former(nn.Module):
         deep_supervision: whether aux stages enter the loss.
         hyperbolic: Hyp2Former's hyperbolic branch (``None``: the Mask2Former baseline).
         inference_hook: unknown mining (``None`` or ``ClosedWorld``: no unknowns).
+        mining_scorer: a ``HierarchyMining`` whose ``scores`` rank the candidates in the
+            diagnostics (any mining mode; ``None``: no score, e.g. the baseline).
+        mining_diagnostics: inference also returns ``mining_candidates`` per image (see
+            :meth:`inference`), for the open-set evaluator's AUROC of ``s``.
         semantic_on, panoptic_on, instance_on: which outputs inference returns.
         test_topk_per_image: instances kept per image by instance inference.
     """
@@ -96,6 +99,8 @@ class Hyp2Former(nn.Module):
         test_topk_per_image: int = 100,
         hyperbolic: HyperbolicBranch | None = None,
         inference_hook: nn.Module | None = None,
+        mining_scorer: nn.Module | None = None,
+        mining_diagnostics: bool = False,
     ) -> None:
         super().__init__()
         self.backbone = backbone
@@ -111,6 +116,8 @@ class Hyp2Former(nn.Module):
         self.test_topk_per_image = test_topk_per_image
         self.hyperbolic = hyperbolic
         self.inference_hook = inference_hook
+        self.mining_scorer = mining_scorer
+        self.mining_diagnostics = mining_diagnostics
         if getattr(inference_hook, "needs_distances", False) and hyperbolic is None:
             raise ValueError("this inference hook needs the hyperbolic branch (MODEL.HYP2FORMER.HYPERBOLIC_ON)")
         self.register_buffer("pixel_mean", torch.tensor(pixel_mean).view(-1, 1, 1), False)
@@ -118,15 +125,14 @@ class Hyp2Former(nn.Module):
 
     @classmethod
     def from_config(cls, cfg) -> dict:
+        validate_config(cfg)  # every impossible value, named with its range
         mf = cfg.MODEL.MASK_FORMER
         num_classes = cfg.MODEL.SEM_SEG_HEAD.NUM_CLASSES
-        if num_classes < 1:
-            raise ValueError(f"MODEL.SEM_SEG_HEAD.NUM_CLASSES must be >= 1, got {num_classes}")
-        if mf.NUM_OBJECT_QUERIES < 1:
-            raise ValueError(f"MODEL.MASK_FORMER.NUM_OBJECT_QUERIES must be >= 1, got {mf.NUM_OBJECT_QUERIES}")
+        meta = MetadataCatalog.get(cfg.DATASETS.TRAIN[0]) if cfg.DATASETS.TRAIN else None
+        if meta is not None:
+            check_num_classes(cfg, meta, cfg.DATASETS.TRAIN[0])
         backbone = build_backbone(cfg)
         head = build_sem_seg_head(cfg, backbone.output_shape())
-        meta = MetadataCatalog.get(cfg.DATASETS.TRAIN[0]) if cfg.DATASETS.TRAIN else None
         thing_map = getattr(meta, "thing_dataset_id_to_contiguous_id", None) if meta else None
         thing_ids = sorted(thing_map.values()) if thing_map else list(range(num_classes))
         hyperbolic, extra = None, {}
@@ -147,8 +153,14 @@ class Hyp2Former(nn.Module):
             if unknown_id is None and cfg.DATASETS.TEST:
                 unknown_id = getattr(MetadataCatalog.get(cfg.DATASETS.TEST[0]), "unknown_contiguous_id", None)
         hook = build_inference_hook(cfg, hyperbolic.hierarchy if hyperbolic is not None else None, unknown_id)
+        scorer = None
+        if cfg.MODEL.HYP2FORMER.MINING.DIAGNOSTICS and hyperbolic is not None:
+            scorer = hook if isinstance(hook, HierarchyMining) else HierarchyMining.from_config(
+                cfg, hyperbolic.hierarchy, num_classes + 1 if unknown_id is None else unknown_id)
         return {
             "inference_hook": hook,
+            "mining_scorer": scorer,
+            "mining_diagnostics": bool(cfg.MODEL.HYP2FORMER.MINING.DIAGNOSTICS),
             "backbone": backbone,
             "sem_seg_head": head,
             "hyperbolic": hyperbolic,
@@ -257,14 +269,9 @@ class Hyp2Former(nn.Module):
             masks = upsample(b, None, image_size, height, width) if all_masks else None
             extra = None if unknowns is None else unknowns.image(b)
             known_b = known.image(b)
-            if extra is not None and extra.max_segments is not None:
-                # K counts segments: a first competition on the native 1/4-scale masks.
-                sy, sx = padded[0] / low_masks.shape[-2], padded[1] / low_masks.shape[-1]
-                low = low_masks[b, :, : math.ceil(image_size[0] / sy), : math.ceil(image_size[1] / sx)]
-                extra = self.panoptic_inference.cap_extra(low, extra, known_b)
             res: dict = {}
             if self.panoptic_on:
-                if masks is not None:
+                if masks is not None:  # the merge caps the extra selection on these masks itself
                     res["panoptic_seg"] = self.panoptic_inference(mask_cls[b], masks, extra, known_b)
                 else:
                     part = known_b.keep if extra is None else known_b.keep | extra.keep
@@ -272,8 +279,11 @@ class Hyp2Former(nn.Module):
                     if idx.numel() == 0:
                         pan, info = torch.zeros((height, width), dtype=torch.int32, device=self.device), []
                     else:
-                        pan, info = self.panoptic_inference(mask_cls[b], upsample(b, idx, image_size, height, width),
-                                                            extra, known_b, mask_index=idx)
+                        sub = upsample(b, idx, image_size, height, width)
+                        if extra is not None and extra.max_segments is not None:
+                            # K counts segments: a first competition on the same output-resolution masks.
+                            extra = self.panoptic_inference.cap_extra(sub, extra, known_b, mask_index=idx)
+                        pan, info = self.panoptic_inference(mask_cls[b], sub, extra, known_b, mask_index=idx)
                     res["panoptic_seg"] = (pan, info)
                 if extra is not None:
                     # Semantic and instance outputs show the extra (unknown) queries that won a segment.
@@ -286,8 +296,24 @@ class Hyp2Former(nn.Module):
                 res["instances"] = self.instance_inference(mask_cls[b], masks, extra)
             if distances is not None:
                 res["proxy_distances"] = distances[b]  # [Q, P]; segments_info's "query" indexes it
+            if self.mining_diagnostics:
+                res["mining_candidates"] = self._candidates(
+                    known_b, None if distances is None else distances[b],
+                    lambda q, b=b, s=image_size, h=height, w=width: upsample(b, q, s, h, w))
             results.append(res)
         return results
+
+    def _candidates(self, known: QuerySelection, distances: Tensor | None, upsample) -> dict:
+        """The queries not kept as known (every mining mode's candidates) of one image:
+        ``queries [N]``, binary ``masks [N, H, W]`` (output resolution), ``s [N]`` and
+        ``consistent [N]`` from the mining scorer (``None`` without one)."""
+        q = (~known.keep).nonzero().squeeze(1)
+        masks = upsample(q) > 0 if q.numel() else torch.zeros((0, 1, 1), dtype=torch.bool, device=self.device)
+        s = consistent = None
+        if self.mining_scorer is not None and distances is not None:
+            s_all, cons_all, _, _ = self.mining_scorer.scores(distances)
+            s, consistent = s_all[q], cons_all[q]
+        return {"queries": q, "masks": masks, "s": s, "consistent": consistent}
 
     def semantic_inference(self, mask_cls: Tensor, masks: Tensor, extra: QuerySelection | None) -> Tensor:
         """``[K, H, W]`` class scores; with unknowns ``[K + 2, H, W]`` (slot ``K`` is no-object,

@@ -9,8 +9,9 @@ class merge into one.
 Extra segments (Hyp2Former's ``unknown`` instances) join the same competition through
 ``extra``: a selection of queries with their own labels and scores, decided by an inference
 hook before the merge. A selection may cap its own segments (``max_segments``): then a first
-competition (of the known and all extra queries) finds the extra queries that would win a
-segment, and only the ``max_segments`` of them with the highest ``rank`` enter the real one.
+competition (of the known and all extra queries, on the same output-resolution masks) finds
+the extra queries that would win a segment, and only the ``max_segments`` of them with the
+highest ``rank`` enter the real one.
 """
 
 from __future__ import annotations
@@ -237,17 +238,32 @@ class PanopticInference(nn.Module):
         valid = (final_area > 0) & (won_area >= orig_area * self.overlap_threshold)
         return winner, won_fg, valid
 
-    def cap_extra(self, mask_pred: Tensor, extra: QuerySelection, known: QuerySelection) -> QuerySelection:
+    def cap_extra(self, mask_pred: Tensor, extra: QuerySelection, known: QuerySelection,
+                  mask_index: Tensor | None = None) -> QuerySelection:
         """Apply ``extra.max_segments``: run the competition of the known and extra queries on
-        ``mask_pred`` ``[Q, h, w]`` (any resolution; the model passes its native 1/4-scale
-        masks, which makes this step cheap) and keep, of the extra queries that survive it, the
-        ``max_segments`` with the highest ``rank``. Returns the extra selection without a cap;
-        the known queries then face only those in the real competition."""
+        ``mask_pred`` and keep, of the extra queries that survive it, the ``max_segments`` with
+        the highest ``rank``. Returns the extra selection without a cap; the known queries then
+        face only those in the real competition.
+
+        ``mask_pred`` is ``[Q, H, W]``, or ``[N, H, W]`` for the sorted queries ``mask_index``
+        (which must hold every query of both selections). The model passes output-resolution
+        masks, the ones the real competition uses, so that this first competition keeps
+        exactly the segments the real one would keep without the cap (coarser masks drop
+        small segments that survive at full resolution).
+        """
         if extra.max_segments is None:
             return extra
-        # All Q queries compete; those in neither selection get score -1, so they win no pixel
-        # (every competing query's score * mask prob is >= 0) and are never valid.
+        # Queries in neither selection get score -1, so they win no pixel (every competing
+        # query's score * mask prob is >= 0) and are never valid.
         keep, _, scores = self._merged(known, extra)
-        _, _, valid = self._compete(mask_pred, torch.where(keep, scores, -1.0))
+        comp = torch.where(keep, scores, -1.0)
+        if mask_index is None:
+            _, _, valid = self._compete(mask_pred, comp)
+        else:
+            if int(keep[mask_index].sum()) != int(keep.sum()):
+                raise ValueError("mask_index must hold every query kept by the known or extra selection")
+            _, _, valid_part = self._compete(mask_pred, comp[mask_index])
+            valid = torch.zeros_like(keep)
+            valid[mask_index] = valid_part
         survivors = _top_ranked(valid & extra.keep, extra.priority, extra.max_segments)
         return QuerySelection(survivors, extra.labels, extra.scores, extra.rank, None)

@@ -61,9 +61,13 @@ def _unknown_scores(mask_cls: Tensor, unknown_score: str | float) -> Tensor:
     return torch.full(mask_cls.shape[:-1], float(unknown_score), device=mask_cls.device)
 
 
-def _parse_score(value: str) -> str | float:
-    if value == "objectness":
-        return value
+def _parse_score(value: str | float | None) -> str | float:
+    """``MINING.UNKNOWN_SCORE``: ``None`` / ``'objectness'`` -> ``'objectness'``; a number (or a
+    numeric string) in ``[0, 1]`` -> that float."""
+    if value is None or value == "objectness":
+        return "objectness"
+    if isinstance(value, bool):
+        raise ValueError(f"MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE must be 'objectness' or a number, got {value!r}")
     try:
         v = float(value)
     except ValueError as e:

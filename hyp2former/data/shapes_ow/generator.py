@@ -1,20 +1,50 @@
-"""Procedural open-world panoptic dataset ``shapes_ow`` (COCO panoptic format).
+"""Procedural open-world panoptic dataset ``shapes_ow`` (COCO panoptic format), version 2.
 
-Each image is a textured background split into one or two *stuff* regions, with 2–6
-*thing* shapes of random colour, scale and rotation drawn on top (later shapes occlude
-earlier ones). Shape carries the class; colour does not. The class list (and the hierarchy in
-``hyp2former/data/hierarchies/shapes_ow.yaml``) is read from ``categories.json`` beside this
-file:
+Version 2 is built so that the paper's mechanism can be tested on it (DESIGN §11). Its design
+rules were fixed before any model was trained on it, and ``tests/test_shapes_ow.py`` asserts
+each of them:
 
-* stuff: ``stripes``, ``checker``, ``noise`` (texture classes);
-* things in three super-categories, three known classes each, plus one held-out *unknown*
-  class per super-category that belongs there by shape: polygon (triangle, square,
-  pentagon | hexagon), round (circle, ring, half_disc | crescent), block (plus, tee, ell |
-  letter_h).
+1. **Taxonomy** (``categories.json`` beside this file; hierarchies ``shapes_ow.yaml`` (H4),
+   ``shapes_ow_h3.yaml`` and ``shapes_ow_h5.yaml`` over the same classes). Five thing families
+   of four known classes, each family defined by a silhouette trait that its held-out class
+   shares:
 
-Splits: ``train`` and ``val_closed`` never contain an unknown shape; in ``val_open`` every
-image holds at least one, and its GT labels each of them ``unknown`` (one thing category,
-``UNKNOWN_ID``) with the original class kept in ``original_category_id``.
+   * ``polygon`` (convex, straight edges): triangle, square, rhombus, rectangle | trapezoid;
+   * ``round`` (outline of circular / elliptic arcs, at most one straight cut): circle,
+     ellipse, half_disc, quarter_disc | crescent;
+   * ``block`` (union of axis-aligned bars of one width): plus, tee, ell, letter_h | zigzag;
+   * ``star`` (radial spikes): star4, star5, star6, star8 | star3;
+   * ``frame`` (hollow outline of a convex shape): ring, square_frame, diamond_frame,
+     oval_frame | triangle_frame.
+
+   Eight stuff classes in three groups: ``pattern`` (stripes, checker), ``natural`` (clouds,
+   grain) and ``clutter`` (blobs, scribbles, fragments, specks), so ``background`` has real
+   structure and no node of H4 has a single child.
+2. **Unknowns chosen by a rule stated in advance**, not by model behaviour: each family's
+   held-out class has a best-aligned mask IoU (:func:`best_aligned_iou`: equal area, centroids
+   aligned, maximised over rotation and ±25 % scale) of at most :data:`DISTINCTNESS_BOUND` with
+   every known class of its family. Two *out-of-taxonomy* held-out classes, ``wave`` (a thin
+   sinusoidal band) and ``bolt`` (a zig-zag lightning polygon), share no family's trait and
+   stay within the same bound against every known class (the Lost&Found case). The
+   ``kind`` field of a held-out class (``within`` / ``outside``) lets every table report the
+   two kinds apart.
+3. **Sources of false unknowns, in every split**: amorphous clutter labelled as stuff (solid
+   ``blobs``, thick ``scribbles``, ``fragments`` of a foreign texture, scattered ``specks``),
+   2–4 background regions with irregular (noise-warped Voronoi) borders, and appearance
+   variation inside every stuff class (colours, period, angle, scale drawn per region). They
+   are evaluated segments (never VOID), so an ``unknown`` predicted on them is a false
+   positive.
+4. **Splits**: ``train`` and ``val_closed`` never contain a held-out shape; ``val_open_tune``
+   (the only split on which any mining setting may be chosen) and ``val_open`` (report only)
+   hold at least one unknown per image, half of the forced ones of each kind, and label each
+   ``unknown`` (one thing category, ``UNKNOWN_ID``) with the original class kept in
+   ``original_category_id`` and its kind in ``unknown_kind``. Every split draws from its own
+   seed stream.
+
+Things: 2–6 shapes (radius 15–30 px) of random colour, scale and rotation per image, drawn on top of the clutter
+(later shapes occlude earlier ones). Shape carries the class; colour does not. A segment that
+occlusion leaves with less than :data:`MIN_VISIBLE_FRACTION` of its pixels (things) or fewer
+than :data:`MIN_VISIBLE_PIXELS` pixels becomes VOID.
 
 Output is byte-identical for the same seed and version: every image draws from its own
 ``numpy.random.default_rng([seed, split, index])`` and PNGs are written without timestamps.
@@ -26,6 +56,8 @@ import json
 import math
 import os
 import shutil
+import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,21 +65,30 @@ import cv2
 import numpy as np
 
 __all__ = [
+    "DISTINCTNESS_BOUND",
     "GENERATOR_VERSION",
     "SPLITS",
+    "OPEN_SPLITS",
     "ShapesOWSpec",
+    "best_aligned_iou",
+    "draw_shape",
     "load_categories",
     "generate_split",
     "generate_shapes_ow",
     "id2rgb",
+    "shape_polygons",
 ]
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 CATEGORIES_FILE = Path(__file__).with_name("categories.json")
-SPLIT_CODES = {"train": 0, "val_closed": 1, "val_open": 2}
+SPLIT_CODES = {"train": 0, "val_closed": 1, "val_open": 2, "val_open_tune": 3}
 SPLITS = tuple(SPLIT_CODES)
-MIN_VISIBLE_FRACTION = 0.35  # an occluded shape keeps at least this share of its pixels
+OPEN_SPLITS = ("val_open", "val_open_tune")
+MIN_VISIBLE_FRACTION = 0.35  # an occluded thing keeps at least this share of its pixels
 MIN_VISIBLE_PIXELS = 30
+DISTINCTNESS_BOUND = 0.72  # max best-aligned IoU of a held-out class with a known class it is compared to
+P_EXTRA_UNKNOWN = 0.2  # open splits: chance that a non-forced thing is held-out too
+BAR = 0.28  # half-width of a block bar, in unit shape coordinates
 
 
 @dataclass(frozen=True)
@@ -56,21 +97,22 @@ class ShapesOWSpec:
 
     seed: int = 0
     image_size: int = 128
-    num_images: tuple[tuple[str, int], ...] = (("train", 4000), ("val_closed", 200), ("val_open", 200))
+    num_images: tuple[tuple[str, int], ...] = (
+        ("train", 4000), ("val_closed", 200), ("val_open", 300), ("val_open_tune", 200))
     min_things: int = 2
     max_things: int = 6
-    min_scale: float = 12.0  # shape radius in px
-    max_scale: float = 26.0
+    min_scale: float = 15.0  # shape radius in px
+    max_scale: float = 30.0
 
     def count(self, split: str) -> int:
-        return dict(self.num_images)[split]
+        return dict(self.num_images).get(split, 0)
 
     def fingerprint(self) -> str:
         return json.dumps({"version": GENERATOR_VERSION, **self.__dict__}, sort_keys=True)
 
 
 def load_categories() -> dict:
-    """The category table: ``{"things": [...], "stuff": [...], "unknown": {...}}``."""
+    """The category table: ``{"things": [...], "held_out": [...], "stuff": [...], "unknown": {...}}``."""
     with open(CATEGORIES_FILE) as f:
         return json.load(f)
 
@@ -82,63 +124,86 @@ def id2rgb(ids: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------- shapes (unit polygons)
-def _regular(n: int, phase: float = 0.0) -> np.ndarray:
+def _regular(n: int, phase: float = 0.0, r: float = 1.0) -> np.ndarray:
     t = phase + np.arange(n) * 2 * math.pi / n
-    return np.stack([np.cos(t), np.sin(t)], -1)
+    return np.stack([r * np.cos(t), r * np.sin(t)], -1)
 
 
 def _star(points: int, inner: float) -> np.ndarray:
-    t = np.arange(2 * points) * math.pi / points
+    t = -math.pi / 2 + np.arange(2 * points) * math.pi / points
     r = np.where(np.arange(2 * points) % 2 == 0, 1.0, inner)
     return np.stack([r * np.cos(t), r * np.sin(t)], -1)
 
 
-def _arc(a0: float, a1: float, r: float, n: int = 48) -> np.ndarray:
+def _arc(a0: float, a1: float, r: float = 1.0, n: int = 48, sx: float = 1.0, sy: float = 1.0) -> np.ndarray:
     t = np.linspace(a0, a1, n)
-    return np.stack([r * np.cos(t), r * np.sin(t)], -1)
+    return np.stack([r * sx * np.cos(t), r * sy * np.sin(t)], -1)
 
 
 def _bars(rects: list[tuple[float, float, float, float]]) -> list[np.ndarray]:
-    return [np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]) for x0, y0, x1, y1 in rects]
+    return [np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float) for x0, y0, x1, y1 in rects]
+
+
+def _wave() -> np.ndarray:
+    x = np.linspace(-1, 1, 40)
+    y = 0.45 * np.sin(x * math.pi * 1.5)
+    return np.concatenate([np.stack([x, y + 0.22], -1), np.stack([x[::-1], y[::-1] - 0.22], -1)])
+
+
+_W = BAR
+_DIAMOND = np.array([[1.0, 0.0], [0.0, 0.6], [-1.0, 0.0], [0.0, -0.6]])
+_SHAPES: dict[str, Callable[[], tuple[list[np.ndarray], list[np.ndarray]]]] = {
+    # polygon: convex, straight edges
+    "triangle": lambda: ([_regular(3, -math.pi / 2)], []),
+    "square": lambda: ([_regular(4, math.pi / 4)], []),
+    "rhombus": lambda: ([np.array([[1.0, 0.0], [0.0, 0.5], [-1.0, 0.0], [0.0, -0.5]])], []),
+    "rectangle": lambda: ([np.array([[1.0, 0.4], [-1.0, 0.4], [-1.0, -0.4], [1.0, -0.4]])], []),
+    "trapezoid": lambda: ([np.array([[1.0, -0.5], [0.4, 0.5], [-0.4, 0.5], [-1.0, -0.5]])], []),
+    # round: circular / elliptic arcs, at most one straight cut
+    "circle": lambda: ([_arc(0, 2 * math.pi, n=64)], []),
+    "ellipse": lambda: ([_arc(0, 2 * math.pi, n=64, sy=0.5)], []),
+    "half_disc": lambda: ([_arc(0, math.pi, n=48)], []),
+    "quarter_disc": lambda: ([np.concatenate([[[0.0, 0.0]], _arc(0, math.pi / 2, n=32)])], []),
+    "crescent": lambda: ([np.concatenate([_arc(-math.pi / 2, math.pi / 2, n=48),
+                                          _arc(math.pi / 2, -math.pi / 2, n=48, sx=0.45)])], []),
+    # block: axis-aligned bars of half-width BAR
+    "plus": lambda: (_bars([(-1, -_W, 1, _W), (-_W, -1, _W, 1)]), []),
+    "tee": lambda: (_bars([(-1, -1, 1, -1 + 2 * _W), (-_W, -1, _W, 1)]), []),
+    "ell": lambda: (_bars([(-0.8, -1, -0.8 + 2 * _W, 1), (-0.8, 1 - 2 * _W, 0.9, 1)]), []),
+    "letter_h": lambda: (_bars([(-0.9, -1, -0.9 + 2 * _W, 1), (0.9 - 2 * _W, -1, 0.9, 1), (-0.9, -_W, 0.9, _W)]), []),
+    "zigzag": lambda: (_bars([(-1, -1, _W, -1 + 2 * _W), (-_W, -1, _W, 1), (-_W, 1 - 2 * _W, 1, 1)]), []),
+    # star: radial spikes
+    "star3": lambda: ([_star(3, 0.3)], []),
+    "star4": lambda: ([_star(4, 0.35)], []),
+    "star5": lambda: ([_star(5, 0.42)], []),
+    "star6": lambda: ([_star(6, 0.5)], []),
+    "star8": lambda: ([_star(8, 0.6)], []),
+    # frame: hollow outline of a convex shape
+    "ring": lambda: ([_arc(0, 2 * math.pi, n=64)], [_arc(0, 2 * math.pi, 0.6, 48)]),
+    "square_frame": lambda: ([_regular(4, math.pi / 4)], [_regular(4, math.pi / 4, 0.6)]),
+    "diamond_frame": lambda: ([_DIAMOND], [_DIAMOND * 0.55]),
+    "oval_frame": lambda: ([_arc(0, 2 * math.pi, n=64, sy=0.55)], [_arc(0, 2 * math.pi, 0.6, 48, sy=0.45)]),
+    "triangle_frame": lambda: ([_regular(3, -math.pi / 2)], [_regular(3, -math.pi / 2, 0.5)]),
+    # out of taxonomy: no family's trait
+    "wave": lambda: ([_wave()], []),
+    "bolt": lambda: ([np.array([[-0.3, -1], [0.5, -1], [0.1, -0.15], [0.6, -0.15], [-0.4, 1],
+                                [-0.05, 0.1], [-0.55, 0.1]])], []),
+}
 
 
 def shape_polygons(kind: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Unit-size outline of a shape: (filled polygons, hole polygons) in ``[-1, 1]²``."""
-    holes: list[np.ndarray] = []
-    if kind == "triangle":
-        polys = [_regular(3, -math.pi / 2)]
-    elif kind == "square":
-        polys = [_regular(4, math.pi / 4) * math.sqrt(2) * 0.8]
-    elif kind == "pentagon":
-        polys = [_regular(5, -math.pi / 2)]
-    elif kind == "hexagon":
-        polys = [_regular(6)]
-    elif kind == "circle":
-        polys = [_arc(0, 2 * math.pi, 1.0, 64)]
-    elif kind == "ring":
-        polys, holes = [_arc(0, 2 * math.pi, 1.0, 64)], [_arc(0, 2 * math.pi, 0.55, 48)]
-    elif kind == "half_disc":
-        polys = [_arc(0, math.pi, 1.0, 48) + np.array([0.0, -0.4])]
-    elif kind == "crescent":
-        outer = _arc(-math.pi / 2, math.pi / 2, 1.0, 48)
-        inner = _arc(math.pi / 2, -math.pi / 2, 1.0, 48) * np.array([0.45, 1.0])
-        polys = [np.concatenate([outer, inner])]
-    elif kind == "plus":
-        polys = _bars([(-1, -0.3, 1, 0.3), (-0.3, -1, 0.3, 1)])
-    elif kind == "tee":
-        polys = _bars([(-1, -1, 1, -0.45), (-0.3, -1, 0.3, 1)])
-    elif kind == "ell":
-        polys = _bars([(-0.8, -1, -0.2, 1), (-0.8, 0.45, 0.9, 1)])
-    elif kind == "letter_h":
-        polys = _bars([(-0.9, -1, -0.35, 1), (0.35, -1, 0.9, 1), (-0.9, -0.25, 0.9, 0.25)])
-    elif kind == "star":
-        polys = [_star(5, 0.45)]
-    else:
-        raise KeyError(f"unknown shape kind {kind!r}")
-    return polys, holes
+    if kind not in _SHAPES:
+        raise KeyError(f"unknown shape kind {kind!r}; known: {sorted(_SHAPES)}")
+    return _SHAPES[kind]()
 
 
-def _draw_shape(size: int, kind: str, cx: float, cy: float, r: float, angle: float) -> np.ndarray:
+def draw_shape(size: int, kind: str, cx: float, cy: float, r: float, angle: float) -> np.ndarray:
+    """Mask ``[size, size]`` bool of shape ``kind`` with radius ``r`` px at ``(cx, cy)``.
+
+    Each polygon is filled on its own (``cv2.fillPoly`` with several polygons would XOR
+    their overlaps), then the holes are cleared.
+    """
     polys, holes = shape_polygons(kind)
     rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
     mask = np.zeros((size, size), np.uint8)
@@ -148,76 +213,199 @@ def _draw_shape(size: int, kind: str, cx: float, cy: float, r: float, angle: flo
         q = (p @ rot.T) * r + np.array([cx, cy])
         return np.round(q * (1 << shift)).astype(np.int32)
 
-    cv2.fillPoly(mask, [to_px(p) for p in polys], 1, lineType=cv2.LINE_8, shift=shift)
-    if holes:
-        cv2.fillPoly(mask, [to_px(p) for p in holes], 0, lineType=cv2.LINE_8, shift=shift)
+    for p in polys:
+        cv2.fillPoly(mask, [to_px(p)], 1, lineType=cv2.LINE_8, shift=shift)
+    for p in holes:
+        cv2.fillPoly(mask, [to_px(p)], 0, lineType=cv2.LINE_8, shift=shift)
     return mask.astype(bool)
 
 
-# ----------------------------------------------------------------- stuff textures
-def _texture(kind: str, size: int, rng: np.random.Generator) -> np.ndarray:
+def _canonical(kind: str, size: int, area: float, angle: float) -> np.ndarray:
+    """``kind`` rotated by ``angle`` with ``area`` pixels, its centroid at the canvas centre."""
+    probe = draw_shape(size, kind, size / 2, size / 2, size / 4, angle)
+    r = size / 4 * math.sqrt(area / max(int(probe.sum()), 1))
+    m = draw_shape(size, kind, size / 2, size / 2, r, angle)
+    ys, xs = np.nonzero(m)
+    shift = np.float32([[1, 0, size / 2 - xs.mean()], [0, 1, size / 2 - ys.mean()]])
+    return cv2.warpAffine(m.astype(np.uint8), shift, (size, size), flags=cv2.INTER_NEAREST).astype(bool)
+
+
+def best_aligned_iou(a: str, b: str, size: int = 128, rotations: int = 72,
+                     scales: tuple[float, ...] = (0.8, 0.9, 1.0, 1.1, 1.25)) -> float:
+    """Best mask IoU of shape ``b`` against shape ``a`` over rotation and scale.
+
+    Both are rasterised on a ``size`` canvas with their centroids at the centre; ``a`` with
+    ``size² / 6.5`` pixels, ``b`` with that area times each of ``scales`` and rotated by each
+    of ``rotations`` equal steps. Shapes are never mirrored (the generator only rotates them).
+    """
+    area = size * size / 6.5
+    ref = _canonical(a, size, area, 0.0)
+    best = 0.0
+    for k in range(rotations):
+        for s in scales:
+            m = _canonical(b, size, area * s, 2 * math.pi * k / rotations)
+            best = max(best, float((ref & m).sum() / (ref | m).sum()))
+    return best
+
+
+# ----------------------------------------------------------------- stuff and clutter
+def _smooth_noise(size: int, cells: int, rng: np.random.Generator) -> np.ndarray:
+    """Smooth noise ``[size, size]`` in [0, 1] (bicubic upsampling of a ``cells²`` grid)."""
+    small = rng.random((cells, cells)).astype(np.float32)
+    return cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC).clip(0, 1)
+
+
+def _two_colours(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     c0 = rng.integers(0, 256, 3).astype(np.float32)
     c1 = rng.integers(0, 256, 3).astype(np.float32)
+    return c0, c1
+
+
+def _texture(kind: str, size: int, rng: np.random.Generator) -> np.ndarray:
+    """RGB float ``[size, size, 3]`` of a stuff texture; every parameter drawn per call."""
+    c0, c1 = _two_colours(rng)
     yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
     if kind == "stripes":
         th = rng.uniform(0, math.pi)
-        period = rng.uniform(6, 14)
-        t = (np.sin((xx * math.cos(th) + yy * math.sin(th)) * 2 * math.pi / period) > 0)
-        t = t.astype(np.float32)
+        period = rng.uniform(5, 14)
+        duty = rng.uniform(-0.5, 0.5)
+        t = (np.sin((xx * math.cos(th) + yy * math.sin(th)) * 2 * math.pi / period) > duty).astype(np.float32)
     elif kind == "checker":
-        cell = int(rng.integers(5, 11))
-        t = (((xx // cell) + (yy // cell)) % 2).astype(np.float32)
-    elif kind == "noise":
-        small = rng.random((size // 8, size // 8)).astype(np.float32)
-        t = cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC).clip(0, 1)
+        cell = rng.uniform(4, 11)
+        th = rng.uniform(0, math.pi / 2)
+        u, v = xx * math.cos(th) + yy * math.sin(th), -xx * math.sin(th) + yy * math.cos(th)
+        t = ((np.floor(u / cell) + np.floor(v / cell)) % 2).astype(np.float32)
+    elif kind == "clouds":  # smooth, low-frequency
+        t = _smooth_noise(size, int(rng.integers(3, 7)), rng)
+    elif kind == "grain":  # high-frequency speckle, slightly anisotropic
+        stretch = int(rng.integers(1, 3))
+        fine = rng.random((size // 2, size // (2 * stretch))).astype(np.float32)
+        t = cv2.resize(fine, (size, size), interpolation=cv2.INTER_NEAREST)
+        t = cv2.GaussianBlur(t, (0, 0), rng.uniform(0.4, 1.0))
+        t = ((t - t.min()) / max(float(np.ptp(t)), 1e-6))
     else:
         raise KeyError(f"unknown texture {kind!r}")
     return c0 * (1 - t[..., None]) + c1 * t[..., None]
 
 
+def _warped_voronoi(size: int, n: int, rng: np.random.Generator, warp: bool = True) -> np.ndarray:
+    """Region labels ``[size, size]`` in ``0..n-1``: Voronoi cells with noise-warped borders
+    (``warp=False``: the same cells, straight borders; for tests)."""
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
+    amp = rng.uniform(4, 12) * warp
+    wx = (_smooth_noise(size, 5, rng) - 0.5) * 2 * amp
+    wy = (_smooth_noise(size, 5, rng) - 0.5) * 2 * amp
+    seeds = rng.uniform(0, size, (n, 2)).astype(np.float32)
+    d = (xx[None] + wx - seeds[:, 0, None, None]) ** 2 + (yy[None] + wy - seeds[:, 1, None, None]) ** 2
+    return d.argmin(0)
+
+
+def _blob_mask(size: int, cx: float, cy: float, r: float, rng: np.random.Generator) -> np.ndarray:
+    """An amorphous blob: a closed polygon with a smooth random radius around ``(cx, cy)``."""
+    n = 24
+    t = np.arange(n) * 2 * math.pi / n
+    k = np.arange(1, 4)
+    amp = rng.uniform(0.1, 0.35, 3) / k
+    phase = rng.uniform(0, 2 * math.pi, 3)
+    rad = r * (1 + (amp[:, None] * np.sin(k[:, None] * t[None] + phase[:, None])).sum(0))
+    pts = np.stack([cx + rad * np.cos(t), cy + rad * np.sin(t)], -1)
+    m = np.zeros((size, size), np.uint8)
+    cv2.fillPoly(m, [np.round(pts * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
+    return m.astype(bool)
+
+
+def _clutter(kind: str, size: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Mask ``[S, S]`` bool and RGB float ``[S, S, 3]`` of one clutter stuff class."""
+    mask = np.zeros((size, size), bool)
+    colour = np.empty((size, size, 3), np.float32)
+    if kind == "blobs":
+        for _ in range(int(rng.integers(1, 5))):
+            m = _blob_mask(size, *rng.uniform(0, size, 2), rng.uniform(6, 14), rng)
+            colour[m] = rng.integers(0, 256, 3)
+            mask |= m
+    elif kind == "scribbles":
+        for _ in range(int(rng.integers(1, 4))):
+            steps = int(rng.integers(4, 9))
+            p = rng.uniform(0, size, 2)
+            heading = rng.uniform(0, 2 * math.pi)
+            pts = [p.copy()]
+            for _ in range(steps):
+                heading += rng.normal(0, 0.9)
+                p = p + rng.uniform(6, 14) * np.array([math.cos(heading), math.sin(heading)])
+                pts.append(p.copy())
+            m = np.zeros((size, size), np.uint8)
+            cv2.polylines(m, [np.round(np.array(pts)).astype(np.int32)], False, 1,
+                          thickness=int(rng.integers(3, 6)), lineType=cv2.LINE_8)
+            m = m.astype(bool)
+            colour[m] = rng.integers(0, 256, 3)
+            mask |= m
+    elif kind == "fragments":
+        tex = _texture(("stripes", "checker", "clouds", "grain")[int(rng.integers(4))], size, rng)
+        for _ in range(int(rng.integers(1, 4))):
+            mask |= _blob_mask(size, *rng.uniform(0, size, 2), rng.uniform(6, 13), rng)
+        colour[:] = tex
+    elif kind == "specks":
+        c = rng.integers(0, 256, 3)
+        m = np.zeros((size, size), np.uint8)
+        for _ in range(int(rng.integers(10, 30))):
+            cv2.circle(m, tuple(int(v) for v in rng.integers(0, size, 2)), int(rng.integers(2, 5)), 1, -1)
+        mask = m.astype(bool)
+        colour[:] = c
+    else:
+        raise KeyError(f"unknown clutter {kind!r}")
+    return mask, colour
+
+
+# ----------------------------------------------------------------- one image
 def _render(spec: ShapesOWSpec, split: str, index: int, cats: dict) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """One image: RGB ``[S, S, 3]`` uint8, segment ids ``[S, S]`` and segments_info."""
     rng = np.random.default_rng([spec.seed, SPLIT_CODES[split], index])
     s = spec.image_size
-    stuff = cats["stuff"]
-    things = cats["things"]
-    unknowns = cats["held_out"]
+    regions_cls = [c for c in cats["stuff"] if not c.get("clutter")]
+    clutter_cls = [c for c in cats["stuff"] if c.get("clutter")]
     image = np.zeros((s, s, 3), np.float32)
     ids = np.zeros((s, s), np.int64)
     segments: list[dict] = []
+    stuff_segment: dict[int, int] = {}  # category id -> segment id (one segment per stuff class)
 
-    # Background: one or two stuff regions split by a random line.
-    n_regions = 1 if rng.random() < 0.3 else 2
-    kinds = rng.choice(len(stuff), size=n_regions, replace=False)
-    yy, xx = np.mgrid[0:s, 0:s]
-    if n_regions == 1:
-        regions = [np.ones((s, s), bool)]
-    else:
-        th = rng.uniform(0, 2 * math.pi)
-        off = rng.uniform(-0.25, 0.25) * s
-        side = (xx - s / 2) * math.cos(th) + (yy - s / 2) * math.sin(th) > off
-        regions = [side, ~side]
-    for k, region in zip(kinds, regions):
-        cat = stuff[int(k)]
-        image[region] = _texture(cat["name"], s, rng)[region]
-        seg_id = len(segments) + 1
-        ids[region] = seg_id
-        segments.append({"id": seg_id, "category_id": cat["id"], "iscrowd": 0})
+    def paint_stuff(cat: dict, mask: np.ndarray, pixels: np.ndarray) -> None:
+        if cat["id"] not in stuff_segment:
+            stuff_segment[cat["id"]] = len(segments) + 1
+            segments.append({"id": len(segments) + 1, "category_id": cat["id"], "iscrowd": 0})
+        image[mask] = pixels[mask]
+        ids[mask] = stuff_segment[cat["id"]]
 
-    # Things, drawn in order; the open split forces at least one unknown.
+    # Background: 2-4 regions with warped borders, each a region stuff class (own appearance).
+    n_regions = int(rng.integers(2, 5))
+    labels = _warped_voronoi(s, n_regions, rng)
+    for r in range(n_regions):
+        cat = regions_cls[int(rng.integers(len(regions_cls)))]
+        paint_stuff(cat, labels == r, _texture(cat["name"], s, rng))
+    # Clutter: 0-2 clutter classes, under the things.
+    n_clutter = int(rng.choice([0, 1, 2], p=[0.2, 0.5, 0.3]))
+    for k in rng.choice(len(clutter_cls), size=n_clutter, replace=False):
+        cat = clutter_cls[int(k)]
+        mask, pixels = _clutter(cat["name"], s, rng)
+        shade = rng.uniform(0.85, 1.15, (s, s, 1)).astype(np.float32)
+        paint_stuff(cat, mask, (pixels * shade).clip(0, 255))
+
+    # Things, drawn in order; the open splits force at least one unknown (drawn last, on top).
+    held = cats["held_out"]
+    by_kind = {k: [c for c in held if c["kind"] == k] for k in ("within", "outside")}
+    is_open = split in OPEN_SPLITS
     n_things = int(rng.integers(spec.min_things, spec.max_things + 1))
-    pool = list(things)
     picks = []
-    for _ in range(n_things - (split == "val_open")):
-        src = unknowns if split == "val_open" and rng.random() < 0.25 else pool
+    for _ in range(n_things - is_open):
+        src = held if is_open and rng.random() < P_EXTRA_UNKNOWN else cats["things"]
         picks.append(src[int(rng.integers(len(src)))])
-    if split == "val_open":  # drawn last, on top: never occluded away
-        picks.append(unknowns[int(rng.integers(len(unknowns)))])
-    drawn: list[tuple[int, np.ndarray]] = []
+    if is_open:
+        pool = by_kind["within" if rng.random() < 0.5 else "outside"]
+        picks.append(pool[int(rng.integers(len(pool)))])
+    full_area: dict[int, int] = {}
     for cat in picks:
         r = rng.uniform(spec.min_scale, spec.max_scale)
         cx, cy = rng.uniform(r * 0.6, s - r * 0.6, 2)
-        mask = _draw_shape(s, cat["name"], cx, cy, r, rng.uniform(0, 2 * math.pi))
+        mask = draw_shape(s, cat["name"], cx, cy, r, rng.uniform(0, 2 * math.pi))
         if mask.sum() < MIN_VISIBLE_PIXELS:
             continue
         colour = rng.integers(0, 256, 3).astype(np.float32)
@@ -225,58 +413,45 @@ def _render(spec: ShapesOWSpec, split: str, index: int, cats: dict) -> tuple[np.
         image[mask] = (colour * shade)[mask].clip(0, 255)
         seg_id = len(segments) + 1
         ids[mask] = seg_id
-        seg = {"id": seg_id, "category_id": cat["id"], "iscrowd": 0}
-        segments.append(seg)
-        drawn.append((seg_id, mask))
+        segments.append({"id": seg_id, "category_id": cat["id"], "iscrowd": 0})
+        full_area[seg_id] = int(mask.sum())
 
-    # Drop segments that occlusion reduced below the visibility threshold (-> VOID).
-    keep = []
-    for seg in segments:
-        area = int((ids == seg["id"]).sum())
-        full = next((m.sum() for sid, m in drawn if sid == seg["id"]), area)
-        if area == 0 or (area < MIN_VISIBLE_FRACTION * full or area < MIN_VISIBLE_PIXELS):
-            ids[ids == seg["id"]] = 0
-            continue
-        keep.append(seg)
-    # Renumber segment ids 1.. and finish segments_info (bbox, area).
+    # Segments that occlusion reduced below the visibility rule become VOID; renumber 1..
+    areas = np.bincount(ids.ravel(), minlength=len(segments) + 1)
     final_ids = np.zeros_like(ids)
     infos = []
-    for new_id, seg in enumerate(keep, start=1):
+    for seg in segments:
+        area = int(areas[seg["id"]])
+        if area < MIN_VISIBLE_PIXELS or area < MIN_VISIBLE_FRACTION * full_area.get(seg["id"], area):
+            continue
         m = ids == seg["id"]
+        new_id = len(infos) + 1
         final_ids[m] = new_id
         ys, xs = np.nonzero(m)
-        infos.append(
-            {
-                **seg,
-                "id": new_id,
-                "area": int(m.sum()),
-                "bbox": [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1),
-                         int(ys.max() - ys.min() + 1)],
-            }
-        )
+        infos.append({**seg, "id": new_id, "area": area,
+                      "bbox": [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1),
+                               int(ys.max() - ys.min() + 1)]})
     noise = rng.normal(0, 4, image.shape).astype(np.float32)
     return (image + noise).clip(0, 255).astype(np.uint8), final_ids, infos
 
 
 def _relabel_unknowns(infos: list[dict], cats: dict) -> list[dict]:
-    held = {c["id"] for c in cats["held_out"]}
+    held = {c["id"]: c for c in cats["held_out"]}
     out = []
     for seg in infos:
         if seg["category_id"] in held:
             seg = {**seg, "original_category_id": seg["category_id"],
-                   "category_id": cats["unknown"]["id"]}
+                   "unknown_kind": held[seg["category_id"]]["kind"], "category_id": cats["unknown"]["id"]}
         out.append(seg)
     return out
 
 
 def _categories_json(cats: dict, split: str) -> list[dict]:
-    out = [
-        {k: c[k] for k in ("id", "name", "supercategory", "isthing", "color")}
-        for c in cats["things"] + cats["stuff"]
-    ]
-    if split == "val_open":
-        u = cats["unknown"]
-        out.append({k: u[k] for k in ("id", "name", "supercategory", "isthing", "color")})
+    keys = ("id", "name", "supercategory", "isthing", "color")
+    out = [{**{k: c[k] for k in keys}, **({"clutter": True} if c.get("clutter") else {})}
+           for c in cats["things"] + cats["stuff"]]
+    if split in OPEN_SPLITS:
+        out.append({k: cats["unknown"][k] for k in keys})
     return out
 
 
@@ -287,17 +462,21 @@ def _write_png(path: Path, rgb: np.ndarray) -> None:
     path.write_bytes(buf.tobytes())
 
 
-def generate_split(root: Path, split: str, spec: ShapesOWSpec) -> Path:
-    """Write ``images/<split>/``, ``panoptic/<split>/`` and ``annotations/panoptic_<split>.json``."""
+def generate_split(root: Path, split: str, spec: ShapesOWSpec, progress: bool = False) -> Path:
+    """Write ``images/<split>/``, ``panoptic/<split>/`` and ``annotations/panoptic_<split>.json``.
+
+    ``progress``: print a line per 10 % of the split to stderr.
+    """
     cats = load_categories()
     img_dir = root / "images" / split
     pan_dir = root / "panoptic" / split
     for d in (img_dir, pan_dir, root / "annotations"):
         d.mkdir(parents=True, exist_ok=True)
     images, annotations = [], []
-    for i in range(spec.count(split)):
+    n = spec.count(split)
+    for i in range(n):
         image, ids, infos = _render(spec, split, i, cats)
-        if split == "val_open":
+        if split in OPEN_SPLITS:
             infos = _relabel_unknowns(infos, cats)
         stem = f"{split}_{i:06d}"
         _write_png(img_dir / f"{stem}.png", image)
@@ -305,32 +484,43 @@ def generate_split(root: Path, split: str, spec: ShapesOWSpec) -> Path:
         images.append({"id": i, "file_name": f"{stem}.png", "width": spec.image_size,
                        "height": spec.image_size})
         annotations.append({"image_id": i, "file_name": f"{stem}.png", "segments_info": infos})
+        if progress and (i + 1) % max(n // 10, 1) == 0:
+            print(f"[shapes_ow] {split}: {i + 1}/{n} images", file=sys.stderr, flush=True)
     data = {
         "info": {"description": f"shapes_ow {split}", "generator": spec.fingerprint()},
         "images": images,
         "annotations": annotations,
         "categories": _categories_json(cats, split),
     }
+    if split in OPEN_SPLITS:  # what GT unknowns' original_category_id points at (for per-class recall)
+        data["held_out_categories"] = [{k: c[k] for k in ("id", "name", "supercategory", "kind")}
+                                       for c in cats["held_out"]]
     json_path = root / "annotations" / f"panoptic_{split}.json"
     json_path.write_text(json.dumps(data, sort_keys=True))
     return json_path
 
 
-def generate_shapes_ow(root: str | os.PathLike, spec: ShapesOWSpec = ShapesOWSpec(), force: bool = False) -> Path:
+def generate_shapes_ow(root: str | os.PathLike, spec: ShapesOWSpec = ShapesOWSpec(), force: bool = False,
+                       progress: bool | None = None) -> Path:
     """Generate every split under ``root`` unless an identical copy is already there.
 
     A ``FINGERPRINT`` file records the generator version and spec; a different one (or
     ``force``) regenerates from scratch. Writes into a temporary sibling folder first and
     renames it, so an interrupted run never leaves a half-written dataset behind.
+    ``progress`` (default: when stderr is a terminal or ``HYP2FORMER_PROGRESS=1``) prints
+    per-split progress lines.
     """
     root = Path(root)
     fp = root / "FINGERPRINT"
     if not force and fp.is_file() and fp.read_text() == spec.fingerprint():
         return root
+    if progress is None:
+        progress = sys.stderr.isatty() or os.environ.get("HYP2FORMER_PROGRESS") == "1"
     tmp = root.with_name(root.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     for split in SPLITS:
-        generate_split(tmp, split, spec)
+        if spec.count(split):
+            generate_split(tmp, split, spec, progress)
     (tmp / "FINGERPRINT").write_text(spec.fingerprint())
     shutil.rmtree(root, ignore_errors=True)
     tmp.rename(root)

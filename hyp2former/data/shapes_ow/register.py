@@ -11,18 +11,26 @@ from .generator import SPLITS, ShapesOWSpec, generate_shapes_ow, load_categories
 __all__ = ["register_shapes_ow", "shapes_ow_metadata"]
 
 LAYOUT = """  shapes_ow/
-    images/{train,val_closed,val_open}/*.png
-    panoptic/{train,val_closed,val_open}/*.png
-    annotations/panoptic_{train,val_closed,val_open}.json
+    images/{train,val_closed,val_open,val_open_tune}/*.png
+    panoptic/{train,val_closed,val_open,val_open_tune}/*.png
+    annotations/panoptic_{train,val_closed,val_open,val_open_tune}.json
   (generated automatically on first use)"""
 
 
 def shapes_ow_metadata() -> dict:
-    """Metadata shared by every split: 9 known things, 3 stuff, and `unknown`."""
+    """Metadata shared by every split: 20 known things, 8 stuff, and `unknown`.
+
+    Beyond the panoptic keys: ``hierarchy`` (the default H4 file), ``held_out_classes``
+    (dataset id -> name), ``held_out_kinds`` (dataset id -> ``within`` / ``outside``) and
+    ``clutter_dataset_ids`` (the amorphous clutter stuff classes), which the open-set
+    evaluator uses to report the two kinds of unknowns apart and false unknowns on clutter.
+    """
     cats = load_categories()
     meta = panoptic_metadata(cats["things"] + cats["stuff"], unknown=cats["unknown"])
     meta["hierarchy"] = "shapes_ow.yaml"
     meta["held_out_classes"] = {c["id"]: c["name"] for c in cats["held_out"]}
+    meta["held_out_kinds"] = {c["id"]: c["kind"] for c in cats["held_out"]}
+    meta["clutter_dataset_ids"] = [c["id"] for c in cats["stuff"] if c.get("clutter")]
     return meta
 
 
@@ -30,7 +38,8 @@ def register_shapes_ow(
     prefix: str = "shapes_ow", root: str | os.PathLike | None = None,
     spec: ShapesOWSpec = ShapesOWSpec(),
 ) -> list[str]:
-    """Register ``<prefix>_train``, ``<prefix>_val_closed`` and ``<prefix>_val_open``.
+    """Register ``<prefix>_<split>`` for every split of ``spec`` (``train``, ``val_closed``,
+    ``val_open``, ``val_open_tune``).
 
     ``root`` defaults to ``$DETECTRON2_DATASETS/shapes_ow`` (the variable is read when this
     runs, i.e. at ``import hyp2former`` for the default names). Returns the names.
@@ -39,6 +48,8 @@ def register_shapes_ow(
     base = Path(root) if root is not None else datasets_root() / "shapes_ow"
     names = []
     for split in SPLITS:
+        if not spec.count(split):
+            continue
         name = f"{prefix}_{split}"
         register_panoptic_dataset(
             name, meta,

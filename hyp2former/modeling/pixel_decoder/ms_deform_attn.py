@@ -220,5 +220,8 @@ class MSDeformAttn(nn.Module):
             reference_points[:, :, None, :, None, :]
             + offsets / normalizer[None, None, None, :, None, :]
         )
-        out = self._core(value, spatial_shapes, locations, weights)
-        return self.output_proj(out)
+        # The bilinear sampling in fp32 (an fp32 island under autocast): sampling locations in
+        # half precision are off by whole pixels on large maps.
+        with torch.autocast(device_type=value.device.type, enabled=False):
+            out = self._core(value.float(), spatial_shapes, locations.float(), weights.float())
+        return self.output_proj(out.to(value.dtype))

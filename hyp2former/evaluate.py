@@ -1,0 +1,106 @@
+"""Open-set panoptic evaluation of prediction files, for CI: ``python -m hyp2former.evaluate``.
+
+    python -m hyp2former.evaluate --gt-json GT.json --gt-folder GT_PNGS \\
+        --pred-json PRED.json --pred-folder PRED_PNGS [--unknown unknown|ID] \\
+        [--output report.json] [--closed-report CLOSED.json] [--subset] [--workers N] \\
+        [--min PQ_unk=25 --min PQ_known=55 ...] [--compare STORED.json --tolerance 1.0]
+
+Scores COCO-panoptic-format predictions (dataset category ids) against GT of the same format,
+with no model and no dataset catalog, writes one JSON report (``percent`` and ``fraction``
+blocks; totals, per-class, per-held-out-class recall, false unknowns; ``delta_PQ_known`` when
+``--closed-report`` gives the closed-world report of the same model) and prints a table.
+
+Gates: every ``--min KEY=VALUE`` (a percent metric of the report, e.g. ``PQ_unk``) must hold;
+``--compare`` fails when a PQ total of the stored report's ``percent`` block dropped by more than
+``--tolerance`` points. Exit status: 0 all gates hold, 1 a gate failed (each named on stderr),
+2 bad arguments or inputs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .evaluation.open_set_report import check_gates, compare_reports
+from .evaluation.panoptic_files import PanopticFilesError, evaluate_files
+
+TABLE_ROWS = (("known", "known"), ("known things", "known_th"), ("known stuff", "known_st"),
+              ("unknown", "unk"), ("unknown (within)", "unk_within"), ("unknown (outside)", "unk_outside"),
+              ("all (panopticapi All)", "all"), ("things (panopticapi Things)", "things"),
+              ("stuff (panopticapi Stuff)", "stuff"))
+
+
+def _gate(text: str) -> tuple[str, float]:
+    key, sep, value = text.partition("=")
+    try:
+        if not sep or not key:
+            raise ValueError
+        return key.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--min wants KEY=NUMBER (e.g. PQ_unk=25), got {text!r}") from None
+
+
+def table(report: dict) -> str:
+    pct = report["percent"]
+    lines = [f"{'total':30s} {'PQ':>7s} {'SQ':>7s} {'RQ':>7s}"]
+    for label, suffix in TABLE_ROWS:
+        if f"PQ_{suffix}" in pct:
+            lines.append(f"{label:30s} " + " ".join(f"{pct[f'{m}_{suffix}']:7.2f}" for m in ("PQ", "SQ", "RQ")))
+    if "delta_PQ_known" in pct:
+        lines.append(f"{'ΔPQ known (closed - open)':30s} {pct['delta_PQ_known']:7.2f}")
+    for name, r in report.get("unknown_recall", {}).items():
+        lines.append(f"unknown recall {name:15s} {r['recall_percent']:7.2f} ({r['matched']}/{r['total']})")
+    if report.get("false_unknowns"):
+        lines.append("false unknowns on: " + ", ".join(f"{k} {v}" for k, v in report["false_unknowns"].items()))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hyp2former.evaluate", description=__doc__.splitlines()[0])
+    ap.add_argument("--gt-json", required=True)
+    ap.add_argument("--gt-folder", required=True)
+    ap.add_argument("--pred-json", required=True)
+    ap.add_argument("--pred-folder", required=True)
+    ap.add_argument("--unknown", default="unknown", help="the unknown category: name or id ('none': closed world)")
+    ap.add_argument("--output", help="write the JSON report here")
+    ap.add_argument("--closed-report", help="report of the same model in the closed world: adds delta_PQ_known")
+    ap.add_argument("--subset", action="store_true", help="score only the GT images that have a prediction")
+    ap.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    ap.add_argument("--min", dest="gates", type=_gate, action="append", default=[], metavar="KEY=VALUE",
+                    help="fail unless the report's percent metric KEY >= VALUE (repeatable)")
+    ap.add_argument("--compare", help="a stored report: fail when a PQ total dropped by more than --tolerance")
+    ap.add_argument("--tolerance", type=float, default=0.0, help="points of PQ a --compare may drop (default 0)")
+    args = ap.parse_args(argv)
+    unknown: int | str | None = args.unknown
+    if args.unknown.lower() == "none":
+        unknown = None
+    elif args.unknown.isdigit():
+        unknown = int(args.unknown)
+    try:
+        report = evaluate_files(args.gt_json, args.gt_folder, args.pred_json, args.pred_folder, unknown=unknown,
+                                workers=args.workers, subset=args.subset)
+        if args.closed_report:
+            closed = json.loads(Path(args.closed_report).read_text())
+            delta = closed["percent"]["PQ_known"] - report["percent"]["PQ_known"]
+            report["percent"]["delta_PQ_known"] = delta
+            report["fraction"]["delta_PQ_known"] = delta / 100
+        stored = json.loads(Path(args.compare).read_text()) if args.compare else None
+    except (PanopticFilesError, OSError, KeyError, json.JSONDecodeError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.output:
+        Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.output).write_text(json.dumps(report, indent=2))
+    print(table(report))
+    failed = check_gates(report["percent"], dict(args.gates))
+    if stored is not None:
+        failed += compare_reports(report["percent"], stored.get("percent", stored), args.tolerance)
+    for f in failed:
+        print(f"gate failed: {f}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

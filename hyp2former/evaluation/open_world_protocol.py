@@ -1,0 +1,150 @@
+"""The open-world protocol of the paper's tables, for any trained model (zoo name or run folder).
+
+One *row* of a table = a model evaluated with one mining mode:
+
+* unknown PQ/SQ/RQ (all, within-taxonomy, out-of-taxonomy), unknown recall per held-out class,
+  false unknowns by place, the known PQ on the open split and AUROC of ``s`` (mining
+  diagnostics), all from one pass over the open split (``val_open``);
+* known PQ/SQ/RQ on ``val_closed`` with the same mode (the open-world setting) and
+  ``ΔPQ = PQ(val_closed, closed) − PQ(val_closed, mode)``.
+
+:func:`evaluate` runs one pass and caches its result as JSON; :func:`row` assembles a row;
+:func:`mean_sd` and :func:`seed_summary` aggregate rows over seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import time
+from pathlib import Path
+
+__all__ = ["ROW_KEYS", "evaluate", "mean_sd", "model_config", "row", "seed_summary"]
+
+# Row fields that are averaged over seeds (percent, or counts for false unknowns).
+ROW_KEYS = (
+    "PQ_unk", "SQ_unk", "RQ_unk", "PQ_unk_within", "PQ_unk_outside", "PQ_known", "SQ_known", "RQ_known",
+    "PQ_known_th", "PQ_known_st", "PQ_known_open", "delta_PQ", "AUROC_s", "AUROC_s_within", "AUROC_s_outside",
+    "false_unknown_stuff", "false_unknown_clutter", "false_unknown_known_thing", "false_unknown_total",
+)
+
+
+def model_config(name: str):
+    """Config of a zoo model or of a training output folder (its ``config.yaml`` and
+    ``model_final.pth``), weights set."""
+    import hyp2former
+    from hyp2former import model_zoo
+
+    run = Path(name)
+    if run.is_dir():
+        cfg = hyp2former.load_config(str(run / "config.yaml"))
+        cfg.defrost()
+        cfg.MODEL.WEIGHTS = str(run / "model_final.pth")
+        return cfg
+    return model_zoo.get_config(name)
+
+
+def _configure(cfg, mode: str, dataset: str, top_k: int | None, scope: str | None, beta: float | None,
+               diagnostics: bool):
+    cfg = cfg.clone()
+    cfg.defrost()
+    cfg.MODEL.DEVICE = "cpu"
+    mi = cfg.MODEL.HYP2FORMER.MINING
+    mi.MODE = mode
+    mi.DIAGNOSTICS = diagnostics and mode != "closed"
+    if top_k is not None:
+        mi.TOP_K = top_k
+    if scope is not None:
+        mi.TOP_K_SCOPE = scope
+    if beta is not None:
+        mi.BETA = beta
+    cfg.DATASETS.TEST = (dataset,)
+    cfg.freeze()
+    return cfg
+
+
+def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None, top_k: int | None = None,
+             scope: str | None = None, beta: float | None = None, diagnostics: bool = False) -> dict:
+    """Metrics (percent; counts for ``false_unknown/*`` and ``candidates/*``) of ``model``
+    with mining ``mode`` on ``dataset``, and seconds per image.
+
+    ``cache_dir``: a JSON per (mode, settings, dataset) there is reused when present;
+    ``top_k`` / ``scope`` / ``beta``: override the config's mining settings; ``diagnostics``:
+    also the AUROC of ``s`` and the candidate counts (for a split with unknowns).
+    """
+    tag = f"{mode}{'' if top_k is None else f'_k{top_k}'}{'' if scope is None else '_' + scope}" \
+          f"{'' if beta is None else f'_b{beta:g}'}{'_diag' if diagnostics else ''}__{dataset}"
+    cache = cache_dir / f"{tag}.json" if cache_dir is not None else None
+    if cache is not None and cache.is_file():
+        return json.loads(cache.read_text())
+    import torch
+    from detectron2.data import DatasetCatalog, build_detection_test_loader
+    from detectron2.evaluation import inference_on_dataset
+    from detectron2.modeling import build_model
+
+    import hyp2former
+    from hyp2former import model_zoo
+
+    cfg = _configure(model_config(model), mode, dataset, top_k, scope, beta, diagnostics)
+    net = build_model(cfg)
+    model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
+    net.eval()
+    loader = build_detection_test_loader(cfg, dataset, mapper=hyp2former.build_mapper(cfg, False))
+    evaluator = hyp2former.build_evaluator(cfg, dataset, None if cache_dir is None else str(cache_dir / tag))
+    start = time.perf_counter()
+    with torch.no_grad():
+        res = dict(inference_on_dataset(net, loader, evaluator)["panoptic_seg"])
+    seconds = (time.perf_counter() - start) / len(DatasetCatalog.get(dataset))
+    out = {"model": model, "mode": mode, "dataset": dataset, "top_k": top_k, "scope": scope, "beta": beta,
+           "metrics": {k: round(float(v), 4) for k, v in res.items()}, "s_per_image": round(seconds, 4)}
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps(out, indent=2))
+    return out
+
+
+def row(closed_known: dict, mode_known: dict, mode_open: dict) -> dict:
+    """A table row from three :func:`evaluate` results: closed mode on the closed split, the
+    row's mode on the closed split and on the open split."""
+    o, k = mode_open["metrics"], mode_known["metrics"]
+    fu = {p.split("/", 1)[1]: v for p, v in o.items() if p.startswith("false_unknown/")}
+    r = {
+        "PQ_unk": o.get("PQ_unk", 0.0), "SQ_unk": o.get("SQ_unk", 0.0), "RQ_unk": o.get("RQ_unk", 0.0),
+        "PQ_unk_within": o.get("PQ_unk_within", 0.0), "PQ_unk_outside": o.get("PQ_unk_outside", 0.0),
+        "PQ_known": k["PQ"], "SQ_known": k["SQ"], "RQ_known": k["RQ"], "PQ_known_th": k["PQ_th"],
+        "PQ_known_st": k["PQ_st"], "PQ_known_open": o["PQ"],
+        "delta_PQ": closed_known["metrics"]["PQ"] - k["PQ"],
+        "AUROC_s": o.get("AUROC_s", math.nan), "AUROC_s_within": o.get("AUROC_s_within", math.nan),
+        "AUROC_s_outside": o.get("AUROC_s_outside", math.nan),
+        "false_unknown_stuff": fu.get("stuff", 0), "false_unknown_clutter": fu.get("clutter", 0),
+        "false_unknown_known_thing": fu.get("known_thing", 0), "false_unknown_total": sum(fu.values()),
+        "unknown_recall": {p.split("/", 1)[1]: v for p, v in o.items() if p.startswith("unknown_recall/")},
+        "candidates": {p.split("/", 1)[1]: v for p, v in o.items() if p.startswith("candidates/")},
+    }
+    return {key: (round(v, 4) if isinstance(v, float) else v) for key, v in r.items()}
+
+
+def mean_sd(values: list[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation (0 for one value); NaNs are skipped (NaN if all are)."""
+    vals = [v for v in values if not (isinstance(v, float) and math.isnan(v))]
+    if not vals:
+        return math.nan, math.nan
+    return statistics.fmean(vals), statistics.stdev(vals) if len(vals) > 1 else 0.0
+
+
+def seed_summary(rows: dict[int, dict]) -> dict:
+    """``{seed: row}`` -> per key ``{"mean", "sd", "per_seed": {seed: value}}``, plus the
+    per-held-out-class recall the same way."""
+    out: dict = {"seeds": sorted(rows)}
+    for key in ROW_KEYS:
+        per = {s: rows[s][key] for s in sorted(rows) if key in rows[s]}
+        m, sd = mean_sd(list(per.values()))
+        out[key] = {"mean": m, "sd": sd, "per_seed": per}
+    classes = sorted({c for r in rows.values() for c in r.get("unknown_recall", {})})
+    out["unknown_recall"] = {}
+    for c in classes:
+        per = {s: rows[s]["unknown_recall"].get(c, math.nan) for s in sorted(rows)}
+        m, sd = mean_sd(list(per.values()))
+        out["unknown_recall"][c] = {"mean": m, "sd": sd, "per_seed": per}
+    return out

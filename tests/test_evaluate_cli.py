@@ -1,0 +1,172 @@
+"""The standalone open-set evaluator (report, files, CLI gates) against panopticapi."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from test_open_set_evaluator import CATS, _perturb, _random_image, _write
+
+from conftest import REPO
+from hyp2former.evaluate import main as evaluate_main
+from hyp2former.evaluation.open_set_report import OpenSetAccumulator, OpenSetSpec, auroc
+from hyp2former.evaluation.panoptic_files import PanopticFilesError, evaluate_files
+
+UNKNOWN = 100
+
+
+def _case(tmp_path, seed: int, n: int = 8, kinds: bool = False):
+    rng = np.random.default_rng(seed)
+    gts, preds = [], []
+    for i in range(n):
+        ids, segs = _random_image(rng)
+        for s in segs:
+            if s["category_id"] == UNKNOWN:
+                s["original_category_id"] = int(rng.choice([31, 32]))
+                if kinds:
+                    s["unknown_kind"] = "within" if s["original_category_id"] == 31 else "outside"
+        gts.append((ids, segs))
+        preds.append((np.zeros_like(ids), []) if i == 2 else _perturb(rng, ids, segs))
+    gj, gf = _write(tmp_path / "gt", gts, "gt")
+    pj, pf = _write(tmp_path / "pred", preds, "pred")
+    data = json.loads(open(gj).read())
+    data["held_out_categories"] = [{"id": 31, "name": "h31", "kind": "within"},
+                                   {"id": 32, "name": "h32", "kind": "outside"}]
+    open(gj, "w").write(json.dumps(data))
+    return gts, preds, (gj, gf, pj, pf)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_report_totals_equal_pq_compute_both_conventions(tmp_path, seed):
+    from panopticapi.evaluation import pq_compute
+
+    _, _, (gj, gf, pj, pf) = _case(tmp_path, seed)
+    ref = pq_compute(gj, pj, gf, pf)
+    rep = evaluate_files(gj, gf, pj, pf, workers=2, chunk=3)
+    frac = rep["fraction"]
+    # panopticapi's All / Things / Stuff include `unknown` (a thing category) ...
+    for name, ours in (("All", "all"), ("Things", "things"), ("Stuff", "stuff")):
+        for m in ("pq", "sq", "rq"):
+            assert frac[f"{m.upper()}_{ours}"] == pytest.approx(ref[name][m], abs=1e-12), (name, m)
+    # ... our `known` totals leave it out: the mean over the known categories' per-class values.
+    per = ref["per_class"]
+    for ours, cats in (("known", [1, 2, 7, 9]), ("known_th", [1, 2]), ("known_st", [7, 9]), ("unk", [UNKNOWN])):
+        got = {v["id"]: v["PQ"] / 100 for v in rep["per_class_percent"].values() if v["id"] in cats}
+        for c, v in got.items():  # the categories that occur, each equal to panopticapi's
+            assert v == pytest.approx(per[c]["pq"], abs=1e-12)
+        assert frac[f"PQ_{ours}"] == pytest.approx(np.mean(list(got.values())) if got else 0.0, abs=1e-12)
+    assert rep["percent"]["PQ_all"] == pytest.approx(100 * frac["PQ_all"])
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_unknown_kinds_are_scored_with_the_other_kind_as_crowd(tmp_path, seed):
+    from panopticapi.evaluation import pq_compute
+
+    gts, preds, (gj, gf, pj, pf) = _case(tmp_path, seed, kinds=True)
+    rep = evaluate_files(gj, gf, pj, pf, workers=0)
+    for kind in ("within", "outside"):
+        crowd = [(ids, [{**s, "iscrowd": 1} if s["category_id"] == UNKNOWN and s["unknown_kind"] != kind else s
+                        for s in segs]) for ids, segs in gts]
+        kj, kf = _write(tmp_path / f"gt_{kind}", crowd, f"gt_{kind}")
+        ref = pq_compute(kj, pj, kf, pf)["per_class"].get(UNKNOWN, {"pq": 0.0})
+        assert rep["fraction"][f"PQ_unk_{kind}"] == pytest.approx(ref["pq"], abs=1e-12), kind
+
+
+def test_recall_and_false_unknowns_on_a_hand_made_image():
+    spec = OpenSetSpec(frozenset({1}), frozenset({7, 8}), UNKNOWN, {1: "a", 7: "s", 8: "clutter", UNKNOWN: "unknown"},
+                       {31: "h31"}, {31: "within"}, frozenset({8}))
+    gt = np.zeros((10, 10), np.int64)
+    gt[:, :5], gt[:, 5:] = 1, 2  # stuff s | clutter
+    gt[0:3, 0:3] = 3  # an unknown (held-out 31)
+    gt[6:9, 6:9] = 4  # a known thing
+    gt_segs = [{"id": 1, "category_id": 7}, {"id": 2, "category_id": 8},
+               {"id": 3, "category_id": UNKNOWN, "original_category_id": 31, "unknown_kind": "within"},
+               {"id": 4, "category_id": 1}]
+    pred = np.zeros_like(gt)
+    pred[0:3, 0:3] = 1  # the unknown, found
+    pred[4:6, 0:4] = 2  # unknown on stuff
+    pred[0:2, 6:9] = 3  # unknown on clutter
+    pred[6:9, 6:9] = 4  # unknown on the known thing
+    pred_segs = [{"id": i, "category_id": UNKNOWN} for i in (1, 2, 3, 4)]
+    acc = OpenSetAccumulator(spec)
+    acc.add(gt, gt_segs, pred, pred_segs)
+    rep = acc.report()
+    assert rep["unknown_recall"]["h31"]["matched"] == 1 and rep["unknown_recall"]["h31"]["recall_percent"] == 100
+    assert rep["false_unknowns"] == {"stuff": 1, "clutter": 1, "known_thing": 1, "unknown_elsewhere": 0, "void": 0}
+    c = rep["per_class_percent"]["unknown"]
+    assert (c["TP"], c["FP"], c["FN"]) == (1, 3, 0)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_auroc_equals_pairwise_count(seed):
+    rng = np.random.default_rng(seed)
+    s = rng.integers(0, 5, 30).astype(float)  # ties
+    y = rng.random(30) < 0.4
+    pairs = [(a, b) for a, b in itertools.product(s[y], s[~y])]
+    ref = sum(1.0 if a > b else 0.5 if a == b else 0.0 for a, b in pairs) / len(pairs)
+    assert auroc(s, y) == pytest.approx(ref)
+    assert np.isnan(auroc(s, np.zeros(30, bool)))
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "hyp2former.evaluate", *args], cwd=REPO, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_cli_writes_a_report_and_enforces_gates(tmp_path):
+    _, _, (gj, gf, pj, pf) = _case(tmp_path, 0)
+    base = ["--gt-json", gj, "--gt-folder", gf, "--pred-json", pj, "--pred-folder", pf, "--workers", "1"]
+    out = tmp_path / "report.json"
+    assert evaluate_main([*base, "--output", str(out)]) == 0
+    rep = json.loads(out.read_text())
+    pq_all = rep["percent"]["PQ_all"]
+    assert rep["fraction"]["PQ_all"] == pytest.approx(pq_all / 100)
+    r = _cli(*base, "--min", f"PQ_all={pq_all - 1}", "--min", f"PQ_known={rep['percent']['PQ_known'] + 5}",
+             "--min", "PQ_nonsense=1")
+    assert r.returncode == 1
+    assert "gate failed: PQ_known" in r.stderr and "PQ_nonsense missing" in r.stderr
+    assert "gate failed: PQ_all" not in r.stderr
+    assert "panopticapi All" in r.stdout
+    # --compare against a stored report with a higher PQ fails beyond the tolerance only.
+    stored = {"percent": {**rep["percent"], "PQ_all": pq_all + 2.0}}
+    (tmp_path / "stored.json").write_text(json.dumps(stored))
+    assert evaluate_main([*base, "--compare", str(tmp_path / "stored.json"), "--tolerance", "2.5"]) == 0
+    assert evaluate_main([*base, "--compare", str(tmp_path / "stored.json"), "--tolerance", "1.0"]) == 1
+    # A closed-world report adds ΔPQ on the known classes.
+    closed = {"percent": {"PQ_known": rep["percent"]["PQ_known"] + 3.0}}
+    (tmp_path / "closed.json").write_text(json.dumps(closed))
+    assert evaluate_main([*base, "--closed-report", str(tmp_path / "closed.json"), "--output", str(out)]) == 0
+    assert json.loads(out.read_text())["percent"]["delta_PQ_known"] == pytest.approx(3.0)
+
+
+def test_cli_rejects_bad_inputs_with_status_2(tmp_path):
+    _, _, (gj, gf, pj, pf) = _case(tmp_path, 1)
+    base = ["--gt-json", gj, "--gt-folder", gf, "--pred-folder", pf, "--workers", "1"]
+    r = _cli(*base, "--pred-json", str(tmp_path / "missing.json"))
+    assert r.returncode == 2 and "missing.json" in r.stderr
+    data = json.loads(open(pj).read())
+    data["annotations"] = data["annotations"][:3]
+    (tmp_path / "few.json").write_text(json.dumps(data))
+    r = _cli(*base, "--pred-json", str(tmp_path / "few.json"))
+    assert r.returncode == 2 and "no prediction for GT image" in r.stderr
+    assert _cli(*base, "--pred-json", str(tmp_path / "few.json"), "--subset").returncode == 0
+    with pytest.raises(SystemExit):
+        evaluate_main([*base, "--pred-json", pj, "--min", "PQ_unk"])
+    data = json.loads(open(pj).read())
+    data["annotations"][0]["segments_info"].append({"id": 999, "category_id": 5})
+    (tmp_path / "badcat.json").write_text(json.dumps(data))
+    with pytest.raises(PanopticFilesError, match="categories"):
+        evaluate_files(gj, gf, str(tmp_path / "badcat.json"), pf, workers=0)
+
+
+def test_spec_names_unknown_by_id_or_name():
+    cats = [dict(c) for c in CATS]
+    assert OpenSetSpec.from_categories(cats, "unknown").unknown == UNKNOWN
+    assert OpenSetSpec.from_categories(cats, UNKNOWN).things == frozenset({1, 2})
+    assert OpenSetSpec.from_categories(cats, None).unknown is None
+    with pytest.raises(ValueError, match="not in the categories"):
+        OpenSetSpec.from_categories(cats, 555)

@@ -1,0 +1,74 @@
+"""The paper-tables tool: its plan, run states, seed summaries and tables (no training here)."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+
+import pytest
+
+from conftest import REPO
+from hyp2former.evaluation import open_world_protocol as owp
+
+
+def _tool():
+    spec = importlib.util.spec_from_file_location("paper_tables", REPO / "tools" / "paper_tables.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["paper_tables"] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_committed_plan_has_3_seeds_for_table5_and_2_for_every_ablation():
+    pt = _tool()
+    runs, tables = pt.load_plan(REPO / "docs" / "paper_tables" / "plan.yaml")
+    seeds: dict[str, set[int]] = {}
+    for r in runs:
+        seeds.setdefault(r.recipe, set()).add(r.seed)
+        assert (REPO / r.config).is_file()
+    table5 = {row["recipe"] for row in tables["table5"]["rows"]}
+    assert table5 == {"baseline", "hyp2former"} and all(len(seeds[r]) >= 3 for r in table5)
+    assert all(len(s) >= 2 for s in seeds.values())
+    assert {"table5", "table6", "table7", "curvature"} <= set(tables)
+    assert runs[0].name == "baseline_s42" and runs[1].name == "hyp2former_s42"
+
+
+def test_plan_errors_name_the_problem(tmp_path):
+    pt = _tool()
+    bad = tmp_path / "plan.yaml"
+    bad.write_text("recipes:\n  a: {config: x.yaml, seeds: [1]}\norder: [b_s1]\ntables: {}\n")
+    with pytest.raises(SystemExit, match="b_s1"):
+        pt.load_plan(bad)
+
+
+def test_run_states(tmp_path):
+    pt = _tool()
+    assert pt.run_state(tmp_path) == "new"
+    (tmp_path / "last_checkpoint").write_text("model_0000499.pth")
+    assert pt.run_state(tmp_path) == "partial"
+    (tmp_path / "model_final.pth").write_bytes(b"x")
+    assert pt.run_state(tmp_path) == "partial"  # not done until train_done.json exists
+    (tmp_path / "train_done.json").write_text("{}")
+    assert pt.run_state(tmp_path) == "done"
+
+
+def _row(pq_unk: float, auroc: float) -> dict:
+    r = {k: 1.0 for k in owp.ROW_KEYS}
+    r.update(PQ_unk=pq_unk, AUROC_s=auroc, unknown_recall={"star3": pq_unk}, candidates={})
+    return r
+
+
+def test_seed_summary_and_markdown():
+    s = owp.seed_summary({42: _row(10.0, 60.0), 43: _row(14.0, math.nan)})
+    assert s["PQ_unk"]["mean"] == pytest.approx(12.0) and s["PQ_unk"]["sd"] == pytest.approx(2.8284271)
+    assert s["AUROC_s"]["mean"] == 60.0 and s["AUROC_s"]["sd"] == 0.0  # NaN seeds are left out
+    assert s["unknown_recall"]["star3"]["per_seed"] == {42: 10.0, 43: 14.0}
+    pt = _tool()
+    result = {"tables": {"table5": {"title": "T5", "rows": [
+        {"label": "a", "recipe": "baseline", "mining": "all_remaining", "planned_seeds": 3, "summary": s},
+        {"label": "b", "recipe": "hyp2former", "mining": "hierarchy", "planned_seeds": 3,
+         "summary": owp.seed_summary({})}]}}}
+    md = pt.markdown_tables(result, "python tools/paper_tables.py")
+    assert "| a | 2 of 3 | 12.0 ± 2.8 |" in md and "| b | 0 of 3 | not run yet" in md
+    assert "s42: 10.0 / 1.0 / 60.0" in md and "s43: 14.0 / 1.0 / —" in md

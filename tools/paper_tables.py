@@ -1,0 +1,283 @@
+#!/usr/bin/env python
+"""The paper's ablations on ``shapes_ow`` v2, trained and evaluated by one command.
+
+    python tools/paper_tables.py [--jobs 2] [--threads 1] [--runs baseline_s42,...]
+        [--train-only | --eval-only] [--plan docs/paper_tables/plan.yaml]
+
+(``make paper-tables`` runs it with the defaults.) The plan file lists the recipes, their seeds,
+the training order and the tables. For every run ``<recipe>_s<seed>``, in the plan's order:
+
+1. **Train** ``tools/train_net.py --config-file <recipe> SEED <seed> OUTPUT_DIR
+   output/paper_tables/<run>`` (``--jobs`` runs at once, ``--threads`` torch threads each),
+   skipping a run whose ``model_final.pth`` and ``train_done.json`` exist and continuing an
+   interrupted one with ``--resume`` from its ``last_checkpoint``. A finished run's
+   ``config.yaml``, ``log.txt`` and ``train_info.json`` are copied to
+   ``docs/paper_tables/runs/<run>/``, ready to commit as it lands.
+2. **Evaluate** every finished run with each mining mode its tables need (plus ``closed``), on
+   ``val_closed`` and ``val_open``; each result is cached in ``output/paper_tables/<run>/eval/``
+   and collected into ``docs/paper_tables/runs/<run>/metrics.json``. The mining settings are the
+   config's (the paper's values and rules, β = 1 here); none is read from ``val_open``.
+3. **Tables**: ``docs/paper_tables/tables.md`` and ``tables.json`` with, per row, mean ± sd over
+   the finished seeds and the per-seed values; a row with fewer seeds than planned says so.
+
+Interrupting the command loses at most the iterations since each run's last checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+
+@dataclass(frozen=True)
+class Run:
+    recipe: str
+    seed: int
+    config: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.recipe}_s{self.seed}"
+
+
+def load_plan(path: Path) -> tuple[list[Run], dict]:
+    """Runs in training order and the table specs of a plan file; checks that they agree."""
+    plan = yaml.safe_load(path.read_text())
+    runs = {f"{r}_s{s}": Run(r, int(s), spec["config"])
+            for r, spec in plan["recipes"].items() for s in spec["seeds"]}
+    order = plan.get("order") or list(runs)
+    unknown = [n for n in order if n not in runs]
+    if unknown:
+        raise SystemExit(f"{path}: order names runs that no recipe defines: {unknown}")
+    order += [n for n in runs if n not in order]
+    for t, spec in plan["tables"].items():
+        for row in spec["rows"]:
+            if row["recipe"] not in plan["recipes"]:
+                raise SystemExit(f"{path}: table {t} row {row['label']!r} names unknown recipe {row['recipe']!r}")
+    return [runs[n] for n in order], plan["tables"]
+
+
+def run_state(work: Path) -> str:
+    """``done``, ``partial`` (a checkpoint to resume) or ``new``."""
+    if (work / "model_final.pth").is_file() and (work / "train_done.json").is_file():
+        return "done"
+    if (work / "last_checkpoint").is_file():
+        return "partial"
+    return "new"
+
+
+def train_command(run: Run, work: Path, resume: bool) -> list[str]:
+    cmd = [sys.executable, "-W", "ignore", str(REPO / "tools" / "train_net.py"), "--config-file",
+           str(REPO / run.config)]
+    if resume:
+        cmd.append("--resume")
+    return cmd + ["SEED", str(run.seed), "OUTPUT_DIR", str(work)]
+
+
+def publish_run(run: Run, work: Path, docs: Path) -> None:
+    """Copy a run's config, log and train_info beside its metrics in ``docs``."""
+    dst = docs / "runs" / run.name
+    dst.mkdir(parents=True, exist_ok=True)
+    for f in ("config.yaml", "log.txt", "train_info.json"):
+        if (work / f).is_file():
+            shutil.copyfile(work / f, dst / f)
+
+
+def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: int) -> None:
+    """Train the runs that are not done, ``jobs`` at a time (subprocesses)."""
+    todo = [r for r in runs if run_state(work_root / r.name) != "done"]
+    for r in runs:
+        if r not in todo:
+            publish_run(r, work_root / r.name, docs)
+    active: list[tuple[Run, subprocess.Popen, float, list[str]]] = []
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    while todo or active:
+        while todo and len(active) < jobs:
+            run = todo.pop(0)
+            work = work_root / run.name
+            work.mkdir(parents=True, exist_ok=True)
+            state = run_state(work)
+            cmd = train_command(run, work, resume=state == "partial")
+            print(f"[paper-tables] train {run.name} ({'resume' if state == 'partial' else 'start'}): "
+                  f"{' '.join(cmd[3:])}", flush=True)
+            out = open(work / "stdout.txt", "a")
+            active.append((run, subprocess.Popen(cmd, cwd=REPO, env=env, stdout=out, stderr=subprocess.STDOUT),
+                           time.time(), cmd))
+        time.sleep(5)
+        for item in list(active):
+            run, proc, start, cmd = item
+            if proc.poll() is None:
+                continue
+            active.remove(item)
+            work = work_root / run.name
+            if proc.returncode != 0:
+                print(f"[paper-tables] {run.name} failed (exit {proc.returncode}); see {work / 'stdout.txt'}",
+                      flush=True)
+                continue
+            info = {"command": " ".join(["OMP_NUM_THREADS=" + str(threads), "python"] + cmd[3:]).replace(
+                        str(REPO) + "/", ""),
+                    "seed": run.seed, "config": run.config,
+                    "wall_s_last_segment": round(time.time() - start, 1),
+                    "segments": (work / "log.txt").read_text().count("Starting training from iteration")
+                    if (work / "log.txt").is_file() else 1,
+                    "threads": threads, "concurrent_jobs": jobs}
+            (work / "train_done.json").write_text(json.dumps(info, indent=2))
+            (work / "train_info.json").write_text(json.dumps(info, indent=2))
+            publish_run(run, work, docs)
+            print(f"[paper-tables] {run.name} finished in {info['wall_s_last_segment']:.0f} s", flush=True)
+
+
+CLOSED, OPEN = "shapes_ow_val_closed", "shapes_ow_val_open"
+
+
+def _modes(tables: dict, recipe: str) -> list[str]:
+    return sorted({r["mining"] for t in tables.values() for r in t["rows"] if r["recipe"] == recipe})
+
+
+def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
+    """Every pass the tables need for one finished run (cached); writes its metrics.json."""
+    from hyp2former.evaluation import open_world_protocol as owp
+
+    cache = work / "eval"
+    passes = {"closed__val_closed": owp.evaluate(str(work), "closed", CLOSED, cache)}
+    for mode in _modes(tables, run.recipe):
+        passes[f"{mode}__val_closed"] = owp.evaluate(str(work), mode, CLOSED, cache)
+        passes[f"{mode}__val_open"] = owp.evaluate(str(work), mode, OPEN, cache, diagnostics=True)
+    rows = {mode: owp.row(passes["closed__val_closed"], passes[f"{mode}__val_closed"], passes[f"{mode}__val_open"])
+            for mode in _modes(tables, run.recipe)}
+    out = {"run": run.name, "recipe": run.recipe, "seed": run.seed, "config": run.config,
+           "passes": {k: {"metrics": v["metrics"], "s_per_image": v["s_per_image"]} for k, v in passes.items()},
+           "rows": rows}
+    dst = docs / "runs" / run.name
+    dst.mkdir(parents=True, exist_ok=True)
+    (dst / "metrics.json").write_text(json.dumps(out, indent=2, sort_keys=True))
+    return out
+
+
+def _fmt(stat: dict, digits: int = 1) -> str:
+    m, sd = stat["mean"], stat["sd"]
+    if m != m:  # NaN
+        return "—"
+    return f"{m:.{digits}f} ± {sd:.{digits}f}"
+
+
+def markdown_tables(result: dict, command: str) -> str:
+    lines = ["# The paper's ablations on shapes_ow v2", "",
+             f"Made by `{command}` (`make paper-tables`); every number is mean ± sd over the seeds "
+             "listed (sample sd; 0 for one seed), per-seed values below each table. Unknown metrics: "
+             "`val_open` (300 images); known PQ: `val_closed` (200 images) with the row's mining mode, "
+             "and on `val_open` (PQ_known open); ΔPQ = closed-world − open-world known PQ on `val_closed`. "
+             "AUROC of s: true unknowns vs the other object-consistent candidates (— without a "
+             "hyperbolic branch). FU: false unknowns (unmatched `unknown` segments) lying mostly on "
+             "stuff / on clutter stuff / on known things, summed over `val_open`. Mining settings: the "
+             "config's (β = 1, a = (2, 4, 2), w = (2, 3, 3, 0.5), K = ceil(Q/10) = 2 counting segments); "
+             "nothing was chosen on `val_open`.", ""]
+    for t in result["tables"].values():
+        lines += [f"## {t['title']}", "",
+                  "| row | seeds | PQ_unk | PQ_unk within | PQ_unk outside | SQ_unk | RQ_unk | PQ_known | "
+                  "PQ_known open | ΔPQ | AUROC s | FU stuff / clutter / things |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in t["rows"]:
+            s = r["summary"]
+            if not s["seeds"]:
+                lines.append(f"| {r['label']} | 0 of {r['planned_seeds']} | " + " | ".join(["not run yet"] * 10) + " |")
+                continue
+            fu = " / ".join(f"{s[k]['mean']:.0f}" for k in ("false_unknown_stuff", "false_unknown_clutter",
+                                                            "false_unknown_known_thing"))
+            lines.append(
+                f"| {r['label']} | {len(s['seeds'])} of {r['planned_seeds']} | {_fmt(s['PQ_unk'])} | "
+                f"{_fmt(s['PQ_unk_within'])} | {_fmt(s['PQ_unk_outside'])} | {_fmt(s['SQ_unk'])} | "
+                f"{_fmt(s['RQ_unk'])} | {_fmt(s['PQ_known'])} | {_fmt(s['PQ_known_open'])} | "
+                f"{_fmt(s['delta_PQ'], 2)} | {_fmt(s['AUROC_s'])} | {fu} |")
+        lines += ["", "Per seed (PQ_unk / PQ_known / AUROC s):", ""]
+        for r in t["rows"]:
+            s = r["summary"]
+            per = ", ".join(
+                f"s{seed}: {s['PQ_unk']['per_seed'][seed]:.1f} / {s['PQ_known']['per_seed'][seed]:.1f} / "
+                + ("—" if s["AUROC_s"]["per_seed"][seed] != s["AUROC_s"]["per_seed"][seed]
+                   else f"{s['AUROC_s']['per_seed'][seed]:.1f}") for seed in s["seeds"])
+            lines.append(f"* {r['label']}: {per or 'no finished seed'}")
+        recall_classes = sorted({c for r in t["rows"] for c in r["summary"]["unknown_recall"]})
+        if recall_classes:
+            lines += ["", "Unknown recall per held-out class (%, mean over seeds):", "",
+                      "| row | " + " | ".join(recall_classes) + " |", "|---" * (len(recall_classes) + 1) + "|"]
+            for r in t["rows"]:
+                rec = r["summary"]["unknown_recall"]
+                lines.append(f"| {r['label']} | " + " | ".join(
+                    f"{rec[c]['mean']:.1f}" if c in rec else "—" for c in recall_classes) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: Path, plan: Path) -> dict:
+    """Evaluate the finished runs and write ``tables.md`` / ``tables.json`` in ``docs``."""
+    import hyp2former  # noqa: F401  (registers the datasets)
+    from hyp2former.evaluation import open_world_protocol as owp
+
+    per_run = {}
+    for run in runs:
+        work = work_root / run.name
+        if run_state(work) != "done":
+            print(f"[paper-tables] {run.name}: not finished, left out of the tables", flush=True)
+            continue
+        print(f"[paper-tables] evaluate {run.name}", flush=True)
+        per_run[run.name] = evaluate_run(run, tables, work, docs)
+    planned = {}
+    for r in runs:
+        planned.setdefault(r.recipe, []).append(r.seed)
+    result = {"plan": str(plan.relative_to(REPO)) if plan.is_relative_to(REPO) else str(plan), "tables": {}}
+    for tname, t in tables.items():
+        rows = []
+        for spec in t["rows"]:
+            seeds = planned.get(spec["recipe"], [])
+            got = {m["seed"]: m["rows"][spec["mining"]] for m in per_run.values()
+                   if m["recipe"] == spec["recipe"] and spec["mining"] in m["rows"]}
+            rows.append({**spec, "planned_seeds": len(seeds), "summary": owp.seed_summary(got)})
+        result["tables"][tname] = {"title": t["title"], "rows": rows}
+    docs.mkdir(parents=True, exist_ok=True)
+    (docs / "tables.json").write_text(json.dumps(result, indent=2, sort_keys=True, default=str))
+    (docs / "tables.md").write_text(markdown_tables(result, "python tools/paper_tables.py"))
+    print(f"[paper-tables] wrote {docs / 'tables.md'} and {docs / 'tables.json'}", flush=True)
+    return result
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plan", default=str(REPO / "docs" / "paper_tables" / "plan.yaml"))
+    ap.add_argument("--work", default=str(REPO / "output" / "paper_tables"), help="training output folders")
+    ap.add_argument("--docs", default=str(REPO / "docs" / "paper_tables"), help="committed tables and run records")
+    ap.add_argument("--jobs", type=int, default=2, help="training runs at once")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads per training run")
+    ap.add_argument("--runs", default="", help="comma-separated run names (default: all, in plan order)")
+    ap.add_argument("--train-only", action="store_true")
+    ap.add_argument("--eval-only", action="store_true", help="evaluate finished runs and write the tables")
+    args = ap.parse_args()
+    runs, tables = load_plan(Path(args.plan))
+    if args.runs:
+        wanted = args.runs.split(",")
+        missing = [w for w in wanted if w not in {r.name for r in runs}]
+        if missing:
+            raise SystemExit(f"unknown runs {missing}; the plan has {[r.name for r in runs]}")
+        runs = [r for r in runs if r.name in wanted]
+    work, docs = Path(args.work), Path(args.docs)
+    if not args.eval_only:
+        train_all(runs, work, docs, args.jobs, args.threads)
+    if not args.train_only:
+        evaluate_and_tabulate(runs, tables, work, docs, Path(args.plan))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
