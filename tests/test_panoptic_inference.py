@@ -105,10 +105,10 @@ def test_extra_cap_keeps_the_best_ranked_survivors():
     pan, info = inf(cls, masks, capped)
     assert sorted((s["category_id"], s["query"], s["area"]) for s in info) == [(2, 0, 18), (U, 3, 9)]
     assert (pan[0:2, 3:6] == 0).all()  # q2 would survive the competition but is past the cap
-    # The cap at another resolution (the model uses its 1/4-scale masks) picks the same query.
-    small = capped.image(0) if capped.keep.dim() > 1 else capped
-    low = inf.cap_extra(masks[:, ::2, ::2].contiguous(), small, inf.select_known(cls))
-    assert low.keep.tolist() == [False, False, False, True] and low.max_segments is None
+    # The cap on a subset of the masks (mask_index, as the model passes them) picks the same query.
+    idx = torch.tensor([0, 1, 2, 3])
+    sub = inf.cap_extra(masks[idx], capped, inf.select_known(cls), mask_index=idx)
+    assert sub.keep.tolist() == [False, False, False, True] and sub.max_segments is None
     # Without the cap both free unknowns stay; the query-scope cap keeps only the duplicate.
     _, info = inf(cls, masks, QuerySelection(keep, labels, scores))
     assert sorted(s["query"] for s in info) == [0, 2, 3]
@@ -178,3 +178,22 @@ def test_bad_arguments():
         PanopticInference(K, [0], overlap_threshold=1.5)
     with pytest.raises(ValueError, match="thing_ids"):
         PanopticInference(K, [7])
+
+
+def test_segment_cap_at_output_resolution_keeps_a_small_segment_that_quarter_scale_drops():
+    """A thin unknown (1 px wide) survives the full-resolution competition; on 1/4-scale masks
+    (what the pre-competition used before) it is averaged away and dropped. The cap runs on the
+    output-resolution masks, so the capped result equals the uncapped one here."""
+    U = K + 1
+    inf = PanopticInference(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
+    cls = _cls((2, 0.99), (4, 0.99))
+    full = torch.stack([_mask(16, 16, (0, 16, 0, 8)), _mask(16, 16, (0, 16, 9, 10))])
+    sel = QuerySelection(torch.tensor([False, True]), torch.full((2,), U), torch.full((2,), 0.5),
+                         rank=torch.tensor([0.0, 1.0]), max_segments=1)
+    known = inf.select_known(cls)
+    assert inf.cap_extra(full, sel, known).keep.tolist() == [False, True]
+    quarter = torch.nn.functional.avg_pool2d(full[None], 4)[0]
+    assert inf.cap_extra(quarter, sel, known).keep.tolist() == [False, False]
+    _, capped = inf(cls, full, sel)
+    _, uncapped = inf(cls, full, QuerySelection(sel.keep, sel.labels, sel.scores))
+    assert capped == uncapped and [s["query"] for s in capped] == [0, 1]

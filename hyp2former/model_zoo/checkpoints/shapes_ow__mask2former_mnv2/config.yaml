@@ -85,6 +85,22 @@ MODEL:
       LEAF_ONLY: false
       USE_IGNORED: true
       WEIGHT: 0.5
+    MINING:
+      BETA: 1.0
+      DIAGNOSTICS: false
+      DIV_WEIGHTS:
+      - 2.0
+      - 3.0
+      - 3.0
+      - 0.5
+      LEVEL_SCORES:
+      - 2.0
+      - 4.0
+      - 2.0
+      MODE: closed
+      TOP_K: 0
+      TOP_K_SCOPE: segments
+      UNKNOWN_SCORE: null
     PARAM_GROUP:
       LR_MULTIPLIER: 100.0
       WEIGHT_DECAY: 0.0
@@ -320,7 +336,7 @@ MODEL:
     MASK_DIM: 128
     NAME: Hyp2FormerHead
     NORM: GN
-    NUM_CLASSES: 12
+    NUM_CLASSES: 28
     PIXEL_DECODER_NAME: H2FMSDeformAttnPixelDecoder
     TRANSFORMER_ENC_LAYERS: 2
   WEIGHTS: ''
@@ -341,7 +357,7 @@ SOLVER:
   GAMMA: 0.1
   IMS_PER_BATCH: 8
   LR_SCHEDULER_NAME: WarmupCosineLR
-  MAX_ITER: 4000
+  MAX_ITER: 5000
   MOMENTUM: 0.9
   NESTEROV: false
   OPTIMIZER: ADAMW
