@@ -265,6 +265,7 @@ def main() -> int:
     ap.add_argument("--eval-only", action="store_true", help="evaluate finished runs and write the tables")
     args = ap.parse_args()
     runs, tables = load_plan(Path(args.plan))
+    planned = list(runs)
     if args.runs:
         wanted = args.runs.split(",")
         missing = [w for w in wanted if w not in {r.name for r in runs}]
@@ -275,7 +276,7 @@ def main() -> int:
     if not args.eval_only:
         train_all(runs, work, docs, args.jobs, args.threads)
     if not args.train_only:
-        evaluate_and_tabulate(runs, tables, work, docs, Path(args.plan))
+        evaluate_and_tabulate(planned, tables, work, docs, Path(args.plan))
     return 0
 
 
