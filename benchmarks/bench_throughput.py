@@ -3,7 +3,8 @@
 
     python benchmarks/bench_throughput.py [--iters 20] [--images 40] [--json output/bench/throughput.json]
 
-* training images/s with 1 process and with 2 processes (gloo, ``hyp2former.engine.launch``),
+* training images/s (detectron2's time per iteration of the loop, start-up excluded) with 1
+  process and with 2 processes (gloo, ``hyp2former.engine.launch``),
   the same global batch (8) and the same number of iterations; scaling efficiency =
   (images/s with 2) / (2 × images/s with 1), each process with 1 thread, and the 1-process run
   also with 2 threads (the fair single-process baseline on 2 cores);
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import resource
 import subprocess
 import sys
@@ -48,9 +50,13 @@ print("MAXRSS_KB", r)
     if r.returncode:
         raise RuntimeError(r.stderr[-3000:])
     vals = dict(line.split() for line in r.stdout.splitlines() if line.startswith(("SECONDS", "MAXRSS_KB")))
-    seconds = float(vals["SECONDS"])
+    # detectron2's own figure: time per iteration of the training loop, start-up excluded.
+    speed = re.findall(r"Overall training speed: (\d+) iterations in \S+ \(([\d.]+) s / it\)",
+                       r.stdout + r.stderr)
+    s_per_it = float(speed[-1][1])
     return {"processes": processes, "threads_per_process": threads, "iterations": iters, "global_batch": 8,
-            "seconds": round(seconds, 2), "images_per_s": round(iters * 8 / seconds, 2),
+            "s_per_iter": s_per_it, "images_per_s": round(8 / s_per_it, 2),
+            "wall_s_with_startup": round(float(vals["SECONDS"]), 1),
             "peak_rss_mb": round(int(vals["MAXRSS_KB"]) / 1024, 1)}
 
 
