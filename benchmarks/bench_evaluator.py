@@ -29,6 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from hyp2former.data.shapes_ow.generator import id2rgb  # noqa: E402
 from hyp2former.evaluation.panoptic_files import evaluate_files  # noqa: E402
 
 CATS = [{"id": i, "name": f"thing{i}", "isthing": 1, "supercategory": "t"} for i in range(1, 11)] + \
@@ -37,8 +38,7 @@ CATS = [{"id": i, "name": f"thing{i}", "isthing": 1, "supercategory": "t"} for i
 
 
 def _png(path: Path, ids: np.ndarray) -> None:
-    rgb = np.stack([ids % 256, ids // 256 % 256, ids // 65536], -1).astype(np.uint8)
-    cv2.imwrite(str(path), rgb[..., ::-1])
+    cv2.imwrite(str(path), id2rgb(ids)[..., ::-1])
 
 
 def make_data(root: Path, n: int, h: int, w: int, seed: int = 0) -> tuple[str, str, str, str]:

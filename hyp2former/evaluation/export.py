@@ -7,9 +7,10 @@ import json
 from pathlib import Path
 
 import cv2
-import numpy as np
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog, build_detection_test_loader
+
+from ..data.shapes_ow.generator import id2rgb
 
 __all__ = ["contiguous_to_dataset", "write_predictions"]
 
@@ -18,15 +19,10 @@ def contiguous_to_dataset(meta) -> dict[int, int]:
     """Contiguous category id -> dataset id (``unknown`` included) of a dataset's metadata."""
     out = {v: k for k, v in meta.thing_dataset_id_to_contiguous_id.items()}
     out.update({v: k for k, v in meta.stuff_dataset_id_to_contiguous_id.items()})
-    if getattr(meta, "unknown_contiguous_id", None) is not None:
-        out[meta.unknown_contiguous_id] = meta.unknown_dataset_id
+    unknown_contig, unknown_id = getattr(meta, "unknown_contiguous_id", None), getattr(meta, "unknown_dataset_id", None)
+    if unknown_contig is not None and unknown_id is not None:
+        out[unknown_contig] = unknown_id
     return out
-
-
-def _id_png(ids: np.ndarray) -> np.ndarray:
-    ids = ids.astype(np.int64)
-    rgb = np.stack([ids % 256, ids // 256 % 256, ids // 65536 % 256], -1).astype(np.uint8)
-    return rgb[..., ::-1]  # BGR for cv2
 
 
 def write_predictions(model: torch.nn.Module, cfg, dataset: str, out_dir: str | Path,
@@ -51,7 +47,7 @@ def write_predictions(model: torch.nn.Module, cfg, dataset: str, out_dir: str | 
             for inp, out in zip(batch, model(batch)):
                 pan, infos = out["panoptic_seg"]
                 stem = Path(inp["file_name"]).stem
-                cv2.imwrite(str(png_dir / f"{stem}.png"), _id_png(pan.cpu().numpy()))
+                cv2.imwrite(str(png_dir / f"{stem}.png"), id2rgb(pan.cpu().numpy())[..., ::-1])  # BGR for cv2
                 annotations.append({"image_id": inp["image_id"], "file_name": f"{stem}.png", "segments_info": [
                     {"id": s["id"], "category_id": to_dataset[s["category_id"]], "score": round(float(s["score"]), 4)}
                     for s in infos]})

@@ -35,6 +35,7 @@ from detectron2.utils import comm
 from tabulate import tabulate
 
 from ..data.dataset_mapper import read_panoptic_ids
+from .export import contiguous_to_dataset
 from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc
 
 __all__ = ["OpenSetPanopticEvaluator", "delta_pq", "spec_from_metadata"]
@@ -75,11 +76,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         self.dataset_name = dataset_name
         self.output_dir = output_dir
         self.spec = spec_from_metadata(meta)
-        self._contig_to_dataset = {v: k for k, v in meta.thing_dataset_id_to_contiguous_id.items()}
-        self._contig_to_dataset.update({v: k for k, v in meta.stuff_dataset_id_to_contiguous_id.items()})
-        unknown_contig = getattr(meta, "unknown_contiguous_id", None)
-        if unknown_contig is not None and self.spec.unknown is not None:
-            self._contig_to_dataset[unknown_contig] = self.spec.unknown
+        self._contig_to_dataset = contiguous_to_dataset(meta)
         self._panoptic_root = Path(meta.panoptic_root)
         with open(meta.panoptic_json) as f:
             gt = json.load(f)
