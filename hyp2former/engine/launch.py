@@ -6,9 +6,10 @@ hardware: NCCL when CUDA is available, gloo otherwise (CPU processes), so that
 processes. Every process joins the global group and its machine's local group (detectron2's
 ``comm.get_local_rank`` / ``get_local_size`` read it).
 
-Choices on CPU: ``SyncBN`` needs CUDA, so normalisation layers stay per process (the shapes
-recipe uses FrozenBN in the backbone and GroupNorm in the head, which do not depend on the
-batch); gradients are averaged by ``DistributedDataParallel`` over gloo.
+On CPU, gradients are averaged by ``DistributedDataParallel`` over gloo; MobileNetV2's
+``SyncBN`` (``hyp2former.modeling.sync_batchnorm``) synchronises its statistics over gloo too
+(the shapes recipe uses FrozenBN in the backbone and GroupNorm in the head, which do not depend
+on the batch).
 """
 
 from __future__ import annotations

@@ -8,7 +8,9 @@ with the seed, a fresh ``randperm`` per epoch). Global batch ``b`` is stream pos
 batch. The sample at position ``p`` is mapped (augmented) with the Python, NumPy and torch
 random generators seeded from ``(seed, p)``: the same pixels in every worker, every process and
 every resumed run. Data loader worker ``w`` of ``W`` produces the batches ``b ≡ w (mod W)``,
-which PyTorch's loader returns round-robin, i.e. in order.
+which PyTorch's loader returns round-robin, i.e. in order. Every mapped sample also carries
+``sample_seed``, a seed from ``(seed, p)`` for the model's random mask points of that sample
+(``hyp2former.modeling.point_sampling``), so those too do not depend on the batch or the rank.
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ import torch
 from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 __all__ = ["TrainStream", "build_train_stream_loader", "sample_seed"]
+
+
+POINTS_SALT = 0x9017  # keeps the samples' point seeds apart from their augmentation seeds
 
 
 def sample_seed(seed: int, position: int) -> int:
@@ -89,6 +94,7 @@ class TrainStream(IterableDataset):
         if out is None:
             raise ValueError(f"the mapper returned None for {self.dicts[index].get('file_name', index)}: the "
                              "exact-resume stream needs a sample at every position (filter the dataset instead)")
+        out["sample_seed"] = sample_seed(self.seed ^ POINTS_SALT, position)
         return out
 
     def __iter__(self) -> Iterator[dict]:

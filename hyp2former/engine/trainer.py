@@ -7,7 +7,8 @@ What detectron2 0.6 leaves out, and this trainer adds:
   and the current learning rates), the grad scaler's state, the iteration and the hooks' states
   (the LR scheduler). The data come from :class:`~.train_loader.TrainStream`, which starts at
   the resumed iteration and maps every sample with generators seeded by its stream position;
-  the model's own randomness (point sampling) is seeded per iteration and rank from ``SEED``.
+  the matcher's and the losses' random points come from a per-sample seed of that position
+  (the same on any rank), any other model randomness from a seed per iteration and rank.
   A run killed at any iteration and resumed ends with the uninterrupted run's weights, and
   loses at most the iterations since its last checkpoint.
 * **Clear resume errors.** A ``last_checkpoint`` whose target is missing, truncated or corrupt

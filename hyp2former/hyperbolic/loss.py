@@ -14,6 +14,10 @@ with ``P+`` (``P-``) the proxies positive (negative) for at least one sample of 
 Leaf-only ablation (``L_leaf`` without ``L_ancestor``): the proxy set is the learnable proxies
 (leaves and ``ignored``); positive = the sample's own proxy, negatives = the other learnable
 proxies; ancestor proxies take no part.
+
+With several processes the batch is the union of the ranks' batches: the samples are gathered
+from every rank (``hyp2former.distributed.all_gather_rows``, gradients back to their owner), so
+``W`` processes compute the one-process loss of their union.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from ..distributed import all_gather_rows
 from .hierarchy import Hierarchy
 from .lorentz import pairwise_dist
 
@@ -148,8 +153,11 @@ class HierarchicalProxyAnchorLoss(nn.Module):
     def forward(self, stage: dict, targets: list[dict], indices, num_masks: float) -> dict[str, Tensor]:
         emb = stage["hyp_embed"]
         labels, valid = self.node_labels(emb.shape[1], targets, indices)
+        # The proxy terms are log-sum-exps over the batch: over the union of all ranks' batches
+        # (gathered with gradients), the loss each rank computes is the one-process loss.
+        samples, sample_labels = all_gather_rows(emb[valid].float()), all_gather_rows(labels[valid])
         pos, neg = hierarchical_proxy_anchor_loss(
-            emb[valid], labels[valid], stage["hyp_proxies"], self.positive, self.negative,
+            samples, sample_labels, stage["hyp_proxies"], self.positive, self.negative,
             self.alpha, self.delta, stage["hyp_curvature"], return_terms=True,
         )
         self.last_terms.append((pos.detach(), neg.detach()))

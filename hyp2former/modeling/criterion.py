@@ -1,5 +1,11 @@
 """Set criterion: Hungarian matching, then CE + point-sampled BCE + dice, at every stage.
 
+Normalisation over processes: the mask losses divide by the number of GT masks and the CE by
+the sum of its class weights, both summed over all ranks and divided by the world size (each
+rank's loss is ``W ×`` its share, and ``DistributedDataParallel`` averages the gradients), so
+``W`` processes train as one process on the union of their batches. The random points come
+from per-sample generators when the targets carry seeds (``point_sampling``).
+
 Extra per-stage losses (Hyp2Former's ``L_hyp``) plug in through ``extra_losses``: callables
 ``f(stage_outputs, targets, indices, num_masks) -> dict[str, Tensor]`` whose keys must appear in
 ``weight_dict``. They see the same matching as the built-in losses.
@@ -11,14 +17,12 @@ from typing import Callable
 
 import torch
 import torch.nn.functional as F
-from detectron2.projects.point_rend.point_features import (
-    get_uncertain_point_coords_with_randomness,
-    point_sample,
-)
-from detectron2.utils.comm import get_world_size
+from detectron2.projects.point_rend.point_features import point_sample
 from torch import Tensor, nn
 
+from ..distributed import world_size
 from .matcher import HungarianMatcher
+from .point_sampling import loss_stream, matcher_stream, point_generators, uncertain_point_coords
 
 __all__ = ["SetCriterion", "dice_loss", "sigmoid_ce_loss", "calculate_uncertainty"]
 
@@ -93,7 +97,9 @@ class SetCriterion(nn.Module):
         empty_weight[-1] = eos_coef
         self.register_buffer("empty_weight", empty_weight)
 
-    def loss_labels(self, outputs: dict, targets: list[dict], indices, num_masks: float) -> dict:
+    def loss_labels(self, outputs: dict, targets: list[dict], indices, num_masks: float,
+                    ce_norm: float | None = None) -> dict:
+        """Weighted CE ``Σ w·nll / ce_norm`` (``ce_norm`` None: this batch's weight sum, i.e. the mean)."""
         logits = outputs["pred_logits"].float()  # [B, Q, K+1]
         target_classes = torch.full(
             logits.shape[:2], self.num_classes, dtype=torch.long, device=logits.device
@@ -101,10 +107,19 @@ class SetCriterion(nn.Module):
         batch, src = _src_perm(indices)
         matched = torch.cat([t["labels"][j] for t, (_, j) in zip(targets, indices)])
         target_classes[batch, src] = matched.to(logits.device)
-        loss = F.cross_entropy(logits.transpose(1, 2), target_classes, self.empty_weight)
-        return {"loss_ce": loss}
+        if ce_norm is None:
+            return {"loss_ce": F.cross_entropy(logits.transpose(1, 2), target_classes, self.empty_weight)}
+        loss = F.cross_entropy(logits.transpose(1, 2), target_classes, self.empty_weight, reduction="sum")
+        return {"loss_ce": loss / ce_norm}
 
-    def loss_masks(self, outputs: dict, targets: list[dict], indices, num_masks: float) -> dict:
+    def ce_weight_sum(self, num_queries: int, targets: list[dict]) -> float:
+        """The CE's weight sum over this batch: matched queries weigh 1, the others ``eos_coef``."""
+        matched = sum(min(num_queries, len(t["labels"])) for t in targets)
+        eos = float(self.empty_weight[-1])
+        return matched + eos * (len(targets) * num_queries - matched)
+
+    def loss_masks(self, outputs: dict, targets: list[dict], indices, num_masks: float,
+                   generators: list[torch.Generator | None] | None = None) -> dict:
         batch, src = _src_perm(indices)
         src_masks = outputs["pred_masks"][batch, src]  # [N, H, W]
         if src_masks.shape[0] == 0:
@@ -113,10 +128,12 @@ class SetCriterion(nn.Module):
         tgt_masks = torch.cat([t["masks"][j] for t, (_, j) in zip(targets, indices)])
         src_masks = src_masks[:, None].float()
         tgt_masks = tgt_masks[:, None].to(src_masks)
+        counts = [len(src) for src, _ in indices]
         with torch.no_grad():
-            coords = get_uncertain_point_coords_with_randomness(
-                src_masks, calculate_uncertainty, self.num_points,
-                self.oversample_ratio, self.importance_sample_ratio,
+            coords = uncertain_point_coords(
+                src_masks, calculate_uncertainty, self.num_points, self.oversample_ratio,
+                self.importance_sample_ratio, counts,
+                generators if generators is not None else [None] * len(indices),
             )
             tgt_pts = point_sample(tgt_masks, coords, align_corners=False).squeeze(1)
         src_pts = point_sample(src_masks, coords, align_corners=False).squeeze(1)
@@ -125,11 +142,14 @@ class SetCriterion(nn.Module):
             "loss_dice": dice_loss(src_pts, tgt_pts, num_masks),
         }
 
-    def _stage_losses(self, stage: dict, targets: list[dict], num_masks: float) -> dict:
-        indices = self.matcher(stage, targets)
+    def _stage_losses(self, stage: dict, targets: list[dict], num_masks: float, ce_norm: float,
+                      stage_index: int) -> dict:
+        device = stage["pred_masks"].device
+        indices = self.matcher(stage, targets, point_generators(targets, matcher_stream(stage_index), device))
         losses = {}
-        losses.update(self.loss_labels(stage, targets, indices, num_masks))
-        losses.update(self.loss_masks(stage, targets, indices, num_masks))
+        losses.update(self.loss_labels(stage, targets, indices, num_masks, ce_norm))
+        losses.update(self.loss_masks(stage, targets, indices, num_masks,
+                                      point_generators(targets, loss_stream(stage_index), device)))
         for name in self._extra_order:
             fn = self.extra_loss_modules[name] if name in self.extra_loss_modules else self._extra_callables[name]
             losses.update(fn(stage, targets, indices, num_masks))
@@ -144,17 +164,20 @@ class SetCriterion(nn.Module):
         Returns:
             Unweighted losses; aux stage ``i`` has keys suffixed ``_i``.
         """
-        num_masks = float(sum(len(t["labels"]) for t in targets))
-        num_masks_t = torch.as_tensor([num_masks], device=outputs["pred_logits"].device)
-        if get_world_size() > 1:
-            torch.distributed.all_reduce(num_masks_t)
-        num_masks = max(num_masks_t.item() / get_world_size(), 1.0)
+        w = world_size()
+        norms = torch.tensor([float(sum(len(t["labels"]) for t in targets)),
+                              self.ce_weight_sum(outputs["pred_logits"].shape[1], targets)],
+                             dtype=torch.float64, device=outputs["pred_logits"].device)
+        if w > 1:
+            torch.distributed.all_reduce(norms)  # one call for both normalisers
+        num_masks = max(float(norms[0]) / w, 1.0)
+        ce_norm = float(norms[1]) / w
         final = {k: v for k, v in outputs.items() if k != "aux_outputs"}
         # Losses (point sampling, BCE, dice, CE, L_hyp) in fp32 whatever the training precision.
         with torch.autocast(device_type=outputs["pred_logits"].device.type, enabled=False):
-            losses = self._stage_losses(final, targets, num_masks)
+            losses = self._stage_losses(final, targets, num_masks, ce_norm, 0)
             for i, aux in enumerate(outputs.get("aux_outputs", [])):
                 losses.update(
-                    {f"{k}_{i}": v for k, v in self._stage_losses(aux, targets, num_masks).items()}
+                    {f"{k}_{i}": v for k, v in self._stage_losses(aux, targets, num_masks, ce_norm, i + 1).items()}
                 )
         return losses

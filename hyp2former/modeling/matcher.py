@@ -8,6 +8,8 @@ from detectron2.projects.point_rend.point_features import point_sample
 from scipy.optimize import linear_sum_assignment
 from torch import Tensor, nn
 
+from .point_sampling import rand_points
+
 __all__ = ["HungarianMatcher", "batch_sigmoid_ce_cost", "batch_dice_cost"]
 
 
@@ -50,8 +52,10 @@ class HungarianMatcher(nn.Module):
         self.num_points = num_points
 
     @torch.no_grad()
-    def cost_matrices(self, outputs: dict, targets: list[dict]) -> list[Tensor]:
-        """Cost ``[Q, M_b]`` for every image (float32, on CPU)."""
+    def cost_matrices(self, outputs: dict, targets: list[dict],
+                      generators: list[torch.Generator | None] | None = None) -> list[Tensor]:
+        """Cost ``[Q, M_b]`` for every image (float32, on CPU); image ``b``'s points come from
+        ``generators[b]`` (``None``, or no list: the global random stream)."""
         logits, masks = outputs["pred_logits"], outputs["pred_masks"]
         costs = []
         for b, tgt in enumerate(targets):
@@ -63,7 +67,7 @@ class HungarianMatcher(nn.Module):
             c_cls = -prob[:, labels]
             out_mask = masks[b][:, None].float()  # [Q, 1, H, W]
             tgt_mask = tgt["masks"][:, None].to(out_mask)  # [M, 1, H', W']
-            coords = torch.rand(1, self.num_points, 2, device=out_mask.device)
+            coords = rand_points(1, self.num_points, generators[b] if generators else None, out_mask.device)
             tgt_pts = point_sample(tgt_mask, coords.expand(tgt_mask.shape[0], -1, -1),
                                    align_corners=False).squeeze(1)
             out_pts = point_sample(out_mask, coords.expand(out_mask.shape[0], -1, -1),
@@ -77,11 +81,13 @@ class HungarianMatcher(nn.Module):
         return costs
 
     @torch.no_grad()
-    def forward(self, outputs: dict, targets: list[dict]) -> list[tuple[Tensor, Tensor]]:
+    def forward(self, outputs: dict, targets: list[dict],
+                generators: list[torch.Generator | None] | None = None) -> list[tuple[Tensor, Tensor]]:
         """
         Args:
             outputs: ``pred_logits [B, Q, K+1]``, ``pred_masks [B, Q, H, W]`` (logits).
             targets: per image ``labels [M]`` (long) and ``masks [M, H', W']`` (0/1).
+            generators: per image, the generator of its random points (see ``point_sampling``).
 
         Returns:
             Per image ``(query_idx [n], target_idx [n])`` (long), ``n = min(Q, M)``.
@@ -89,7 +95,7 @@ class HungarianMatcher(nn.Module):
         result = []
         # The costs in fp32 whatever the training precision (an fp32 island under autocast).
         with torch.autocast(device_type=outputs["pred_logits"].device.type, enabled=False):
-            costs = self.cost_matrices(outputs, targets)
+            costs = self.cost_matrices(outputs, targets, generators)
         for c in costs:
             if not torch.isfinite(c).all():
                 raise FloatingPointError("non-finite matching cost (NaN/inf predictions)")

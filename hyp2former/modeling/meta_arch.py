@@ -190,16 +190,21 @@ class Hyp2Former(nn.Module):
         images = [(x["image"].to(self.device) - self.pixel_mean) / self.pixel_std for x in batched_inputs]
         return ImageList.from_tensors(images, self.size_divisibility)
 
-    def prepare_targets(self, instances: list[Instances], images: ImageList) -> list[dict]:
-        """Pad GT masks to the padded batch size: per image ``labels [M]``, ``masks [M, H, W]``."""
+    def prepare_targets(self, instances: list[Instances], images: ImageList,
+                        seeds: list[int | None] | None = None) -> list[dict]:
+        """Pad GT masks to the padded batch size: per image ``labels [M]``, ``masks [M, H, W]``,
+        and ``seed`` (the sample's seed for the loss's random points) where ``seeds`` has one."""
         h_pad, w_pad = images.tensor.shape[-2:]
         targets = []
-        for inst in instances:
+        for i, inst in enumerate(instances):
             inst = inst.to(self.device)
             gt = inst.gt_masks.tensor if isinstance(inst.gt_masks, BitMasks) else inst.gt_masks
             padded = torch.zeros((gt.shape[0], h_pad, w_pad), dtype=gt.dtype, device=self.device)
             padded[:, : gt.shape[1], : gt.shape[2]] = gt
-            targets.append({"labels": inst.gt_classes, "masks": padded})
+            t = {"labels": inst.gt_classes, "masks": padded}
+            if seeds is not None and seeds[i] is not None:
+                t["seed"] = int(seeds[i])
+            targets.append(t)
         return targets
 
     def forward(self, batched_inputs: list[dict]):
@@ -207,7 +212,9 @@ class Hyp2Former(nn.Module):
         Args:
             batched_inputs: dicts from the mapper with ``image`` (``[3, H, W]`` uint8/float,
                 the model's input format), ``instances`` (training: ``gt_classes [M]``,
-                ``gt_masks`` ``BitMasks[M, H, W]``), optional ``height``/``width`` (output size).
+                ``gt_masks`` ``BitMasks[M, H, W]``), optional ``height``/``width`` (output size)
+                and, in training, optional ``sample_seed`` (int: seeds the random points of the
+                matcher and the mask losses for this image; the training stream sets it).
 
         Returns:
             Training: dict of weighted losses. Inference: per image a dict with
@@ -222,7 +229,8 @@ class Hyp2Former(nn.Module):
         if self.training:
             if "instances" not in batched_inputs[0]:
                 raise ValueError("training inputs need 'instances' (use the training mapper)")
-            targets = self.prepare_targets([x["instances"] for x in batched_inputs], images)
+            targets = self.prepare_targets([x["instances"] for x in batched_inputs], images,
+                                           [x.get("sample_seed") for x in batched_inputs])
             if not self.deep_supervision:
                 outputs = {k: v for k, v in outputs.items() if k != "aux_outputs"}
             losses = self.criterion(outputs, targets)

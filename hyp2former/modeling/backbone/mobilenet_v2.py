@@ -18,8 +18,10 @@ import torch
 from detectron2.layers import FrozenBatchNorm2d, ShapeSpec
 from detectron2.modeling import BACKBONE_REGISTRY
 from detectron2.modeling.backbone import Backbone
-from torch import Tensor, nn
+from torch import Tensor
 from torchvision.models import mobilenet_v2
+
+from ..sync_batchnorm import convert_sync_batchnorm
 
 __all__ = ["MobileNetV2Backbone", "build_mobilenet_v2_backbone", "fdet_mobilenet_v2_weights"]
 
@@ -59,7 +61,8 @@ class MobileNetV2Backbone(Backbone):
 
     Args:
         out_features: subset of ``res2``–``res5``.
-        norm: ``"BN"`` (trainable), ``"FrozenBN"`` or ``"SyncBN"``.
+        norm: ``"BN"`` (trainable, statistics per process), ``"FrozenBN"`` or ``"SyncBN"``
+            (trainable, statistics over all processes on CPU and GPU: :class:`SyncBatchNorm2d`).
         freeze_at: freeze the stem (1) and the first ``freeze_at - 1`` stages.
         pretrained: ``""`` or ``"fdet-offline"``.
     """
@@ -88,7 +91,7 @@ class MobileNetV2Backbone(Backbone):
         if norm == "FrozenBN":
             self.features = FrozenBatchNorm2d.convert_frozen_batchnorm(self.features)
         elif norm == "SyncBN":
-            self.features = nn.SyncBatchNorm.convert_sync_batchnorm(self.features)
+            self.features = convert_sync_batchnorm(self.features)  # statistics over all processes, any backend
         # freeze_at = k freezes features[:bounds[k]]: 1 = the stem, 2 = + res2, ...
         bounds = [0, 1] + [s[1] + 1 for s in _STAGES]
         if not 0 <= freeze_at < len(bounds):
