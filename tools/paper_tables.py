@@ -86,6 +86,18 @@ def train_command(run: Run, work: Path, resume: bool) -> list[str]:
     return cmd + ["SEED", str(run.seed), "OUTPUT_DIR", str(work)]
 
 
+def _git_commit() -> str:
+    """The code's commit (with ``+dirty`` when the working tree has changes), or ``unknown``."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return head + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
 def publish_run(run: Run, work: Path, docs: Path) -> None:
     """Copy a run's config, log and train_info beside its metrics in ``docs``."""
     dst = docs / "runs" / run.name
@@ -132,7 +144,7 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
                     "wall_s_last_segment": round(time.time() - start, 1),
                     "segments": (work / "log.txt").read_text().count("Starting training from iteration")
                     if (work / "log.txt").is_file() else 1,
-                    "threads": threads, "concurrent_jobs": jobs}
+                    "threads": threads, "concurrent_jobs": jobs, "git_commit": _git_commit()}
             (work / "train_done.json").write_text(json.dumps(info, indent=2))
             (work / "train_info.json").write_text(json.dumps(info, indent=2))
             publish_run(run, work, docs)
