@@ -113,7 +113,7 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
     for r in runs:
         if r not in todo:
             publish_run(r, work_root / r.name, docs)
-    active: list[tuple[Run, subprocess.Popen, float, list[str]]] = []
+    active: list[tuple[Run, subprocess.Popen, float, list[str], str]] = []
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     while todo or active:
         while todo and len(active) < jobs:
@@ -126,10 +126,10 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
                   f"{' '.join(cmd[3:])}", flush=True)
             out = open(work / "stdout.txt", "a")
             active.append((run, subprocess.Popen(cmd, cwd=REPO, env=env, stdout=out, stderr=subprocess.STDOUT),
-                           time.time(), cmd))
+                           time.time(), cmd, _git_commit()))  # the code the run starts with
         time.sleep(5)
         for item in list(active):
-            run, proc, start, cmd = item
+            run, proc, start, cmd, commit = item
             if proc.poll() is None:
                 continue
             active.remove(item)
@@ -144,7 +144,7 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
                     "wall_s_last_segment": round(time.time() - start, 1),
                     "segments": (work / "log.txt").read_text().count("Starting training from iteration")
                     if (work / "log.txt").is_file() else 1,
-                    "threads": threads, "concurrent_jobs": jobs, "git_commit": _git_commit()}
+                    "threads": threads, "concurrent_jobs": jobs, "git_commit_at_start": commit}
             (work / "train_done.json").write_text(json.dumps(info, indent=2))
             (work / "train_info.json").write_text(json.dumps(info, indent=2))
             publish_run(run, work, docs)
