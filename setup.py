@@ -50,5 +50,7 @@ setup(
     extras_require={
         "test": ["pytest", "hypothesis", "ruff", "geoopt", "scikit-image"],
         "cityscapes": ["cityscapesscripts"],
+        # benchmarks/bench_inference_hf.py: the Hugging Face Mask2Former it is compared with
+        "bench": ["transformers>=4.40,<5"],
     },
 )

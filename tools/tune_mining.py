@@ -61,7 +61,7 @@ def main() -> int:
         for k in [int(x) for x in args.top_k.split(",")]:
             model.inference_hook.top_k, model.inference_hook.beta = k, beta
             start = time.perf_counter()
-            with torch.no_grad():
+            with torch.inference_mode():
                 res = inference_on_dataset(model, loader, hyp2former.build_evaluator(cfg, args.dataset, None))
             m = res["panoptic_seg"]
             trials.append({"top_k": k, "beta": beta, "PQ_unk": m["PQ_unk"], "PQ_known_open": m["PQ"],

@@ -42,7 +42,7 @@ def write_predictions(model: torch.nn.Module, cfg, dataset: str, out_dir: str | 
     loader = build_detection_test_loader(records, mapper=hyp2former.build_mapper(cfg, False), num_workers=0)
     annotations = []
     model.eval()
-    with torch.no_grad():
+    with torch.inference_mode():
         for batch in loader:
             for inp, out in zip(batch, model(batch)):
                 pan, infos = out["panoptic_seg"]

@@ -93,7 +93,7 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     loader = build_detection_test_loader(cfg, dataset, mapper=hyp2former.build_mapper(cfg, False))
     evaluator = hyp2former.build_evaluator(cfg, dataset, None if cache_dir is None else str(cache_dir / tag))
     start = time.perf_counter()
-    with torch.no_grad():
+    with torch.inference_mode():
         res = dict(inference_on_dataset(net, loader, evaluator)["panoptic_seg"])
     seconds = (time.perf_counter() - start) / len(DatasetCatalog.get(dataset))
     out = {"model": model, "mode": mode, "dataset": dataset, "top_k": top_k, "scope": scope, "beta": beta,

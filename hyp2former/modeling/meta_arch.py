@@ -267,6 +267,9 @@ class Hyp2Former(nn.Module):
         def upsample(b: int, queries: Tensor | None, image_size, height: int, width: int) -> Tensor:
             low = low_masks[b] if queries is None else low_masks[b, queries]
             up = F.interpolate(low[None], size=padded, mode="bilinear", align_corners=False)[0]
+            up = up[:, : image_size[0], : image_size[1]]  # drop the padding
+            if tuple(up.shape[-2:]) == (height, width):  # detectron2's resize would be the identity
+                return up
             return sem_seg_postprocess(up, image_size, height, width)
 
         known, unknowns, distances = self.select_unknowns(outputs)

@@ -164,7 +164,10 @@ class PanopticInference(nn.Module):
             rows = torch.searchsorted(mask_index, idx).clamp_max(mask_index.numel() - 1)
             if not torch.equal(mask_index[rows], idx):
                 raise ValueError("mask_index must hold every query kept by the known or extra selection")
-        winner, won_fg, valid = self._compete(mask_pred[rows], cur_scores, overwrite=True)
+        if rows.numel() == mask_pred.shape[0]:  # rows are sorted and unique: all masks, in order (no copy)
+            winner, won_fg, valid = self._compete(mask_pred, cur_scores)
+        else:
+            winner, won_fg, valid = self._compete(mask_pred[rows], cur_scores, overwrite=True)
         if not bool(valid.any()):
             return panoptic, []
 
@@ -233,7 +236,7 @@ class PanopticInference(nn.Module):
         won_area = torch.zeros(n, dtype=torch.int32, device=flat.device).index_add_(
             0, flat, torch.ones((), dtype=torch.int32, device=flat.device).expand(flat.numel()))
         final_area = torch.zeros_like(won_area).index_add_(0, flat, won_fg.flatten().to(torch.int32))
-        orig_area = fg.flatten(1).sum(1)
+        orig_area = torch.count_nonzero(fg.flatten(1), dim=1)  # no int64 copy of the masks
         # final > 0 implies won > 0 and orig > 0.
         valid = (final_area > 0) & (won_area >= orig_area * self.overlap_threshold)
         return winner, won_fg, valid

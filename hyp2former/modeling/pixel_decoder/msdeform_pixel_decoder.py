@@ -204,8 +204,10 @@ class H2FMSDeformAttnPixelDecoder(nn.Module):
             src = layer(src, pos, ref, spatial)
 
         b, _, c = src.shape
+        # Contiguous NCHW: the transposed view has channels-last strides, on which bilinear
+        # upsampling is several times slower (and returns a channels-last copy).
         outs = [
-            y.transpose(1, 2).reshape(b, c, h, w)
+            y.transpose(1, 2).reshape(b, c, h, w).contiguous()
             for y, (h, w) in zip(src.split([h * w for h, w in shapes], dim=1), shapes)
         ]
         # Top-down: add the finer backbone levels to the finest encoder output.

@@ -1,0 +1,67 @@
+"""The inference speed-ups change no output beyond float round-off (benchmarks/bench_inference_hf.py
+measures them)."""
+
+from __future__ import annotations
+
+import torch
+from detectron2.modeling import build_model
+from detectron2.modeling.postprocessing import sem_seg_postprocess
+
+from conftest import tiny_cfg
+
+
+def _model(tiny_root, *opts: str):
+    cfg = tiny_cfg(["MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.0", "MODEL.MASK_FORMER.TEST.SEMANTIC_ON",
+                    "True", *opts])
+    torch.manual_seed(0)
+    return build_model(cfg).eval()
+
+
+def _inputs(n: int = 2, h: int = 64, w: int = 96) -> list[dict]:
+    g = torch.Generator().manual_seed(1)
+    return [{"image": torch.randint(0, 256, (3, h, w), dtype=torch.uint8, generator=g), "height": h, "width": w}
+            for _ in range(n)]
+
+
+def test_upsampling_skips_only_an_identity_resize(tiny_root):
+    """Output size = input size: the crop alone equals detectron2's crop + resize; a different
+    output size still resizes."""
+    model = _model(tiny_root)
+    low = torch.randn(3, 17, 23)
+    up = torch.nn.functional.interpolate(low[None], size=(68, 92), mode="bilinear", align_corners=False)[0]
+    assert torch.equal(sem_seg_postprocess(up, (60, 90), 60, 90), up[:, :60, :90])
+    x = _inputs(1, 60, 90)
+    with torch.inference_mode():
+        same = model(x)[0]["sem_seg"]
+        x[0]["height"], x[0]["width"] = 120, 180
+        bigger = model(x)[0]["sem_seg"]
+    assert same.shape[-2:] == (60, 90) and bigger.shape[-2:] == (120, 180)
+
+
+def test_competition_on_all_masks_in_place_equals_the_gathered_copy():
+    """All queries kept: the competition reads the masks as given (no gathered copy) and does
+    not modify them; the result equals the path that gathers a subset."""
+    from hyp2former.modeling.panoptic_inference import PanopticInference
+
+    g = torch.Generator().manual_seed(3)
+    inf = PanopticInference(4, thing_ids=[0, 1], object_mask_threshold=0.0, overlap_threshold=0.5)
+    logits = torch.randn(6, 5, generator=g)
+    logits[:, -1] = -10  # every query kept
+    masks = torch.randn(6, 24, 32, generator=g) * 4
+    before = masks.clone()
+    pan_all, info_all = inf(logits, masks)
+    assert torch.equal(masks, before)
+    # The same queries inside a larger mask stack (one extra row): the gathered-copy path.
+    stack = torch.cat([masks, torch.randn(1, 24, 32, generator=g)])
+    logits7 = torch.cat([logits, torch.full((1, 5), -10.0)])
+    logits7[-1, -1] = 10  # the extra query is "no object"
+    pan_sub, info_sub = inf(logits7, stack, mask_index=torch.arange(7))
+    assert torch.equal(pan_all, pan_sub) and info_all == info_sub and info_all
+
+
+def test_pixel_decoder_outputs_are_contiguous_nchw(tiny_root):
+    model = _model(tiny_root)
+    with torch.inference_mode():
+        feats = model.backbone(model.preprocess(_inputs(1)).tensor)
+        mask_features, low, scales = model.sem_seg_head.pixel_decoder.forward_features(feats)
+    assert all(t.is_contiguous() for t in [mask_features, low, *scales])
