@@ -22,7 +22,7 @@ in one process, ABBA order; the table gives medians, the ratio of the medians an
 and post-processing (``torch.profiler`` record functions would perturb the timings; this
 times the stages directly, median over the reps).
 
-Needs ``transformers`` (``pip install -e .[bench]``).
+Needs ``transformers`` (setup.py's ``bench`` extra; ``make bench`` installs it).
 """
 
 from __future__ import annotations
