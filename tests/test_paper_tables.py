@@ -72,3 +72,31 @@ def test_seed_summary_and_markdown():
     md = pt.markdown_tables(result, "python tools/paper_tables.py")
     assert "| a | 2 of 3 | 12.0 ± 2.8 |" in md and "| b | 0 of 3 | not run yet" in md
     assert "s42: 10.0 / 1.0 / 60.0" in md and "s43: 14.0 / 1.0 / —" in md
+
+
+def test_tuned_k_is_chosen_on_the_tuning_split_only(monkeypatch, tmp_path):
+    """``hierarchy_tuned``: the K with the highest unknown PQ on val_open_tune (ties: the smaller
+    K); val_open is never evaluated while choosing."""
+    pt = _tool()
+    seen = []
+    pq = {1: 10.0, 2: 30.0, 3: 31.0, 4: 31.0, 6: 20.0}
+
+    def fake(model, mode, dataset, cache_dir=None, top_k=None, **kw):
+        seen.append((dataset, top_k))
+        return {"metrics": {"PQ_unk": pq[top_k], "PQ": 25.0}}
+
+    monkeypatch.setattr(owp, "evaluate", fake)
+    rec = pt.tune_top_k(tmp_path, tmp_path / "eval")
+    assert rec["chosen_top_k"] == 3 and [t["top_k"] for t in rec["trials"]] == list(pt.TUNE_TOP_K)
+    assert {d for d, _ in seen} == {pt.TUNE} and pt.OPEN not in {d for d, _ in seen}
+
+
+def test_plan_has_the_tuned_row_and_the_markdown_names_each_seeds_k():
+    pt = _tool()
+    _, tables = pt.load_plan(REPO / "docs" / "paper_tables" / "plan.yaml")
+    assert pt.TUNED in {r["mining"] for r in tables["table5"]["rows"]}
+    s = owp.seed_summary({42: _row(10.0, 60.0), 43: _row(14.0, 55.0)})
+    result = {"tables": {"table5": {"title": "T5", "rows": [
+        {"label": "t", "recipe": "hyp2former", "mining": pt.TUNED, "planned_seeds": 3, "summary": s,
+         "chosen_top_k": {42: 6, 43: 4}}]}}}
+    assert "(K chosen on val_open_tune: s42: 6, s43: 4)" in pt.markdown_tables(result, "cmd")

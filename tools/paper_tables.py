@@ -16,7 +16,9 @@ the training order and the tables. For every run ``<recipe>_s<seed>``, in the pl
 2. **Evaluate** every finished run with each mining mode its tables need (plus ``closed``), on
    ``val_closed`` and ``val_open``; each result is cached in ``output/paper_tables/<run>/eval/``
    and collected into ``docs/paper_tables/runs/<run>/metrics.json``. The mining settings are the
-   config's (the paper's values and rules, β = 1 here); none is read from ``val_open``.
+   config's (the paper's values and rules, β = 1 here), except for the ``hierarchy_tuned`` mode,
+   whose K is chosen per run on ``val_open_tune`` (:func:`tune_top_k`, trials recorded); none is
+   read from ``val_open``.
 3. **Tables**: ``docs/paper_tables/tables.md`` and ``tables.json`` with, per row, mean ± sd over
    the finished seeds and the per-seed values; a row with fewer seeds than planned says so.
 
@@ -151,7 +153,25 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
             print(f"[paper-tables] {run.name} finished in {info['wall_s_last_segment']:.0f} s", flush=True)
 
 
-CLOSED, OPEN = "shapes_ow_val_closed", "shapes_ow_val_open"
+CLOSED, OPEN, TUNE = "shapes_ow_val_closed", "shapes_ow_val_open", "shapes_ow_val_open_tune"
+# The ``hierarchy_tuned`` mining mode: hierarchy mining with the K of this grid that gives the
+# highest unknown PQ on val_open_tune (ties: the smaller K), chosen per run; val_open is only
+# read with the chosen K.
+TUNE_TOP_K = (1, 2, 3, 4, 6)
+TUNED = "hierarchy_tuned"
+
+
+def tune_top_k(work: Path, cache: Path) -> dict:
+    """Choose K for ``hierarchy_tuned`` on val_open_tune; returns the trials and the choice."""
+    from hyp2former.evaluation import open_world_protocol as owp
+
+    trials = []
+    for k in TUNE_TOP_K:
+        m = owp.evaluate(str(work), "hierarchy", TUNE, cache, top_k=k)["metrics"]
+        trials.append({"top_k": k, "PQ_unk": m.get("PQ_unk", 0.0), "PQ": m["PQ"]})
+    best = max(trials, key=lambda t: (t["PQ_unk"], -t["top_k"]))
+    return {"split": TUNE, "grid": list(TUNE_TOP_K), "rule": "highest PQ_unk on val_open_tune; ties: the smaller K",
+            "trials": trials, "chosen_top_k": best["top_k"]}
 
 
 def _modes(tables: dict, recipe: str) -> list[str]:
@@ -164,7 +184,14 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
 
     cache = work / "eval"
     passes = {"closed__val_closed": owp.evaluate(str(work), "closed", CLOSED, cache)}
+    tuning = None
     for mode in _modes(tables, run.recipe):
+        if mode == TUNED:
+            tuning = tune_top_k(work, cache)
+            k = tuning["chosen_top_k"]
+            passes[f"{mode}__val_closed"] = owp.evaluate(str(work), "hierarchy", CLOSED, cache, top_k=k)
+            passes[f"{mode}__val_open"] = owp.evaluate(str(work), "hierarchy", OPEN, cache, top_k=k, diagnostics=True)
+            continue
         passes[f"{mode}__val_closed"] = owp.evaluate(str(work), mode, CLOSED, cache)
         passes[f"{mode}__val_open"] = owp.evaluate(str(work), mode, OPEN, cache, diagnostics=True)
     rows = {mode: owp.row(passes["closed__val_closed"], passes[f"{mode}__val_closed"], passes[f"{mode}__val_open"])
@@ -172,6 +199,8 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
     out = {"run": run.name, "recipe": run.recipe, "seed": run.seed, "config": run.config,
            "passes": {k: {"metrics": v["metrics"], "s_per_image": v["s_per_image"]} for k, v in passes.items()},
            "rows": rows}
+    if tuning is not None:
+        out["tuning"] = tuning
     dst = docs / "runs" / run.name
     dst.mkdir(parents=True, exist_ok=True)
     (dst / "metrics.json").write_text(json.dumps(out, indent=2, sort_keys=True))
@@ -194,7 +223,10 @@ def markdown_tables(result: dict, command: str) -> str:
              "AUROC of s: true unknowns vs the other object-consistent candidates (— without a "
              "hyperbolic branch). FU: false unknowns (unmatched `unknown` segments) lying mostly on "
              "stuff / on clutter stuff / on known things, summed over `val_open`. Mining settings: the "
-             "config's (β = 1, a = (2, 4, 2), w = (2, 3, 3, 0.5), K = ceil(Q/10) = 2 counting segments); "
+             "config's (β = 1, a = (2, 4, 2), w = (2, 3, 3, 0.5), K = ceil(Q/10) = 2 counting segments), "
+             "except in rows marked *K tuned*: there K is chosen per run from "
+             f"{{{', '.join(map(str, TUNE_TOP_K))}}} by the highest unknown PQ on `val_open_tune` (ties: the "
+             "smaller K; each run's choice and trials are in its `metrics.json`); "
              "nothing was chosen on `val_open`.", ""]
     for t in result["tables"].values():
         lines += [f"## {t['title']}", "",
@@ -220,7 +252,10 @@ def markdown_tables(result: dict, command: str) -> str:
                 f"s{seed}: {s['PQ_unk']['per_seed'][seed]:.1f} / {s['PQ_known']['per_seed'][seed]:.1f} / "
                 + ("—" if s["AUROC_s"]["per_seed"][seed] != s["AUROC_s"]["per_seed"][seed]
                    else f"{s['AUROC_s']['per_seed'][seed]:.1f}") for seed in s["seeds"])
-            lines.append(f"* {r['label']}: {per or 'no finished seed'}")
+            ks = r.get("chosen_top_k")
+            k_note = f" (K chosen on val_open_tune: {', '.join(f's{a}: {b}' for a, b in sorted(ks.items()))})" \
+                if ks else ""
+            lines.append(f"* {r['label']}: {per or 'no finished seed'}{k_note}")
         recall_classes = sorted({c for r in t["rows"] for c in r["summary"]["unknown_recall"]})
         if recall_classes:
             lines += ["", "Unknown recall per held-out class (%, mean over seeds):", "",
@@ -256,7 +291,11 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
             seeds = planned.get(spec["recipe"], [])
             got = {m["seed"]: m["rows"][spec["mining"]] for m in per_run.values()
                    if m["recipe"] == spec["recipe"] and spec["mining"] in m["rows"]}
-            rows.append({**spec, "planned_seeds": len(seeds), "summary": owp.seed_summary(got)})
+            row = {**spec, "planned_seeds": len(seeds), "summary": owp.seed_summary(got)}
+            if spec["mining"] == TUNED:
+                row["chosen_top_k"] = {m["seed"]: m["tuning"]["chosen_top_k"] for m in per_run.values()
+                                       if m["recipe"] == spec["recipe"] and "tuning" in m}
+            rows.append(row)
         result["tables"][tname] = {"title": t["title"], "rows": rows}
     docs.mkdir(parents=True, exist_ok=True)
     (docs / "tables.json").write_text(json.dumps(result, indent=2, sort_keys=True, default=str))

@@ -57,6 +57,18 @@ TABLE5 = (
     {"row": "hierarchy, hierarchy mining", "model": "hyp2former", "hierarchy": True, "mining": "hierarchy"},
 )
 STORED_TABLES = REPO / "docs" / "paper_tables" / "tables.json"
+# K chosen for the zoo's Hyp2Former run on val_open_tune by tools/tune_mining.py (never on val_open).
+ZOO_TUNING = REPO / "docs" / "paper_tables" / "tuning" / "hyp2former_s42.json"
+
+
+def table5_rows() -> list[dict]:
+    """Table 5's rows: the paper's three, and hierarchy mining with the K tuned for the zoo model."""
+    rows = [dict(r) for r in TABLE5]
+    if ZOO_TUNING.is_file():
+        k = int(json.loads(ZOO_TUNING.read_text())["chosen"]["top_k"])
+        rows.append({"row": f"hierarchy, hierarchy mining, K = {k} tuned on val_open_tune", "model": "hyp2former",
+                     "hierarchy": True, "mining": "hierarchy", "top_k": k})
+    return rows
 
 
 def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0, scope: str = "segments"):
@@ -144,8 +156,9 @@ def markdown(s: dict) -> str:
               "| hierarchy | mining | PQ_unk | within | outside | SQ_unk | RQ_unk | PQ_known | PQ_known open | "
               "ΔPQ | AUROC s | FU stuff / clutter / things |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in s["table5"]:
+        mining = r["mining"] if r.get("top_k") is None else f"{r['mining']}, K = {r['top_k']} (tuned)"
         lines.append(
-            f"| {'yes' if r['hierarchy'] else 'no'} | {r['mining']} | {fmt(r['PQ_unk'])} | {fmt(r['PQ_unk_within'])} | "
+            f"| {'yes' if r['hierarchy'] else 'no'} | {mining} | {fmt(r['PQ_unk'])} | {fmt(r['PQ_unk_within'])} | "
             f"{fmt(r['PQ_unk_outside'])} | {fmt(r['SQ_unk'])} | {fmt(r['RQ_unk'])} | {fmt(r['PQ_known'])} | "
             f"{fmt(r['PQ_known_open'])} | {fmt(r['delta_PQ'], 2)} | {fmt(r['AUROC_s'])} | "
             + " / ".join(f"{r[k]:.0f}" for k in ("false_unknown_stuff", "false_unknown_clutter",
@@ -198,7 +211,8 @@ def main() -> int:
     os.environ.setdefault("HYP2FORMER_PROGRESS", "1")
     print("[demo] shapes_ow v2 under $DETECTRON2_DATASETS (generated on first use, ~1 min)", flush=True)
     n_closed, n_open = len(DatasetCatalog.get(CLOSED)), len(DatasetCatalog.get(OPEN))
-    stages = Stages(2 + 2 * len(TABLE5) + (1 if args.num_vis > 0 else 0))
+    table5 = table5_rows()
+    stages = Stages(2 + 2 * len(table5) + (1 if args.num_vis > 0 else 0))
     summary: dict = {"models": {}, "table5": []}
     closed = {}
     for role, name in roles.items():
@@ -210,12 +224,13 @@ def main() -> int:
                                    "train_info": None if Path(name).is_dir() else model_zoo.zoo.train_info(name)}
         print(f"[demo] {name}: val_closed PQ {r['metrics']['PQ']:.1f}, PQ_th {r['metrics']['PQ_th']:.1f}, "
               f"PQ_st {r['metrics']['PQ_st']:.1f}", flush=True)
-    for spec in TABLE5:
-        name = roles[spec["model"]]
-        known = stages.run(f"{spec['model']}, {spec['mining']}, val_closed", n_closed,
-                           lambda n=name, m=spec["mining"]: owp.evaluate(n, m, CLOSED))
-        opened = stages.run(f"{spec['model']}, {spec['mining']}, val_open", n_open,
-                            lambda n=name, m=spec["mining"]: owp.evaluate(n, m, OPEN, diagnostics=True))
+    for spec in table5:
+        name, k = roles[spec["model"]], spec.get("top_k")
+        what = f"{spec['model']}, {spec['mining']}{'' if k is None else f' K={k}'}"
+        known = stages.run(f"{what}, val_closed", n_closed,
+                           lambda n=name, m=spec["mining"], k=k: owp.evaluate(n, m, CLOSED, top_k=k))
+        opened = stages.run(f"{what}, val_open", n_open,
+                            lambda n=name, m=spec["mining"], k=k: owp.evaluate(n, m, OPEN, top_k=k, diagnostics=True))
         entry = {**spec, "model": name, **owp.row(closed[spec["model"]], known, opened)}
         summary["table5"].append(entry)
         print(f"[demo] Table 5 row ({spec['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}, "

@@ -3,6 +3,8 @@
 # output/paper_tables/<recipe>_s<seed>. Table 5's checkpoints get 3 seeds, every other
 # ablation 2 (issue 9). tables: each row names a recipe and the mining mode it is evaluated
 # with; unknown metrics on val_open, known PQ on val_closed (and on val_open) with that mode.
+# Mining "hierarchy_tuned": hierarchy mining with K chosen per run on val_open_tune (the tool's
+# TUNE_TOP_K grid, highest unknown PQ there).
 recipes:
   baseline: {config: configs/shapes_ow/mask2former_mnv2.yaml, seeds: [42, 43, 44]}
   hyp2former: {config: configs/shapes_ow/hyp2former_mnv2.yaml, seeds: [42, 43, 44]}
@@ -22,6 +24,7 @@ tables:
       - {label: "no hierarchy, all remaining", recipe: baseline, mining: all_remaining}
       - {label: "hierarchy, all remaining", recipe: hyp2former, mining: all_remaining}
       - {label: "hierarchy, hierarchy mining", recipe: hyp2former, mining: hierarchy}
+      - {label: "hierarchy, hierarchy mining, K tuned", recipe: hyp2former, mining: hierarchy_tuned}
   table6:
     title: "Table 6: L_leaf only vs L_leaf + L_ancestor (hierarchy mining)"
     rows:
