@@ -100,3 +100,14 @@ def test_plan_has_the_tuned_row_and_the_markdown_names_each_seeds_k():
         {"label": "t", "recipe": "hyp2former", "mining": pt.TUNED, "planned_seeds": 3, "summary": s,
          "chosen_top_k": {42: 6, 43: 4}}]}}}
     assert "(K chosen on val_open_tune: s42: 6, s43: 4)" in pt.markdown_tables(result, "cmd")
+
+
+def test_protocol_overrides_reach_the_config_and_the_cache_key(tmp_path, monkeypatch):
+    from conftest import tiny_cfg
+
+    cfg = owp._configure(tiny_cfg(), "hierarchy", "x", 6, None, None, False, 0.4)
+    assert cfg.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD == 0.4 and cfg.MODEL.HYP2FORMER.MINING.TOP_K == 6
+    (tmp_path / "closed_t0.4__d.json").write_text('{"metrics": {"PQ": 1.0}}')
+    (tmp_path / "closed__d.json").write_text('{"metrics": {"PQ": 2.0}}')
+    assert owp.evaluate("m", "closed", "d", tmp_path, object_threshold=0.4)["metrics"]["PQ"] == 1.0
+    assert owp.evaluate("m", "closed", "d", tmp_path)["metrics"]["PQ"] == 2.0

@@ -139,6 +139,16 @@ def test_tune_mining_writes_every_trial_and_refuses_the_report_split(tiny_root, 
     best = max(t["PQ_unk"] for t in data["trials"])
     assert any(t["PQ_unk"] == best and (t["top_k"], t["beta"]) == (data["chosen"]["top_k"], data["chosen"]["beta"])
                for t in data["trials"])
+    thr = tmp_path / "thr.json"
+    monkeypatch.setattr(sys, "argv", ["tune_mining.py", "--model", str(run), "--dataset",
+                                      f"{TINY_PREFIX}_val_open_tune", "--object-thresholds", "0.8,0.3",
+                                      "--output", str(thr)])
+    assert tm.main() == 0
+    data = json.loads(thr.read_text())
+    assert [t["object_mask_threshold"] for t in data["trials"]] == [0.8, 0.3] and data["mode"] == "closed"
+    top = max(t["PQ_known"] for t in data["trials"])
+    assert max((t for t in data["trials"] if t["PQ_known"] == top), key=lambda t: t["object_mask_threshold"])[
+        "object_mask_threshold"] == data["chosen"]["object_mask_threshold"]
     monkeypatch.setattr(sys, "argv", ["tune_mining.py", "--model", str(run), "--dataset", "shapes_ow_val_open"])
     with pytest.raises(SystemExit, match="report split"):
         tm.main()

@@ -9,6 +9,12 @@ mining hook's ``top_k`` / ``beta`` changed between passes), picks the setting wi
 unknown PQ there (ties: the smaller K, then the β closest to the paper's rule, 1 on small class
 sets), and writes every trial, the choice and the rule to the output JSON. The report split
 ``val_open`` is never read.
+
+    python tools/tune_mining.py --model RUN --object-thresholds 0.8,0.6,0.4,0.25 [--output ...]
+
+instead sweeps ``MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD`` (the known queries' score
+threshold) in closed mode on the tuning split and picks the highest known PQ there (ties: the
+higher threshold, nearer Mask2Former's 0.8).
 """
 
 from __future__ import annotations
@@ -38,6 +44,8 @@ def main() -> int:
     ap.add_argument("--dataset", default="shapes_ow_val_open_tune")
     ap.add_argument("--top-k", default="1,2,3,4,6", help="comma-separated K values")
     ap.add_argument("--beta", default="1", help="comma-separated β values")
+    ap.add_argument("--object-thresholds", default="",
+                    help="comma-separated object-mask thresholds: sweep those in closed mode instead")
     ap.add_argument("--output", default="")
     args = ap.parse_args()
     if args.dataset in REPORT_SPLITS:
@@ -48,7 +56,7 @@ def main() -> int:
     cfg = owp.model_config(args.model)
     cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
-    cfg.MODEL.HYP2FORMER.MINING.MODE = "hierarchy"
+    cfg.MODEL.HYP2FORMER.MINING.MODE = "closed" if args.object_thresholds else "hierarchy"
     cfg.DATASETS.TEST = (args.dataset,)
     cfg.freeze()
     model = build_model(cfg)
@@ -56,6 +64,8 @@ def main() -> int:
     model.eval()
     loader = build_detection_test_loader(cfg, args.dataset, mapper=hyp2former.build_mapper(cfg, False))
     n = len(DatasetCatalog.get(args.dataset))
+    if args.object_thresholds:
+        return sweep_thresholds(args, cfg, model, loader, n)
     trials = []
     for beta in [float(b) for b in args.beta.split(",")]:
         for k in [int(x) for x in args.top_k.split(",")]:
@@ -77,6 +87,29 @@ def main() -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))
     print(f"[tune] chose K = {best['top_k']}, β = {best['beta']:g}; wrote {path}")
+    return 0
+
+
+def sweep_thresholds(args, cfg, model, loader, n: int) -> int:
+    """Closed mode, one pass per object-mask threshold; the highest known PQ wins."""
+    trials = []
+    for thr in [float(t) for t in args.object_thresholds.split(",")]:
+        model.panoptic_inference.object_mask_threshold = thr
+        start = time.perf_counter()
+        with torch.inference_mode():
+            m = inference_on_dataset(model, loader, hyp2former.build_evaluator(cfg, args.dataset, None))["panoptic_seg"]
+        trials.append({"object_mask_threshold": thr, "PQ_known": m["PQ"], "PQ_known_th": m["PQ_th"],
+                       "PQ_known_st": m["PQ_st"], "seconds": round(time.perf_counter() - start, 1)})
+        print(f"[tune] object threshold {thr:g}: known PQ {m['PQ']:.2f} (things {m['PQ_th']:.2f}) on "
+              f"{args.dataset} ({n} images)", flush=True)
+    best = max(trials, key=lambda t: (round(t["PQ_known"], 6), t["object_mask_threshold"]))
+    out = {"model": args.model, "dataset": args.dataset, "images": n, "mode": "closed",
+           "rule": "highest known PQ on the tuning split; ties: the higher threshold",
+           "trials": trials, "chosen": {"object_mask_threshold": best["object_mask_threshold"]}}
+    path = Path(args.output or f"output/tuning/{Path(args.model).name.replace('/', '__')}_threshold.json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    print(f"[tune] chose object threshold {best['object_mask_threshold']:g}; wrote {path}")
     return 0
 
 

@@ -46,7 +46,7 @@ def model_config(name: str):
 
 
 def _configure(cfg, mode: str, dataset: str, top_k: int | None, scope: str | None, beta: float | None,
-               diagnostics: bool):
+               diagnostics: bool, object_threshold: float | None = None):
     cfg = cfg.clone()
     cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
@@ -59,22 +59,27 @@ def _configure(cfg, mode: str, dataset: str, top_k: int | None, scope: str | Non
         mi.TOP_K_SCOPE = scope
     if beta is not None:
         mi.BETA = beta
+    if object_threshold is not None:
+        cfg.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD = object_threshold
     cfg.DATASETS.TEST = (dataset,)
     cfg.freeze()
     return cfg
 
 
 def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None, top_k: int | None = None,
-             scope: str | None = None, beta: float | None = None, diagnostics: bool = False) -> dict:
+             scope: str | None = None, beta: float | None = None, diagnostics: bool = False,
+             object_threshold: float | None = None) -> dict:
     """Metrics (percent; counts for ``false_unknown/*`` and ``candidates/*``) of ``model``
     with mining ``mode`` on ``dataset``, and seconds per image.
 
     ``cache_dir``: a JSON per (mode, settings, dataset) there is reused when present;
-    ``top_k`` / ``scope`` / ``beta``: override the config's mining settings; ``diagnostics``:
+    ``top_k`` / ``scope`` / ``beta``: override the config's mining settings;
+    ``object_threshold``: overrides ``MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD``; ``diagnostics``:
     also the AUROC of ``s`` and the candidate counts (for a split with unknowns).
     """
     tag = f"{mode}{'' if top_k is None else f'_k{top_k}'}{'' if scope is None else '_' + scope}" \
-          f"{'' if beta is None else f'_b{beta:g}'}{'_diag' if diagnostics else ''}__{dataset}"
+          f"{'' if beta is None else f'_b{beta:g}'}{'' if object_threshold is None else f'_t{object_threshold:g}'}" \
+          f"{'_diag' if diagnostics else ''}__{dataset}"
     cache = cache_dir / f"{tag}.json" if cache_dir is not None else None
     if cache is not None and cache.is_file():
         return json.loads(cache.read_text())
@@ -86,7 +91,7 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     import hyp2former
     from hyp2former import model_zoo
 
-    cfg = _configure(model_config(model), mode, dataset, top_k, scope, beta, diagnostics)
+    cfg = _configure(model_config(model), mode, dataset, top_k, scope, beta, diagnostics, object_threshold)
     net = build_model(cfg)
     model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
     net.eval()
