@@ -111,3 +111,18 @@ def test_protocol_overrides_reach_the_config_and_the_cache_key(tmp_path, monkeyp
     (tmp_path / "closed__d.json").write_text('{"metrics": {"PQ": 2.0}}')
     assert owp.evaluate("m", "closed", "d", tmp_path, object_threshold=0.4)["metrics"]["PQ"] == 1.0
     assert owp.evaluate("m", "closed", "d", tmp_path)["metrics"]["PQ"] == 2.0
+
+
+def test_object_threshold_is_chosen_on_the_tuning_split_in_closed_mode(monkeypatch, tmp_path):
+    pt = _tool()
+    seen = []
+    pq = {0.8: 26.0, 0.7: 30.0, 0.6: 34.0, 0.5: 38.7, 0.4: 38.7, 0.3: 38.0}
+
+    def fake(model, mode, dataset, cache_dir=None, object_threshold=None, **kw):
+        seen.append((mode, dataset))
+        return {"metrics": {"PQ": pq[object_threshold], "PQ_th": 0.0}}
+
+    monkeypatch.setattr(owp, "evaluate", fake)
+    rec = pt.tune_object_threshold(tmp_path, tmp_path / "eval")
+    assert rec["chosen_object_mask_threshold"] == 0.5  # tie 0.5 / 0.4: the higher threshold
+    assert set(seen) == {("closed", pt.TUNE)}

@@ -17,8 +17,9 @@ the training order and the tables. For every run ``<recipe>_s<seed>``, in the pl
    ``val_closed`` and ``val_open``; each result is cached in ``output/paper_tables/<run>/eval/``
    and collected into ``docs/paper_tables/runs/<run>/metrics.json``. The mining settings are the
    config's (the paper's values and rules, β = 1 here), except for the ``hierarchy_tuned`` mode,
-   whose K is chosen per run on ``val_open_tune`` (:func:`tune_top_k`, trials recorded); none is
-   read from ``val_open``.
+   whose K is chosen per run on ``val_open_tune`` (:func:`tune_top_k`, trials recorded); every
+   run's object-mask threshold is chosen on ``val_open_tune`` too (:func:`tune_object_threshold`)
+   and used in all its passes; none is read from ``val_open`` or ``val_closed``.
 3. **Tables**: ``docs/paper_tables/tables.md`` and ``tables.json`` with, per row, mean ± sd over
    the finished seeds and the per-seed values; a row with fewer seeds than planned says so.
 
@@ -159,15 +160,33 @@ CLOSED, OPEN, TUNE = "shapes_ow_val_closed", "shapes_ow_val_open", "shapes_ow_va
 # read with the chosen K.
 TUNE_TOP_K = (1, 2, 3, 4, 6)
 TUNED = "hierarchy_tuned"
+# Every run's object-mask threshold (the known queries' score threshold, Mask2Former's 0.8) is
+# chosen on val_open_tune in closed mode: the highest known PQ (ties: the higher threshold).
+# Short CPU schedules leave the classifier under-confident, so 0.8 drops most thing queries.
+TUNE_THRESHOLDS = (0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
 
 
-def tune_top_k(work: Path, cache: Path) -> dict:
+def tune_object_threshold(work: Path, cache: Path) -> dict:
+    """Choose the run's object-mask threshold on val_open_tune; returns the trials and the choice."""
+    from hyp2former.evaluation import open_world_protocol as owp
+
+    trials = []
+    for t in TUNE_THRESHOLDS:
+        m = owp.evaluate(str(work), "closed", TUNE, cache, object_threshold=t)["metrics"]
+        trials.append({"object_mask_threshold": t, "PQ_known": m["PQ"], "PQ_known_th": m["PQ_th"]})
+    best = max(trials, key=lambda r: (r["PQ_known"], r["object_mask_threshold"]))
+    return {"split": TUNE, "mode": "closed", "grid": list(TUNE_THRESHOLDS),
+            "rule": "highest known PQ on val_open_tune in closed mode; ties: the higher threshold",
+            "trials": trials, "chosen_object_mask_threshold": best["object_mask_threshold"]}
+
+
+def tune_top_k(work: Path, cache: Path, object_threshold: float | None = None) -> dict:
     """Choose K for ``hierarchy_tuned`` on val_open_tune; returns the trials and the choice."""
     from hyp2former.evaluation import open_world_protocol as owp
 
     trials = []
     for k in TUNE_TOP_K:
-        m = owp.evaluate(str(work), "hierarchy", TUNE, cache, top_k=k)["metrics"]
+        m = owp.evaluate(str(work), "hierarchy", TUNE, cache, top_k=k, object_threshold=object_threshold)["metrics"]
         trials.append({"top_k": k, "PQ_unk": m.get("PQ_unk", 0.0), "PQ": m["PQ"]})
     best = max(trials, key=lambda t: (t["PQ_unk"], -t["top_k"]))
     return {"split": TUNE, "grid": list(TUNE_TOP_K), "rule": "highest PQ_unk on val_open_tune; ties: the smaller K",
@@ -183,22 +202,28 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
     from hyp2former.evaluation import open_world_protocol as owp
 
     cache = work / "eval"
-    passes = {"closed__val_closed": owp.evaluate(str(work), "closed", CLOSED, cache)}
+    threshold = tune_object_threshold(work, cache)
+    t = threshold["chosen_object_mask_threshold"]
+    passes = {"closed__val_closed": owp.evaluate(str(work), "closed", CLOSED, cache, object_threshold=t)}
     tuning = None
     for mode in _modes(tables, run.recipe):
         if mode == TUNED:
-            tuning = tune_top_k(work, cache)
+            tuning = tune_top_k(work, cache, t)
             k = tuning["chosen_top_k"]
-            passes[f"{mode}__val_closed"] = owp.evaluate(str(work), "hierarchy", CLOSED, cache, top_k=k)
-            passes[f"{mode}__val_open"] = owp.evaluate(str(work), "hierarchy", OPEN, cache, top_k=k, diagnostics=True)
+            passes[f"{mode}__val_closed"] = owp.evaluate(str(work), "hierarchy", CLOSED, cache, top_k=k,
+                                                          object_threshold=t)
+            passes[f"{mode}__val_open"] = owp.evaluate(str(work), "hierarchy", OPEN, cache, top_k=k,
+                                                        diagnostics=True, object_threshold=t)
             continue
-        passes[f"{mode}__val_closed"] = owp.evaluate(str(work), mode, CLOSED, cache)
-        passes[f"{mode}__val_open"] = owp.evaluate(str(work), mode, OPEN, cache, diagnostics=True)
+        passes[f"{mode}__val_closed"] = owp.evaluate(str(work), mode, CLOSED, cache, object_threshold=t)
+        passes[f"{mode}__val_open"] = owp.evaluate(str(work), mode, OPEN, cache, diagnostics=True,
+                                                    object_threshold=t)
     rows = {mode: owp.row(passes["closed__val_closed"], passes[f"{mode}__val_closed"], passes[f"{mode}__val_open"])
             for mode in _modes(tables, run.recipe)}
     out = {"run": run.name, "recipe": run.recipe, "seed": run.seed, "config": run.config,
            "passes": {k: {"metrics": v["metrics"], "s_per_image": v["s_per_image"]} for k, v in passes.items()},
            "rows": rows}
+    out["object_threshold_tuning"] = threshold
     if tuning is not None:
         out["tuning"] = tuning
     dst = docs / "runs" / run.name
@@ -226,8 +251,10 @@ def markdown_tables(result: dict, command: str) -> str:
              "config's (β = 1, a = (2, 4, 2), w = (2, 3, 3, 0.5), K = ceil(Q/10) = 2 counting segments), "
              "except in rows marked *K tuned*: there K is chosen per run from "
              f"{{{', '.join(map(str, TUNE_TOP_K))}}} by the highest unknown PQ on `val_open_tune` (ties: the "
-             "smaller K; each run's choice and trials are in its `metrics.json`); "
-             "nothing was chosen on `val_open`.", ""]
+             "smaller K; each run's choice and trials are in its `metrics.json`). Object-mask threshold "
+             "(the known queries' score threshold; Mask2Former's 0.8): chosen per run from "
+             f"{{{', '.join(map(str, TUNE_THRESHOLDS))}}} by the highest known PQ on `val_open_tune` in closed "
+             "mode (ties: the higher) and used in every row. Nothing was chosen on `val_open` or `val_closed`.", ""]
     for t in result["tables"].values():
         lines += [f"## {t['title']}", "",
                   "| row | seeds | PQ_unk | PQ_unk within | PQ_unk outside | SQ_unk | RQ_unk | PQ_known | "
@@ -252,10 +279,12 @@ def markdown_tables(result: dict, command: str) -> str:
                 f"s{seed}: {s['PQ_unk']['per_seed'][seed]:.1f} / {s['PQ_known']['per_seed'][seed]:.1f} / "
                 + ("—" if s["AUROC_s"]["per_seed"][seed] != s["AUROC_s"]["per_seed"][seed]
                    else f"{s['AUROC_s']['per_seed'][seed]:.1f}") for seed in s["seeds"])
+            ts = r.get("object_threshold")
+            t_note = f" (object threshold: {', '.join(f's{a}: {b:g}' for a, b in sorted(ts.items()))})" if ts else ""
             ks = r.get("chosen_top_k")
             k_note = f" (K chosen on val_open_tune: {', '.join(f's{a}: {b}' for a, b in sorted(ks.items()))})" \
                 if ks else ""
-            lines.append(f"* {r['label']}: {per or 'no finished seed'}{k_note}")
+            lines.append(f"* {r['label']}: {per or 'no finished seed'}{t_note}{k_note}")
         recall_classes = sorted({c for r in t["rows"] for c in r["summary"]["unknown_recall"]})
         if recall_classes:
             lines += ["", "Unknown recall per held-out class (%, mean over seeds):", "",
@@ -291,7 +320,10 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
             seeds = planned.get(spec["recipe"], [])
             got = {m["seed"]: m["rows"][spec["mining"]] for m in per_run.values()
                    if m["recipe"] == spec["recipe"] and spec["mining"] in m["rows"]}
-            row = {**spec, "planned_seeds": len(seeds), "summary": owp.seed_summary(got)}
+            row = {**spec, "planned_seeds": len(seeds), "summary": owp.seed_summary(got),
+                   "object_threshold": {m["seed"]: m["object_threshold_tuning"]["chosen_object_mask_threshold"]
+                                        for m in per_run.values()
+                                        if m["recipe"] == spec["recipe"] and "object_threshold_tuning" in m}}
             if spec["mining"] == TUNED:
                 row["chosen_top_k"] = {m["seed"]: m["tuning"]["chosen_top_k"] for m in per_run.values()
                                        if m["recipe"] == spec["recipe"] and "tuning" in m}

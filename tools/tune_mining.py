@@ -2,7 +2,7 @@
 """Choose mining settings on ``val_open_tune`` (never on ``val_open``), writing what was tried.
 
     python tools/tune_mining.py --model RUN_DIR_OR_ZOO_NAME [--top-k 1,2,3,4,6] [--beta 1]
-        [--dataset shapes_ow_val_open_tune] [--output docs/paper_tables/tuning/NAME.json]
+        [--object-threshold T] [--dataset shapes_ow_val_open_tune] [--output docs/paper_tables/tuning/NAME.json]
 
 Evaluates hierarchy mining for every (K, β) of the grid on the tuning split (one model, its
 mining hook's ``top_k`` / ``beta`` changed between passes), picks the setting with the highest
@@ -44,6 +44,8 @@ def main() -> int:
     ap.add_argument("--dataset", default="shapes_ow_val_open_tune")
     ap.add_argument("--top-k", default="1,2,3,4,6", help="comma-separated K values")
     ap.add_argument("--beta", default="1", help="comma-separated β values")
+    ap.add_argument("--object-threshold", type=float, default=None,
+                    help="the object-mask threshold of the K / β sweep (default: the config's)")
     ap.add_argument("--object-thresholds", default="",
                     help="comma-separated object-mask thresholds: sweep those in closed mode instead")
     ap.add_argument("--output", default="")
@@ -62,6 +64,8 @@ def main() -> int:
     model = build_model(cfg)
     model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
     model.eval()
+    if args.object_threshold is not None:
+        model.panoptic_inference.object_mask_threshold = args.object_threshold
     loader = build_detection_test_loader(cfg, args.dataset, mapper=hyp2former.build_mapper(cfg, False))
     n = len(DatasetCatalog.get(args.dataset))
     if args.object_thresholds:
@@ -81,6 +85,7 @@ def main() -> int:
                   flush=True)
     best = max(trials, key=lambda t: (round(t["PQ_unk"], 6), -t["top_k"], -abs(t["beta"] - 1.0)))
     out = {"model": args.model, "dataset": args.dataset, "images": n,
+           "object_mask_threshold": float(model.panoptic_inference.object_mask_threshold),
            "rule": "highest PQ_unk on the tuning split; ties: smaller K, then β closest to 1",
            "trials": trials, "chosen": {"top_k": best["top_k"], "beta": best["beta"]}}
     path = Path(args.output or f"output/tuning/{Path(args.model).name.replace('/', '__')}.json")
