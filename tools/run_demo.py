@@ -57,15 +57,30 @@ TABLE5 = (
     {"row": "hierarchy, hierarchy mining", "model": "hyp2former", "hierarchy": True, "mining": "hierarchy"},
 )
 STORED_TABLES = REPO / "docs" / "paper_tables" / "tables.json"
-# K chosen for the zoo's Hyp2Former run on val_open_tune by tools/tune_mining.py (never on val_open).
-ZOO_TUNING = REPO / "docs" / "paper_tables" / "tuning" / "hyp2former_s42.json"
+TUNING = REPO / "docs" / "paper_tables" / "tuning"
 
 
-def table5_rows() -> list[dict]:
+def tuned(model: str, what: str) -> dict | None:
+    """The zoo model's setting chosen on val_open_tune by ``tools/tune_mining.py`` (never on
+    val_open): ``TUNING/zoo_<name>_<what>.json``'s ``chosen``, or None (no record / not a zoo name)."""
+    path = TUNING / f"zoo_{model.split('/')[-1]}_{what}.json"
+    if model not in model_zoo.list_models() or not path.is_file():
+        return None
+    return json.loads(path.read_text())["chosen"]
+
+
+def object_threshold(model: str) -> float | None:
+    """The zoo model's object-mask threshold chosen on val_open_tune (None: the config's)."""
+    rec = tuned(model, "object_threshold")
+    return None if rec is None else float(rec["object_mask_threshold"])
+
+
+def table5_rows(hyp_model: str) -> list[dict]:
     """Table 5's rows: the paper's three, and hierarchy mining with the K tuned for the zoo model."""
     rows = [dict(r) for r in TABLE5]
-    if ZOO_TUNING.is_file():
-        k = int(json.loads(ZOO_TUNING.read_text())["chosen"]["top_k"])
+    rec = tuned(hyp_model, "top_k")
+    if rec is not None:
+        k = int(rec["top_k"])
         rows.append({"row": f"hierarchy, hierarchy mining, K = {k} tuned on val_open_tune", "model": "hyp2former",
                      "hierarchy": True, "mining": "hierarchy", "top_k": k})
     return rows
@@ -145,10 +160,15 @@ def stored_seed_rows() -> dict[str, dict]:
 def markdown(s: dict) -> str:
     lines = ["# Hyp2Former demo: the model zoo on shapes_ow v2", "",
              "## Closed world (`val_closed`, mining off)", "",
-             "| model | PQ | SQ | RQ | PQ_th | PQ_st | s / image |", "|---|---|---|---|---|---|---|"]
+             "Object-mask threshold: chosen per zoo model on `val_open_tune` "
+             "(`docs/paper_tables/tuning/zoo_*_object_threshold.json`; config's 0.8 where none).", "",
+             "| model | object threshold | PQ | SQ | RQ | PQ_th | PQ_st | s / image |",
+             "|---|---|---|---|---|---|---|---|"]
     for name, m in s["models"].items():
         v = m["val_closed"]
-        lines.append(f"| {name} | {fmt(v['PQ'])} | {fmt(v['SQ'])} | {fmt(v['RQ'])} | {fmt(v['PQ_th'])} | "
+        thr = m.get("object_mask_threshold")
+        lines.append(f"| {name} | {"config's" if thr is None else f'{thr:g}'} | {fmt(v['PQ'])} | "
+                     f"{fmt(v['SQ'])} | {fmt(v['RQ'])} | {fmt(v['PQ_th'])} | "
                      f"{fmt(v['PQ_st'])} | {m['infer_s_per_image']:.3f} |")
     lines += ["", "## Table 5 on shapes_ow v2, zoo weights (seed 42)", "",
               "Unknown: `val_open` (all / within-taxonomy / out-of-taxonomy); known: `val_closed` with the "
@@ -211,26 +231,30 @@ def main() -> int:
     os.environ.setdefault("HYP2FORMER_PROGRESS", "1")
     print("[demo] shapes_ow v2 under $DETECTRON2_DATASETS (generated on first use, ~1 min)", flush=True)
     n_closed, n_open = len(DatasetCatalog.get(CLOSED)), len(DatasetCatalog.get(OPEN))
-    table5 = table5_rows()
+    table5 = table5_rows(args.hyp2former)
+    thresholds = {role: object_threshold(name) for role, name in roles.items()}
     stages = Stages(2 + 2 * len(table5) + (1 if args.num_vis > 0 else 0))
     summary: dict = {"models": {}, "table5": []}
     closed = {}
     for role, name in roles.items():
         r = stages.run(f"{role} ({name}), closed mode, val_closed", n_closed,
-                       lambda name=name: owp.evaluate(name, "closed", CLOSED))
+                       lambda name=name, t=thresholds[role]: owp.evaluate(name, "closed", CLOSED, object_threshold=t))
         closed[role] = r
         summary["models"][name] = {"val_closed": {k: r["metrics"][k] for k in KEYS},
+                                   "object_mask_threshold": thresholds[role],
                                    "infer_s_per_image": r["s_per_image"],
                                    "train_info": None if Path(name).is_dir() else model_zoo.zoo.train_info(name)}
         print(f"[demo] {name}: val_closed PQ {r['metrics']['PQ']:.1f}, PQ_th {r['metrics']['PQ_th']:.1f}, "
               f"PQ_st {r['metrics']['PQ_st']:.1f}", flush=True)
     for spec in table5:
-        name, k = roles[spec["model"]], spec.get("top_k")
+        name, k, t = roles[spec["model"]], spec.get("top_k"), thresholds[spec["model"]]
         what = f"{spec['model']}, {spec['mining']}{'' if k is None else f' K={k}'}"
         known = stages.run(f"{what}, val_closed", n_closed,
-                           lambda n=name, m=spec["mining"], k=k: owp.evaluate(n, m, CLOSED, top_k=k))
+                           lambda n=name, m=spec["mining"], k=k, t=t: owp.evaluate(n, m, CLOSED, top_k=k,
+                                                                                     object_threshold=t))
         opened = stages.run(f"{what}, val_open", n_open,
-                            lambda n=name, m=spec["mining"], k=k: owp.evaluate(n, m, OPEN, top_k=k, diagnostics=True))
+                            lambda n=name, m=spec["mining"], k=k, t=t: owp.evaluate(
+                                n, m, OPEN, top_k=k, diagnostics=True, object_threshold=t))
         entry = {**spec, "model": name, **owp.row(closed[spec["model"]], known, opened)}
         summary["table5"].append(entry)
         print(f"[demo] Table 5 row ({spec['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}, "
