@@ -167,7 +167,8 @@ def markdown(s: dict) -> str:
     for name, m in s["models"].items():
         v = m["val_closed"]
         thr = m.get("object_mask_threshold")
-        lines.append(f"| {name} | {"config's" if thr is None else f'{thr:g}'} | {fmt(v['PQ'])} | "
+        thr_text = "config's" if thr is None else f"{thr:g}"
+        lines.append(f"| {name} | {thr_text} | {fmt(v['PQ'])} | "
                      f"{fmt(v['SQ'])} | {fmt(v['RQ'])} | {fmt(v['PQ_th'])} | "
                      f"{fmt(v['PQ_st'])} | {m['infer_s_per_image']:.3f} |")
     lines += ["", "## Table 5 on shapes_ow v2, zoo weights (seed 42)", "",
