@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -45,20 +46,25 @@ def reference_run(tiny_root, tmp_path_factory) -> Path:
 
 def test_sigkilled_run_resumes_to_the_uninterrupted_weights(tiny_root, reference_run, tmp_path):
     ref_dir, cut_dir = reference_run, tmp_path / "cut"
-    cut = _run(tiny_root, cut_dir)
-    # Kill at a random moment after the first checkpoint (iteration 5) and before the end.
-    deadline = time.time() + 300
-    while not (cut_dir / "model_0000004.pth").is_file():
-        assert cut.poll() is None and time.time() < deadline, "the run ended before its first checkpoint"
-        time.sleep(0.05)
-    time.sleep(random.Random().uniform(0.0, 1.5))
-    killed = cut.poll() is None
-    cut.send_signal(signal.SIGKILL)
-    cut.wait(timeout=60)
-    if killed:
-        assert not (cut_dir / "model_final.pth").is_file()
-        last = (cut_dir / "last_checkpoint").read_text().strip()
-        print(f"killed after checkpoint {last}")
+    rng = random.Random()
+    # Kill at a random moment after the first checkpoint (iteration 5) and before the end; a
+    # kill that lands after the run wrote model_final.pth (it may still be exiting) tests
+    # nothing, so it is retried with a shorter delay.
+    for attempt in range(4):
+        shutil.rmtree(cut_dir, ignore_errors=True)
+        cut = _run(tiny_root, cut_dir)
+        deadline = time.time() + 300
+        while not (cut_dir / "model_0000004.pth").is_file():
+            assert cut.poll() is None and time.time() < deadline, "the run ended before its first checkpoint"
+            time.sleep(0.05)
+        time.sleep(rng.uniform(0.0, 1.5) / 2**attempt)
+        cut.send_signal(signal.SIGKILL)
+        cut.wait(timeout=60)
+        if not (cut_dir / "model_final.pth").is_file():
+            break
+    else:
+        pytest.fail("every kill came after the run had finished")
+    print(f"killed after checkpoint {(cut_dir / 'last_checkpoint').read_text().strip()} (attempt {attempt + 1})")
     res = _run(tiny_root, cut_dir, "--resume")
     assert res.wait(timeout=600) == 0, res.stderr.read()
     a, b = _final(ref_dir), _final(cut_dir)
