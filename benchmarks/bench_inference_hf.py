@@ -81,9 +81,8 @@ class Runner:
         self.ours_all.load_state_dict(self.ours.state_dict())
         g = torch.Generator().manual_seed(0)
         self.image = torch.randint(0, 256, (3, h, w), dtype=torch.uint8, generator=g)
-        mean = torch.tensor([123.675, 116.28, 103.53])[:, None, None]
-        std = torch.tensor([58.395, 57.12, 57.375])[:, None, None]
-        self.pixel_values = ((self.image.float() - mean) / std)[None]
+        # HF gets the input our model normalises itself to (its config's PIXEL_MEAN / PIXEL_STD).
+        self.pixel_values = ((self.image.float() - self.ours.pixel_mean) / self.ours.pixel_std)[None]
         self.h, self.w = h, w
         from transformers import Mask2FormerImageProcessor
 
@@ -165,7 +164,7 @@ def main() -> int:
            "ours_all_queries_s": round(med(ours_all), 4),
            "ratio_all_queries": round(med(ours_all) / med(hf), 4),
            "ratio_all_queries_paired": round(med(a / b for a, b in zip(ours_all, hf)), 4),
-           "ours_all_s": [round(x, 4) for x in ours], "hf_all_s": [round(x, 4) for x in hf]}
+           "ours_reps_s": [round(x, 4) for x in ours], "hf_reps_s": [round(x, 4) for x in hf]}
     if prof:
         row["ours_stages_s"] = {k: round(med(p[k] for p in prof), 4) for k in prof[0]}
     print(f"threads {torch.get_num_threads()}, torch {torch.__version__}, image {args.height}x{args.width}, "

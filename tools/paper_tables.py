@@ -174,10 +174,9 @@ def tune_object_threshold(work: Path, cache: Path) -> dict:
     for t in TUNE_THRESHOLDS:
         m = owp.evaluate(str(work), "closed", TUNE, cache, object_threshold=t)["metrics"]
         trials.append({"object_mask_threshold": t, "PQ_known": m["PQ"], "PQ_known_th": m["PQ_th"]})
-    best = max(trials, key=lambda r: (r["PQ_known"], r["object_mask_threshold"]))
     return {"split": TUNE, "mode": "closed", "grid": list(TUNE_THRESHOLDS),
             "rule": "highest known PQ on val_open_tune in closed mode; ties: the higher threshold",
-            "trials": trials, "chosen_object_mask_threshold": best["object_mask_threshold"]}
+            "trials": trials, "chosen_object_mask_threshold": owp.choose_object_threshold(trials)}
 
 
 def tune_top_k(work: Path, cache: Path, object_threshold: float | None = None) -> dict:

@@ -107,14 +107,14 @@ def sweep_thresholds(args, cfg, model, loader, n: int) -> int:
                        "PQ_known_st": m["PQ_st"], "seconds": round(time.perf_counter() - start, 1)})
         print(f"[tune] object threshold {thr:g}: known PQ {m['PQ']:.2f} (things {m['PQ_th']:.2f}) on "
               f"{args.dataset} ({n} images)", flush=True)
-    best = max(trials, key=lambda t: (round(t["PQ_known"], 6), t["object_mask_threshold"]))
+    chosen = owp.choose_object_threshold(trials)
     out = {"model": args.model, "dataset": args.dataset, "images": n, "mode": "closed",
            "rule": "highest known PQ on the tuning split; ties: the higher threshold",
-           "trials": trials, "chosen": {"object_mask_threshold": best["object_mask_threshold"]}}
+           "trials": trials, "chosen": {"object_mask_threshold": chosen}}
     path = Path(args.output or f"output/tuning/{Path(args.model).name.replace('/', '__')}_threshold.json")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2))
-    print(f"[tune] chose object threshold {best['object_mask_threshold']:g}; wrote {path}")
+    print(f"[tune] chose object threshold {chosen:g}; wrote {path}")
     return 0
 
 

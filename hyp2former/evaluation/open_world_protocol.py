@@ -109,6 +109,13 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     return out
 
 
+def choose_object_threshold(trials: list[dict]) -> float:
+    """The object-mask threshold of a tuning sweep: the trial (``object_mask_threshold``,
+    ``PQ_known``) with the highest known PQ; ties (to 1e-6): the higher threshold."""
+    best = max(trials, key=lambda t: (round(t["PQ_known"], 6), t["object_mask_threshold"]))
+    return best["object_mask_threshold"]
+
+
 def row(closed_known: dict, mode_known: dict, mode_open: dict) -> dict:
     """A table row from three :func:`evaluate` results: closed mode on the closed split, the
     row's mode on the closed split and on the open split."""

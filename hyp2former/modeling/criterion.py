@@ -132,8 +132,7 @@ class SetCriterion(nn.Module):
         with torch.no_grad():
             coords = uncertain_point_coords(
                 src_masks, calculate_uncertainty, self.num_points, self.oversample_ratio,
-                self.importance_sample_ratio, counts,
-                generators if generators is not None else [None] * len(indices),
+                self.importance_sample_ratio, counts, generators,
             )
             tgt_pts = point_sample(tgt_masks, coords, align_corners=False).squeeze(1)
         src_pts = point_sample(src_masks, coords, align_corners=False).squeeze(1)

@@ -66,7 +66,7 @@ def uncertain_point_coords(
     oversample_ratio: float,
     importance_sample_ratio: float,
     counts: Sequence[int],
-    generators: Sequence[torch.Generator | None],
+    generators: Sequence[torch.Generator | None] | None = None,
 ) -> Tensor:
     """PointRend's training points: the most uncertain of an oversampled set, plus uniform ones.
 
@@ -77,7 +77,7 @@ def uncertain_point_coords(
         oversample_ratio: ``>= 1``; ``int(num_points · oversample_ratio)`` candidates per mask.
         importance_sample_ratio: share of the points taken by uncertainty, in ``[0, 1]``.
         counts: masks per image (summing to ``N``), for the per-image generators.
-        generators: per image (``None``: the global stream).
+        generators: per image (``None``, or no list: the global stream).
 
     Returns:
         ``[N, num_points, 2]`` coordinates in ``[0, 1]²``.
@@ -89,6 +89,8 @@ def uncertain_point_coords(
     num_random = num_points - num_uncertain
     if n == 0 or sum(counts) != n:
         raise ValueError(f"uncertain_point_coords: counts {list(counts)} must sum to the {n} masks (> 0)")
+    if generators is None:
+        generators = [None] * len(counts)
     cand = torch.cat([rand_points(k, num_sampled, g, device) for k, g in zip(counts, generators)])
     point_logits = point_sample(logits, cand, align_corners=False)  # [N, 1, S]
     score = uncertainty(point_logits)[:, 0, :]
