@@ -1,13 +1,16 @@
 import hashlib
 import json
 import shutil
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
-from conftest import COCO_CATEGORIES, TEST_DATA, TINY_PREFIX, TINY_SPEC, tiny_cfg
+from conftest import COCO_CATEGORIES, REPO, TEST_DATA, TINY_PREFIX, TINY_SPEC, tiny_cfg
 from hyp2former.data import (
     DatasetMissingError,
     ImageDecodeError,
@@ -36,6 +39,31 @@ def test_generation_is_deterministic(tmp_path):
     mtime = (a / "FINGERPRINT").stat().st_mtime_ns
     generate_shapes_ow(a, TINY_SPEC)
     assert (a / "FINGERPRINT").stat().st_mtime_ns == mtime
+
+
+def test_concurrent_generation_waits_for_the_lock_and_reuses_the_copy(tmp_path):
+    """Two training runs started together on a fresh machine used to write into the same
+    ``.tmp`` folder and one of them crashed; now the second waits on ``<root>.lock`` and then
+    finds the first one's copy instead of generating again."""
+    from hyp2former.data.shapes_ow.generator import _exclusive
+
+    root = tmp_path / "shapes_ow"
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); "
+            "from hyp2former.data.shapes_ow.generator import ShapesOWSpec, generate_shapes_ow; "
+            f"print('imported', flush=True); generate_shapes_ow(sys.argv[2], {TINY_SPEC!r})")
+    single = generate_shapes_ow(tmp_path / "single", TINY_SPEC)
+    with _exclusive(root.with_name("shapes_ow.lock")):  # this test plays the first generator
+        other = subprocess.Popen([sys.executable, "-c", code, str(REPO), str(root)], stdout=subprocess.PIPE,
+                                 text=True)
+        assert other.stdout.readline().strip() == "imported"
+        time.sleep(2.0)  # unlocked, a tiny copy is under way (its .tmp folder exists) well within this
+        assert other.poll() is None, "the second generator did not wait for the lock"
+        assert not root.exists() and not root.with_name("shapes_ow.tmp").exists()
+        shutil.copytree(single, root)
+        mtime = (root / "FINGERPRINT").stat().st_mtime_ns
+    assert other.wait(timeout=120) == 0
+    assert (root / "FINGERPRINT").stat().st_mtime_ns == mtime, "the waiting process generated again"
+    assert _tree_digest(root) == _tree_digest(single)
 
 
 def test_splits_follow_the_open_world_protocol(tiny_root):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 import sys
 
@@ -126,3 +127,59 @@ def test_object_threshold_is_chosen_on_the_tuning_split_in_closed_mode(monkeypat
     rec = pt.tune_object_threshold(tmp_path, tmp_path / "eval")
     assert rec["chosen_object_mask_threshold"] == 0.5  # tie 0.5 / 0.4: the higher threshold
     assert set(seen) == {("closed", pt.TUNE)}
+
+
+def test_a_recorded_run_is_not_trained_again_and_enters_the_tables(monkeypatch, tmp_path):
+    """On a fresh clone the weights of earlier sessions' runs are gone; their committed records
+    (metrics, config, log, train_info) stand for them: no retraining, same tables."""
+    pt = _tool()
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(
+        "recipes:\n  baseline: {config: configs/shapes_ow/mask2former_mnv2.yaml, seeds: [42, 43]}\n"
+        "tables:\n  table5:\n    title: T5\n    rows:\n"
+        "      - {label: a, recipe: baseline, mining: all_remaining}\n")
+    runs, tables = pt.load_plan(plan)
+    docs, work = tmp_path / "docs", tmp_path / "work"
+    rec = docs / "runs" / "baseline_s42"
+    rec.mkdir(parents=True)
+    for f in ("config.yaml", "log.txt", "train_info.json"):
+        (rec / f).write_text("{}")
+    (rec / "metrics.json").write_text(json.dumps(
+        {"run": "baseline_s42", "recipe": "baseline", "seed": 42, "rows": {"all_remaining": _row(21.0, 55.0)},
+         "object_threshold_tuning": {"chosen_object_mask_threshold": 0.3}}))
+    launched = []
+
+    class FakePopen:
+        def __init__(self, cmd, **kw):
+            launched.append(cmd)
+            self.returncode = 0
+
+        def poll(self):
+            return 0
+
+    monkeypatch.setattr(pt.subprocess, "Popen", FakePopen)
+    monkeypatch.setattr(pt.time, "sleep", lambda s: None)
+    monkeypatch.setattr(pt, "_git_commit", lambda: "abc")
+    pt.train_all(runs, work, docs, jobs=2, threads=1)
+    assert [c[c.index("SEED") + 1] for c in launched] == ["43"]  # only the unrecorded run trains
+    # A record without its log is not a finished run.
+    (rec / "log.txt").unlink()
+    assert pt.recorded(runs[0], docs) is None
+    (rec / "log.txt").write_text("{}")
+    monkeypatch.setattr(pt, "evaluate_run", lambda *a: pytest.fail("a recorded run was evaluated"))
+    (work / "baseline_s43" / "train_done.json").unlink()  # s43 unfinished: left out
+    result = pt.evaluate_and_tabulate(runs, tables, work, docs, plan)
+    row = result["tables"]["table5"]["rows"][0]
+    assert row["summary"]["seeds"] == [42] and row["summary"]["PQ_unk"]["mean"] == 21.0
+    assert row["object_threshold"] == {42: 0.3}
+    assert "| a | 1 of 2 | 21.0 ± 0.0 |" in (docs / "tables.md").read_text()
+
+
+def test_one_mining_choice_rule_for_both_tools():
+    """``tools/tune_mining.py`` (K and β) and ``tools/paper_tables.py`` (K) choose by the same rule."""
+    trials = [{"top_k": 4, "beta": 1.0, "PQ_unk": 30.0}, {"top_k": 2, "beta": 4.0, "PQ_unk": 30.0 + 1e-9},
+              {"top_k": 2, "beta": 1.0, "PQ_unk": 30.0}, {"top_k": 6, "beta": 1.0, "PQ_unk": 29.0}]
+    assert owp.choose_mining(trials) == trials[2]  # tie to 1e-6: smaller K, then β nearest 1
+    assert owp.choose_mining([{"top_k": 3, "PQ_unk": 1.0}, {"top_k": 1, "PQ_unk": 2.0}])["top_k"] == 1
+    for tool in ("paper_tables.py", "tune_mining.py"):
+        assert "owp.choose_mining(trials)" in (REPO / "tools" / tool).read_text()

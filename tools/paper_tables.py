@@ -12,10 +12,13 @@ the training order and the tables. For every run ``<recipe>_s<seed>``, in the pl
    skipping a run whose ``model_final.pth`` and ``train_done.json`` exist and continuing an
    interrupted one with ``--resume`` from its ``last_checkpoint``. A finished run's
    ``config.yaml``, ``log.txt`` and ``train_info.json`` are copied to
-   ``docs/paper_tables/runs/<run>/``, ready to commit as it lands.
+   ``docs/paper_tables/runs/<run>/``, ready to commit as it lands. A run that is not in
+   ``output/`` but has a committed record there (trained in an earlier session, possibly on
+   another machine) is not trained again.
 2. **Evaluate** every finished run with each mining mode its tables need (plus ``closed``), on
    ``val_closed`` and ``val_open``; each result is cached in ``output/paper_tables/<run>/eval/``
-   and collected into ``docs/paper_tables/runs/<run>/metrics.json``. The mining settings are the
+   and collected into ``docs/paper_tables/runs/<run>/metrics.json`` (a recorded run whose
+   weights are not here enters the tables from that file). The mining settings are the
    config's (the paper's values and rules, β = 1 here), except for the ``hierarchy_tuned`` mode,
    whose K is chosen per run on ``val_open_tune`` (:func:`tune_top_k`, trials recorded); every
    run's object-mask threshold is chosen on ``val_open_tune`` too (:func:`tune_object_threshold`)
@@ -81,6 +84,20 @@ def run_state(work: Path) -> str:
     return "new"
 
 
+def recorded(run: Run, docs: Path) -> dict | None:
+    """The committed metrics of a run finished earlier, on this machine or another one.
+
+    ``docs/paper_tables/runs/<run>/`` holds them with the run's config, log and train_info once
+    the run is trained and evaluated. The weights stay in ``output/`` (not committed), so on a
+    fresh clone such a run is not trained again: its record is the result. Delete the folder
+    to train and evaluate it again.
+    """
+    d = docs / "runs" / run.name
+    if not all((d / f).is_file() for f in ("metrics.json", "train_info.json", "log.txt", "config.yaml")):
+        return None
+    return json.loads((d / "metrics.json").read_text())
+
+
 def train_command(run: Run, work: Path, resume: bool) -> list[str]:
     cmd = [sys.executable, "-W", "ignore", str(REPO / "tools" / "train_net.py"), "--config-file",
            str(REPO / run.config)]
@@ -112,10 +129,15 @@ def publish_run(run: Run, work: Path, docs: Path) -> None:
 
 def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: int) -> None:
     """Train the runs that are not done, ``jobs`` at a time (subprocesses)."""
-    todo = [r for r in runs if run_state(work_root / r.name) != "done"]
+    todo = []
     for r in runs:
-        if r not in todo:
+        if run_state(work_root / r.name) == "done":
             publish_run(r, work_root / r.name, docs)
+        elif run_state(work_root / r.name) == "new" and recorded(r, docs) is not None:
+            print(f"[paper-tables] {r.name}: trained earlier, recorded in {docs / 'runs' / r.name} "
+                  "(delete that folder to train it again)", flush=True)
+        else:
+            todo.append(r)
     active: list[tuple[Run, subprocess.Popen, float, list[str], str]] = []
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     while todo or active:
@@ -187,9 +209,8 @@ def tune_top_k(work: Path, cache: Path, object_threshold: float | None = None) -
     for k in TUNE_TOP_K:
         m = owp.evaluate(str(work), "hierarchy", TUNE, cache, top_k=k, object_threshold=object_threshold)["metrics"]
         trials.append({"top_k": k, "PQ_unk": m.get("PQ_unk", 0.0), "PQ": m["PQ"]})
-    best = max(trials, key=lambda t: (t["PQ_unk"], -t["top_k"]))
     return {"split": TUNE, "grid": list(TUNE_TOP_K), "rule": "highest PQ_unk on val_open_tune; ties: the smaller K",
-            "trials": trials, "chosen_top_k": best["top_k"]}
+            "trials": trials, "chosen_top_k": owp.choose_mining(trials)["top_k"]}
 
 
 def _modes(tables: dict, recipe: str) -> list[str]:
@@ -304,11 +325,18 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
     per_run = {}
     for run in runs:
         work = work_root / run.name
-        if run_state(work) != "done":
+        if run_state(work) == "done":
+            print(f"[paper-tables] evaluate {run.name}", flush=True)
+            per_run[run.name] = evaluate_run(run, tables, work, docs)
+        elif (rec := recorded(run, docs)) is not None:
+            print(f"[paper-tables] {run.name}: weights not here, metrics from its record", flush=True)
+            missing = [m for m in _modes(tables, run.recipe) if m not in rec["rows"]]
+            if missing:
+                print(f"[paper-tables] {run.name}: its record has no {missing} rows (evaluated by older "
+                      "code); those rows leave it out", flush=True)
+            per_run[run.name] = rec
+        else:
             print(f"[paper-tables] {run.name}: not finished, left out of the tables", flush=True)
-            continue
-        print(f"[paper-tables] evaluate {run.name}", flush=True)
-        per_run[run.name] = evaluate_run(run, tables, work, docs)
     planned = {}
     for r in runs:
         planned.setdefault(r.recipe, []).append(r.seed)

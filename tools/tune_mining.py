@@ -83,7 +83,7 @@ def main() -> int:
                            "seconds": round(time.perf_counter() - start, 1)})
             print(f"[tune] K = {k}, β = {beta:g}: PQ_unk {m['PQ_unk']:.2f} on {args.dataset} ({n} images)",
                   flush=True)
-    best = max(trials, key=lambda t: (round(t["PQ_unk"], 6), -t["top_k"], -abs(t["beta"] - 1.0)))
+    best = owp.choose_mining(trials)
     out = {"model": args.model, "dataset": args.dataset, "images": n,
            "object_mask_threshold": float(model.panoptic_inference.object_mask_threshold),
            "rule": "highest PQ_unk on the tuning split; ties: smaller K, then β closest to 1",

@@ -116,6 +116,13 @@ def choose_object_threshold(trials: list[dict]) -> float:
     return best["object_mask_threshold"]
 
 
+def choose_mining(trials: list[dict]) -> dict:
+    """The mining setting of a tuning sweep: the trial (``top_k``, optional ``beta``, ``PQ_unk``)
+    with the highest unknown PQ; ties (to 1e-6): the smaller K, then the β nearest the paper's
+    small-class-set rule β = 1. Returns that trial."""
+    return max(trials, key=lambda t: (round(t["PQ_unk"], 6), -t["top_k"], -abs(t.get("beta", 1.0) - 1.0)))
+
+
 def row(closed_known: dict, mode_known: dict, mode_open: dict) -> dict:
     """A table row from three :func:`evaluate` results: closed mode on the closed split, the
     row's mode on the closed split and on the open split."""

@@ -52,12 +52,13 @@ Output is byte-identical for the same seed and version: every image draws from i
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -317,7 +318,7 @@ def _blob_mask(size: int, cx: float, cy: float, r: float, rng: np.random.Generat
 def _clutter(kind: str, size: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Mask ``[S, S]`` bool and RGB float ``[S, S, 3]`` of one clutter stuff class."""
     mask = np.zeros((size, size), bool)
-    colour = np.empty((size, size, 3), np.float32)
+    colour = np.zeros((size, size, 3), np.float32)  # only read under ``mask``; zeros keep the shading finite
     if kind == "blobs":
         for _ in range(int(rng.integers(1, 5))):
             m = _blob_mask(size, *rng.uniform(0, size, 2), rng.uniform(6, 14), rng)
@@ -506,22 +507,49 @@ def generate_shapes_ow(root: str | os.PathLike, spec: ShapesOWSpec = ShapesOWSpe
 
     A ``FINGERPRINT`` file records the generator version and spec; a different one (or
     ``force``) regenerates from scratch. Writes into a temporary sibling folder first and
-    renames it, so an interrupted run never leaves a half-written dataset behind.
-    ``progress`` (default: when stderr is a terminal or ``HYP2FORMER_PROGRESS=1``) prints
-    per-split progress lines.
+    renames it, so an interrupted run never leaves a half-written dataset behind. Processes that
+    call it at once on the same ``root`` (e.g. two training runs started together on a fresh
+    machine) take turns on the lock file ``<root>.lock``: the first generates, the others wait
+    and then find the finished copy. ``progress`` (default: when stderr is a terminal or
+    ``HYP2FORMER_PROGRESS=1``) prints per-split progress lines.
     """
     root = Path(root)
     fp = root / "FINGERPRINT"
-    if not force and fp.is_file() and fp.read_text() == spec.fingerprint():
+
+    def present() -> bool:
+        return fp.is_file() and fp.read_text() == spec.fingerprint()
+
+    if not force and present():
         return root
     if progress is None:
         progress = sys.stderr.isatty() or os.environ.get("HYP2FORMER_PROGRESS") == "1"
-    tmp = root.with_name(root.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    for split in SPLITS:
-        if spec.count(split):
-            generate_split(tmp, split, spec, progress)
-    (tmp / "FINGERPRINT").write_text(spec.fingerprint())
-    shutil.rmtree(root, ignore_errors=True)
-    tmp.rename(root)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    with _exclusive(root.with_name(root.name + ".lock")):
+        if not force and present():  # made by another process while this one waited
+            return root
+        tmp = root.with_name(root.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        for split in SPLITS:
+            if spec.count(split):
+                generate_split(tmp, split, spec, progress)
+        (tmp / "FINGERPRINT").write_text(spec.fingerprint())
+        shutil.rmtree(root, ignore_errors=True)
+        tmp.rename(root)
     return root
+
+
+@contextlib.contextmanager
+def _exclusive(lock_path: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``lock_path`` (POSIX); released when the block ends or the
+    process dies. Where ``fcntl`` does not exist (Windows) there is no lock."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    with open(lock_path, "a") as f:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
