@@ -64,6 +64,7 @@ def main() -> int:
     model = build_model(cfg)
     model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
     model.eval()
+    model.head_outputs_memo = {}  # the trials differ only after the network: it runs once per image
     if args.object_threshold is not None:
         model.panoptic_inference.object_mask_threshold = args.object_threshold
     loader = build_detection_test_loader(cfg, args.dataset, mapper=hyp2former.build_mapper(cfg, False))

@@ -20,7 +20,8 @@ import statistics
 import time
 from pathlib import Path
 
-__all__ = ["ROW_KEYS", "evaluate", "mean_sd", "model_config", "row", "seed_summary"]
+__all__ = ["ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate", "mean_sd",
+           "model_config", "row", "seed_summary"]
 
 # Row fields that are averaged over seeds (percent, or counts for false unknowns).
 ROW_KEYS = (
@@ -28,6 +29,31 @@ ROW_KEYS = (
     "PQ_known_th", "PQ_known_st", "PQ_known_open", "delta_PQ", "AUROC_s", "AUROC_s_within", "AUROC_s_outside",
     "false_unknown_stuff", "false_unknown_clutter", "false_unknown_known_thing", "false_unknown_total",
 )
+
+
+# The network's outputs per image, memoised in this process for the last MEMO_MODELS models
+# (key: model, weights file state, split): the passes of a table row or a tuning sweep differ
+# only after the network, so each split runs the network once per image.
+MEMO_MODELS = 2
+_MEMO: dict[tuple, dict] = {}
+
+
+def _memo_for(model: str, weights: str, dataset: str) -> dict:
+    w = Path(weights)
+    state = (w.stat().st_mtime_ns, w.stat().st_size) if w.is_file() else None
+    key = (model, weights, state, dataset)
+    if key not in _MEMO:
+        models = list(dict.fromkeys(k[:3] for k in _MEMO))
+        if key[:3] not in models and len(models) >= MEMO_MODELS:
+            for k in [k for k in _MEMO if k[:3] == models[0]]:
+                del _MEMO[k]
+        _MEMO[key] = {}
+    return _MEMO[key]
+
+
+def clear_memo() -> None:
+    """Forget every memoised network output (:func:`evaluate`'s ``reuse_forward``)."""
+    _MEMO.clear()
 
 
 def model_config(name: str):
@@ -68,9 +94,14 @@ def _configure(cfg, mode: str, dataset: str, top_k: int | None, scope: str | Non
 
 def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None, top_k: int | None = None,
              scope: str | None = None, beta: float | None = None, diagnostics: bool = False,
-             object_threshold: float | None = None) -> dict:
+             object_threshold: float | None = None, reuse_forward: bool = True) -> dict:
     """Metrics (percent; counts for ``false_unknown/*`` and ``candidates/*``) of ``model``
     with mining ``mode`` on ``dataset``, and seconds per image.
+
+    ``reuse_forward``: the network's outputs of an earlier pass in this process over the same
+    model and split are reused (only what follows the network runs again; the metrics are the
+    same); ``forward_reused`` in the result says whether they were, and then ``s_per_image``
+    is the post-processing time alone.
 
     ``cache_dir``: a JSON per (mode, settings, dataset) there is reused when present;
     ``top_k`` / ``scope`` / ``beta``: override the config's mining settings;
@@ -95,6 +126,9 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     net = build_model(cfg)
     model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
     net.eval()
+    memo = _memo_for(model, cfg.MODEL.WEIGHTS, dataset) if reuse_forward else None
+    reused = bool(memo)
+    net.head_outputs_memo = memo
     loader = build_detection_test_loader(cfg, dataset, mapper=hyp2former.build_mapper(cfg, False))
     evaluator = hyp2former.build_evaluator(cfg, dataset, None if cache_dir is None else str(cache_dir / tag))
     start = time.perf_counter()
@@ -102,7 +136,8 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
         res = dict(inference_on_dataset(net, loader, evaluator)["panoptic_seg"])
     seconds = (time.perf_counter() - start) / len(DatasetCatalog.get(dataset))
     out = {"model": model, "mode": mode, "dataset": dataset, "top_k": top_k, "scope": scope, "beta": beta,
-           "metrics": {k: round(float(v), 4) for k, v in res.items()}, "s_per_image": round(seconds, 4)}
+           "metrics": {k: round(float(v), 4) for k, v in res.items()}, "s_per_image": round(seconds, 4),
+           "forward_reused": reused}
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
         cache.write_text(json.dumps(out, indent=2))

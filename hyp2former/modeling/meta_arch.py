@@ -78,7 +78,16 @@ class Hyp2Former(nn.Module):
             :meth:`inference`), for the open-set evaluator's AUROC of ``s``.
         semantic_on, panoptic_on, instance_on: which outputs inference returns.
         test_topk_per_image: instances kept per image by instance inference.
+
+    Attribute ``head_outputs_memo`` (inference only, default ``None``): a dict that memoises the
+    network's outputs per input ``file_name``. Passes over one split that differ only after the
+    network (mining mode, K, β, object threshold, diagnostics) then run the backbone and the
+    head once per image; :func:`hyp2former.evaluation.open_world_protocol.evaluate` sets it.
     """
+
+    # What inference reads from the network's outputs, per image (``[Q, ...]``) and shared.
+    MEMO_PER_IMAGE = ("pred_logits", "pred_masks", "hyp_embed")
+    MEMO_SHARED = ("hyp_proxies",)
 
     @configurable
     def __init__(
@@ -118,6 +127,7 @@ class Hyp2Former(nn.Module):
         self.inference_hook = inference_hook
         self.mining_scorer = mining_scorer
         self.mining_diagnostics = mining_diagnostics
+        self.head_outputs_memo: dict | None = None
         if getattr(inference_hook, "needs_distances", False) and hyperbolic is None:
             raise ValueError("this inference hook needs the hyperbolic branch (MODEL.HYP2FORMER.HYPERBOLIC_ON)")
         self.register_buffer("pixel_mean", torch.tensor(pixel_mean).view(-1, 1, 1), False)
@@ -222,10 +232,14 @@ class Hyp2Former(nn.Module):
             ``sem_seg`` ``[K, H, W]`` and ``instances``.
         """
         images = self.preprocess(batched_inputs)
-        features = self.backbone(images.tensor)
-        outputs = self.sem_seg_head(features)
-        if self.hyperbolic is not None:
-            outputs = self.hyperbolic(outputs)
+        outputs = None if self.training else self._remembered(batched_inputs, images)
+        if outputs is None:
+            features = self.backbone(images.tensor)
+            outputs = self.sem_seg_head(features)
+            if self.hyperbolic is not None:
+                outputs = self.hyperbolic(outputs)
+            if not self.training:
+                self._remember(batched_inputs, images, outputs)
         if self.training:
             if "instances" not in batched_inputs[0]:
                 raise ValueError("training inputs need 'instances' (use the training mapper)")
@@ -240,6 +254,32 @@ class Hyp2Former(nn.Module):
                 raise KeyError(f"losses without a weight in weight_dict: {unknown}")
             return {k: v * weights[k] for k, v in losses.items()}
         return self.inference(batched_inputs, images, outputs)
+
+    def _memo_keys(self, batched_inputs: list[dict], images: ImageList) -> list[tuple] | None:
+        names = [x.get("file_name") for x in batched_inputs]
+        if self.head_outputs_memo is None or None in names:
+            return None
+        padded = tuple(images.tensor.shape[-2:])
+        return [(n, tuple(s), padded) for n, s in zip(names, images.image_sizes)]
+
+    def _remembered(self, batched_inputs: list[dict], images: ImageList) -> dict | None:
+        """The memoised outputs of this batch (``[B, ...]`` stacks), or ``None`` if any image is new."""
+        keys = self._memo_keys(batched_inputs, images)
+        if keys is None or any(k not in self.head_outputs_memo for k in keys):
+            return None
+        entries = [self.head_outputs_memo[k] for k in keys]
+        out = {k: torch.stack([e[k] for e in entries]) for k in self.MEMO_PER_IMAGE if k in entries[0]}
+        out.update({k: entries[0][k] for k in self.MEMO_SHARED if k in entries[0]})
+        return out
+
+    def _remember(self, batched_inputs: list[dict], images: ImageList, outputs: dict) -> None:
+        keys = self._memo_keys(batched_inputs, images)
+        if keys is None:
+            return
+        shared = {k: outputs[k] for k in self.MEMO_SHARED if k in outputs}
+        for i, key in enumerate(keys):
+            self.head_outputs_memo[key] = {**{k: outputs[k][i] for k in self.MEMO_PER_IMAGE if k in outputs},
+                                           **shared}
 
     def select_unknowns(self, outputs: dict) -> tuple[QuerySelection, QuerySelection | None, Tensor | None]:
         """Known selection and the inference hook on the whole batch.
