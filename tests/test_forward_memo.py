@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from detectron2.data import DatasetCatalog
 
 from conftest import TINY_PREFIX
 from hyp2former.evaluation import open_world_protocol as owp
@@ -31,6 +32,8 @@ def test_reused_forward_gives_the_same_metrics_in_every_mode(tiny_root, fresh_me
     assert not any(r["forward_reused"] for r in plain)
     reused = [owp.evaluate(ZOO, mode, split, **kw) for mode, kw in settings]
     assert [r["forward_reused"] for r in reused] == [False, True, True, True]
+    memo = next(v for k, v in owp._MEMO.items() if k[0] == ZOO and k[3] == split)
+    assert len(memo) == len(DatasetCatalog.get(split)) == 4  # one entry per image
     again = owp.evaluate(*[ZOO, settings[1][0], split], **settings[1][1])  # post-processing left the memo intact
     for p, r in zip(plain, reused):
         assert _same(r["metrics"], p["metrics"])

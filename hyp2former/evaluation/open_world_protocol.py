@@ -100,8 +100,8 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
 
     ``reuse_forward``: the network's outputs of an earlier pass in this process over the same
     model and split are reused (only what follows the network runs again; the metrics are the
-    same); ``forward_reused`` in the result says whether they were, and then ``s_per_image``
-    is the post-processing time alone.
+    same); ``forward_reused`` in the result says whether every image's were, and then
+    ``s_per_image`` is the post-processing time alone.
 
     ``cache_dir``: a JSON per (mode, settings, dataset) there is reused when present;
     ``top_k`` / ``scope`` / ``beta``: override the config's mining settings;
@@ -127,7 +127,7 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
     net.eval()
     memo = _memo_for(model, cfg.MODEL.WEIGHTS, dataset) if reuse_forward else None
-    reused = bool(memo)
+    before = 0 if memo is None else len(memo)
     net.head_outputs_memo = memo
     loader = build_detection_test_loader(cfg, dataset, mapper=hyp2former.build_mapper(cfg, False))
     evaluator = hyp2former.build_evaluator(cfg, dataset, None if cache_dir is None else str(cache_dir / tag))
@@ -135,6 +135,7 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     with torch.inference_mode():
         res = dict(inference_on_dataset(net, loader, evaluator)["panoptic_seg"])
     seconds = (time.perf_counter() - start) / len(DatasetCatalog.get(dataset))
+    reused = memo is not None and before > 0 and len(memo) == before  # no image needed the network
     out = {"model": model, "mode": mode, "dataset": dataset, "top_k": top_k, "scope": scope, "beta": beta,
            "metrics": {k: round(float(v), 4) for k, v in res.items()}, "s_per_image": round(seconds, 4),
            "forward_reused": reused}
