@@ -92,6 +92,12 @@ def test_run_demo_takes_a_training_output_folder_for_a_model(tmp_path):
     assert got.MODEL.HYP2FORMER.MINING.TOP_K_SCOPE == "queries" and got.DATASETS.TEST == ("shapes_ow_val_open",)
     zoo = rd.zoo_cfg(rd.HYP2FORMER, "closed", "shapes_ow_val_closed")
     assert zoo.MODEL.WEIGHTS == "zoo://" + rd.HYP2FORMER
+    assert zoo.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD == 0.8  # the config's unless given
+    # The pictures use the zoo model's tuned threshold, like the tables.
+    t = rd.object_threshold(rd.HYP2FORMER)
+    assert t is not None and t < 0.8
+    assert rd.zoo_cfg(rd.HYP2FORMER, "hierarchy", "shapes_ow_val_open",
+                      object_threshold=t).MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD == t
 
 
 def test_gpu_check_dry_run_writes_every_stage(tmp_path):

@@ -241,7 +241,8 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
     rows = {mode: owp.row(passes["closed__val_closed"], passes[f"{mode}__val_closed"], passes[f"{mode}__val_open"])
             for mode in _modes(tables, run.recipe)}
     out = {"run": run.name, "recipe": run.recipe, "seed": run.seed, "config": run.config,
-           "passes": {k: {"metrics": v["metrics"], "s_per_image": v["s_per_image"]} for k, v in passes.items()},
+           "passes": {k: {"metrics": v["metrics"], "s_per_image": v["s_per_image"],
+                          "forward_reused": v.get("forward_reused", False)} for k, v in passes.items()},
            "rows": rows}
     out["object_threshold_tuning"] = threshold
     if tuning is not None:

@@ -86,14 +86,18 @@ def table5_rows(hyp_model: str) -> list[dict]:
     return rows
 
 
-def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0, scope: str = "segments"):
-    """Config of zoo model / run folder ``name`` with ``mining`` on ``dataset``."""
+def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0, scope: str = "segments",
+            object_threshold: float | None = None):
+    """Config of zoo model / run folder ``name`` with ``mining`` on ``dataset`` (and the
+    object-mask threshold, when given)."""
     cfg = owp.model_config(name)
     cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
     cfg.MODEL.HYP2FORMER.MINING.MODE = mining
     cfg.MODEL.HYP2FORMER.MINING.TOP_K = top_k
     cfg.MODEL.HYP2FORMER.MINING.TOP_K_SCOPE = scope
+    if object_threshold is not None:
+        cfg.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD = object_threshold
     cfg.DATASETS.TEST = (dataset,)
     cfg.freeze()
     return cfg
@@ -114,9 +118,10 @@ class Stages:
         return out
 
 
-def pictures(out_dir: Path, model: str, num: int) -> dict:
-    """Overlays of val_open with the full method, and one hierarchy-distance tree."""
-    cfg = zoo_cfg(model, "hierarchy", OPEN)
+def pictures(out_dir: Path, model: str, num: int, threshold: float | None = None) -> dict:
+    """Overlays of val_open with the full method (at the model's tuned object-mask
+    ``threshold``, as in the tables), and one hierarchy-distance tree."""
+    cfg = zoo_cfg(model, "hierarchy", OPEN, object_threshold=threshold)
     predictor = Predictor(cfg)
     meta = MetadataCatalog.get(OPEN)
     paths, tree_input = [], None
@@ -138,6 +143,8 @@ def pictures(out_dir: Path, model: str, num: int) -> dict:
         cmd = [sys.executable, str(Path(__file__).with_name("plot_hierarchy_distances.py")), "--config-file",
                config, "--input", tree_input, "--output", str(tree),
                "--opts", "MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.DEVICE", "cpu"]
+        if threshold is not None:
+            cmd += ["MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", str(threshold)]
         if run.is_dir():
             cmd += ["MODEL.WEIGHTS", str(run / "model_final.pth")]
         res = subprocess.run(cmd, check=True, capture_output=True, text=True)
@@ -266,7 +273,8 @@ def main() -> int:
     summary["infer_s_per_image"] = first["infer_s_per_image"]
     if args.num_vis > 0:
         summary["pictures"] = stages.run("pictures (hyp2former, hierarchy mining, val_open)", args.num_vis,
-                                         lambda: pictures(out, args.hyp2former, args.num_vis))
+                                         lambda: pictures(out, args.hyp2former, args.num_vis,
+                                                                 thresholds["hyp2former"]))
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     md = markdown(summary)
     (out / "summary.md").write_text(md)
