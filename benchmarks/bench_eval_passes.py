@@ -19,12 +19,12 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+REPO = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(REPO), str(REPO / "tools")]
+
+from paper_tables import TUNE_THRESHOLDS, TUNE_TOP_K  # noqa: E402  (the sweeps this times)
 
 from benchmarks_common import write_json  # noqa: E402
-
-THRESHOLDS = (0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
-TOP_K = (1, 2, 3, 4, 6)
 
 
 def main() -> int:
@@ -51,8 +51,8 @@ def main() -> int:
         DatasetCatalog.register(sub, lambda: DatasetCatalog.get(args.dataset)[: args.images])
         MetadataCatalog.get(sub).set(**{k: v for k, v in MetadataCatalog.get(args.dataset).as_dict().items()
                                         if k != "name"})
-    passes = [("closed", {"object_threshold": t}) for t in THRESHOLDS] + \
-             [("hierarchy", {"top_k": k, "object_threshold": 0.3}) for k in TOP_K]
+    passes = [("closed", {"object_threshold": t}) for t in TUNE_THRESHOLDS] + \
+             [("hierarchy", {"top_k": k, "object_threshold": 0.3}) for k in TUNE_TOP_K]
     rows, metrics = [], {}
     for reuse in (False, True):
         owp.clear_memo()

@@ -131,9 +131,10 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
     """Train the runs that are not done, ``jobs`` at a time (subprocesses)."""
     todo = []
     for r in runs:
-        if run_state(work_root / r.name) == "done":
+        state = run_state(work_root / r.name)
+        if state == "done":
             publish_run(r, work_root / r.name, docs)
-        elif run_state(work_root / r.name) == "new" and recorded(r, docs) is not None:
+        elif state == "new" and recorded(r, docs) is not None:
             print(f"[paper-tables] {r.name}: trained earlier, recorded in {docs / 'runs' / r.name} "
                   "(delete that folder to train it again)", flush=True)
         else:

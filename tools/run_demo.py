@@ -274,7 +274,7 @@ def main() -> int:
     if args.num_vis > 0:
         summary["pictures"] = stages.run("pictures (hyp2former, hierarchy mining, val_open)", args.num_vis,
                                          lambda: pictures(out, args.hyp2former, args.num_vis,
-                                                                 thresholds["hyp2former"]))
+                                                          thresholds["hyp2former"]))
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
     md = markdown(summary)
     (out / "summary.md").write_text(md)
