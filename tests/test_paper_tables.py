@@ -129,6 +129,24 @@ def test_object_threshold_is_chosen_on_the_tuning_split_in_closed_mode(monkeypat
     assert set(seen) == {("closed", pt.TUNE)}
 
 
+def _fake_training(pt, monkeypatch) -> list[list[str]]:
+    """Training subprocesses that finish at once; returns the list their commands go into."""
+    launched: list[list[str]] = []
+
+    class FakePopen:
+        def __init__(self, cmd, **kw):
+            launched.append(cmd)
+            self.returncode = 0
+
+        def poll(self):
+            return 0
+
+    monkeypatch.setattr(pt.subprocess, "Popen", FakePopen)
+    monkeypatch.setattr(pt.time, "sleep", lambda s: None)
+    monkeypatch.setattr(pt, "_git_commit", lambda: "abc")
+    return launched
+
+
 def test_a_recorded_run_is_not_trained_again_and_enters_the_tables(monkeypatch, tmp_path):
     """On a fresh clone the weights of earlier sessions' runs are gone; their committed records
     (metrics, config, log, train_info) stand for them: no retraining, same tables."""
@@ -147,19 +165,7 @@ def test_a_recorded_run_is_not_trained_again_and_enters_the_tables(monkeypatch, 
     (rec / "metrics.json").write_text(json.dumps(
         {"run": "baseline_s42", "recipe": "baseline", "seed": 42, "rows": {"all_remaining": _row(21.0, 55.0)},
          "object_threshold_tuning": {"chosen_object_mask_threshold": 0.3}}))
-    launched = []
-
-    class FakePopen:
-        def __init__(self, cmd, **kw):
-            launched.append(cmd)
-            self.returncode = 0
-
-        def poll(self):
-            return 0
-
-    monkeypatch.setattr(pt.subprocess, "Popen", FakePopen)
-    monkeypatch.setattr(pt.time, "sleep", lambda s: None)
-    monkeypatch.setattr(pt, "_git_commit", lambda: "abc")
+    launched = _fake_training(pt, monkeypatch)
     pt.train_all(runs, work, docs, jobs=2, threads=1)
     assert [c[c.index("SEED") + 1] for c in launched] == ["43"]  # only the unrecorded run trains
     # A record without its log is not a finished run.
@@ -173,6 +179,25 @@ def test_a_recorded_run_is_not_trained_again_and_enters_the_tables(monkeypatch, 
     assert row["summary"]["seeds"] == [42] and row["summary"]["PQ_unk"]["mean"] == 21.0
     assert row["object_threshold"] == {42: 0.3}
     assert "| a | 1 of 2 | 21.0 ± 0.0 |" in (docs / "tables.md").read_text()
+
+
+def test_interrupted_runs_resume_before_new_ones_start(monkeypatch, tmp_path):
+    """A run with a checkpoint is resumed before any new run starts, whatever its plan position,
+    so that a session's partial progress is not left waiting behind new runs."""
+    pt = _tool()
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(
+        "recipes:\n  baseline: {config: configs/shapes_ow/mask2former_mnv2.yaml, seeds: [42, 43, 44]}\n"
+        "tables:\n  table5:\n    title: T5\n    rows:\n"
+        "      - {label: a, recipe: baseline, mining: all_remaining}\n")
+    runs, _ = pt.load_plan(plan)
+    work = tmp_path / "work"
+    (work / "baseline_s44").mkdir(parents=True)
+    (work / "baseline_s44" / "last_checkpoint").write_text("model_0000499.pth")
+    launched = _fake_training(pt, monkeypatch)
+    pt.train_all(runs, work, tmp_path / "docs", jobs=1, threads=1)
+    assert [c[c.index("SEED") + 1] for c in launched] == ["44", "42", "43"]
+    assert "--resume" in launched[0] and not any("--resume" in c for c in launched[1:])
 
 
 def test_one_mining_choice_rule_for_both_tools():

@@ -139,6 +139,9 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
                   "(delete that folder to train it again)", flush=True)
         else:
             todo.append(r)
+    # Interrupted runs first (plan order among them): their checkpoints are progress that a new
+    # machine would lose, and finishing them first keeps at most `jobs` partial runs on disk.
+    todo.sort(key=lambda r: run_state(work_root / r.name) != "partial")
     active: list[tuple[Run, subprocess.Popen, float, list[str], str]] = []
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     while todo or active:

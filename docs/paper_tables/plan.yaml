@@ -14,9 +14,11 @@ recipes:
   c0: {config: configs/shapes_ow/hyp2former_mnv2_c0.yaml, seeds: [42, 43]}
   c1: {config: configs/shapes_ow/hyp2former_mnv2_c1.yaml, seeds: [42, 43]}
 # Training order: Table 5's seed-42 pair first (the zoo), then the other seeds of Table 5,
-# then the ablations seed by seed.
+# then the ablations table by table (Table 6, Table 7, curvature), so that each table gets all
+# its seeds before the next one starts (leaf_only_s42 and h3_s42 were started first, in session
+# 6's order). Interrupted runs are always resumed before new ones start.
 order: [baseline_s42, hyp2former_s42, baseline_s43, hyp2former_s43, baseline_s44, hyp2former_s44,
-        leaf_only_s42, h3_s42, h5_s42, c0_s42, c1_s42, leaf_only_s43, h3_s43, h5_s43, c0_s43, c1_s43]
+        leaf_only_s42, h3_s42, leaf_only_s43, h3_s43, h5_s42, h5_s43, c0_s42, c0_s43, c1_s42, c1_s43]
 tables:
   table5:
     title: "Table 5: hierarchical regularization and semantic unknown mining"
