@@ -73,6 +73,7 @@ def test_seed_summary_and_markdown():
     md = pt.markdown_tables(result, "python tools/paper_tables.py")
     assert "| a | 2 of 3 | 12.0 ± 2.8 |" in md and "| b | 0 of 3 | not run yet" in md
     assert "s42: 10.0 / 1.0 / 60.0" in md and "s43: 14.0 / 1.0 / —" in md
+    assert "| 1.00 ± 0.00 | 60.0 | " in md  # ΔPQ from 2 seeds; AUROC from 1 (one NaN): no ±
 
 
 def test_tuned_k_is_chosen_on_the_tuning_split_only(monkeypatch, tmp_path):
@@ -178,7 +179,7 @@ def test_a_recorded_run_is_not_trained_again_and_enters_the_tables(monkeypatch, 
     row = result["tables"]["table5"]["rows"][0]
     assert row["summary"]["seeds"] == [42] and row["summary"]["PQ_unk"]["mean"] == 21.0
     assert row["object_threshold"] == {42: 0.3}
-    assert "| a | 1 of 2 | 21.0 ± 0.0 |" in (docs / "tables.md").read_text()
+    assert "| a | 1 of 2 | 21.0 | " in (docs / "tables.md").read_text()  # one seed: no ± 0.0
 
 
 def test_interrupted_runs_resume_before_new_ones_start(monkeypatch, tmp_path):

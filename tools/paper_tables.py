@@ -258,16 +258,20 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
 
 
 def _fmt(stat: dict, digits: int = 1) -> str:
+    """``mean ± sd``; a value from one seed alone has no spread to show, so it has no ``±``."""
     m, sd = stat["mean"], stat["sd"]
     if m != m:  # NaN
         return "—"
+    if sum(v == v for v in stat["per_seed"].values()) < 2:
+        return f"{m:.{digits}f}"
     return f"{m:.{digits}f} ± {sd:.{digits}f}"
 
 
 def markdown_tables(result: dict, command: str) -> str:
     lines = ["# The paper's ablations on shapes_ow v2", "",
              f"Made by `{command}` (`make paper-tables`); every number is mean ± sd over the seeds "
-             "listed (sample sd; 0 for one seed), per-seed values below each table. Unknown metrics: "
+             "listed (sample sd; a row with one seed shows its value alone), per-seed values below each "
+             "table. Unknown metrics: "
              "`val_open` (300 images); known PQ: `val_closed` (200 images) with the row's mining mode, "
              "and on `val_open` (PQ_known open); ΔPQ = closed-world − open-world known PQ on `val_closed`. "
              "AUROC of s: true unknowns vs the other object-consistent candidates (— without a "
