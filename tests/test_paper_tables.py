@@ -33,6 +33,13 @@ def test_the_committed_plan_has_3_seeds_for_table5_and_2_for_every_ablation():
     assert all(len(s) >= 2 for s in seeds.values())
     assert {"table5", "table6", "table7", "curvature"} <= set(tables)
     assert runs[0].name == "baseline_s42" and runs[1].name == "hyp2former_s42"
+    # The paper evaluates Tables 6, 7 and the curvature without mining (their default rows are
+    # Table 5's "hierarchy, all remaining"): every recipe there has that row, and a mining row.
+    for name in ("table6", "table7", "curvature"):
+        rows = tables[name]["rows"]
+        for recipe in {r["recipe"] for r in rows}:
+            modes = {r["mining"] for r in rows if r["recipe"] == recipe}
+            assert modes == {"all_remaining", "hierarchy"}, (name, recipe)
 
 
 def test_plan_errors_name_the_problem(tmp_path):

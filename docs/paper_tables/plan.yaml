@@ -27,20 +27,31 @@ tables:
       - {label: "hierarchy, all remaining", recipe: hyp2former, mining: all_remaining}
       - {label: "hierarchy, hierarchy mining", recipe: hyp2former, mining: hierarchy}
       - {label: "hierarchy, hierarchy mining, K tuned", recipe: hyp2former, mining: hierarchy_tuned}
+  # Tables 6, 7 and the curvature: the paper evaluates them without mining (their H4 / c = 0.1 rows
+  # are Table 5's "hierarchy, all remaining" row: 11.33 / 16.06 / 70.55), so the "all remaining"
+  # rows are the paper's protocol; the "hierarchy mining" rows show the full method as well.
   table6:
-    title: "Table 6: L_leaf only vs L_leaf + L_ancestor (hierarchy mining)"
+    title: "Table 6: L_leaf only vs L_leaf + L_ancestor (the paper's protocol: all remaining; then with hierarchy mining)"
     rows:
-      - {label: "L_leaf", recipe: leaf_only, mining: hierarchy}
-      - {label: "L_leaf + L_ancestor", recipe: hyp2former, mining: hierarchy}
+      - {label: "L_leaf, all remaining", recipe: leaf_only, mining: all_remaining}
+      - {label: "L_leaf + L_ancestor, all remaining", recipe: hyp2former, mining: all_remaining}
+      - {label: "L_leaf, hierarchy mining", recipe: leaf_only, mining: hierarchy}
+      - {label: "L_leaf + L_ancestor, hierarchy mining", recipe: hyp2former, mining: hierarchy}
   table7:
-    title: "Table 7: hierarchy depth (hierarchy mining)"
+    title: "Table 7: hierarchy depth (the paper's protocol: all remaining; then with hierarchy mining)"
     rows:
-      - {label: "H3 (coarser)", recipe: h3, mining: hierarchy}
-      - {label: "H4 (default)", recipe: hyp2former, mining: hierarchy}
-      - {label: "H5 (finer)", recipe: h5, mining: hierarchy}
+      - {label: "H3 (coarser), all remaining", recipe: h3, mining: all_remaining}
+      - {label: "H4 (default), all remaining", recipe: hyp2former, mining: all_remaining}
+      - {label: "H5 (finer), all remaining", recipe: h5, mining: all_remaining}
+      - {label: "H3 (coarser), hierarchy mining", recipe: h3, mining: hierarchy}
+      - {label: "H4 (default), hierarchy mining", recipe: hyp2former, mining: hierarchy}
+      - {label: "H5 (finer), hierarchy mining", recipe: h5, mining: hierarchy}
   curvature:
-    title: "Curvature c (hierarchy mining)"
+    title: "Curvature c (the paper's protocol: all remaining; then with hierarchy mining)"
     rows:
-      - {label: "c = 0 (Euclidean)", recipe: c0, mining: hierarchy}
-      - {label: "c = 0.1 (default)", recipe: hyp2former, mining: hierarchy}
-      - {label: "c = 1", recipe: c1, mining: hierarchy}
+      - {label: "c = 0 (Euclidean), all remaining", recipe: c0, mining: all_remaining}
+      - {label: "c = 0.1 (default), all remaining", recipe: hyp2former, mining: all_remaining}
+      - {label: "c = 1, all remaining", recipe: c1, mining: all_remaining}
+      - {label: "c = 0 (Euclidean), hierarchy mining", recipe: c0, mining: hierarchy}
+      - {label: "c = 0.1 (default), hierarchy mining", recipe: hyp2former, mining: hierarchy}
+      - {label: "c = 1, hierarchy mining", recipe: c1, mining: hierarchy}
