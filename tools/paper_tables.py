@@ -129,19 +129,21 @@ def publish_run(run: Run, work: Path, docs: Path) -> None:
 
 def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: int) -> None:
     """Train the runs that are not done, ``jobs`` at a time (subprocesses)."""
-    todo = []
+    # Interrupted runs first (plan order among them): their checkpoints are progress that a new
+    # machine would lose, and finishing them first keeps at most `jobs` partial runs on disk.
+    resume, start = [], []
     for r in runs:
         state = run_state(work_root / r.name)
         if state == "done":
             publish_run(r, work_root / r.name, docs)
-        elif state == "new" and recorded(r, docs) is not None:
+        elif state == "partial":
+            resume.append(r)
+        elif recorded(r, docs) is not None:
             print(f"[paper-tables] {r.name}: trained earlier, recorded in {docs / 'runs' / r.name} "
                   "(delete that folder to train it again)", flush=True)
         else:
-            todo.append(r)
-    # Interrupted runs first (plan order among them): their checkpoints are progress that a new
-    # machine would lose, and finishing them first keeps at most `jobs` partial runs on disk.
-    todo.sort(key=lambda r: run_state(work_root / r.name) != "partial")
+            start.append(r)
+    todo = resume + start
     active: list[tuple[Run, subprocess.Popen, float, list[str], str]] = []
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     while todo or active:
