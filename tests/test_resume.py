@@ -64,7 +64,11 @@ def test_sigkilled_run_resumes_to_the_uninterrupted_weights(tiny_root, reference
             break
     else:
         pytest.fail("every kill came after the run had finished")
-    print(f"killed after checkpoint {(cut_dir / 'last_checkpoint').read_text().strip()} (attempt {attempt + 1})")
+    # A kill between a checkpoint file appearing and detectron2 tagging it in last_checkpoint
+    # leaves no tag (first checkpoint) or the previous one: the resume must still match.
+    tag = cut_dir / "last_checkpoint"
+    print(f"killed after checkpoint {tag.read_text().strip() if tag.is_file() else 'none tagged'} "
+          f"(attempt {attempt + 1})")
     res = _run(tiny_root, cut_dir, "--resume")
     assert res.wait(timeout=600) == 0, res.stderr.read()
     a, b = _final(ref_dir), _final(cut_dir)
