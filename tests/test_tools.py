@@ -100,6 +100,32 @@ def test_run_demo_takes_a_training_output_folder_for_a_model(tmp_path):
                       object_threshold=t).MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD == t
 
 
+def test_run_demo_seed_table_uses_the_paper_tables_cells():
+    """The demo's "Table 5 over seeds" cells are the paper tables' cells: ``m ± sd`` over two or
+    more seeds, the value alone for one seed, "—" where no seed has a value (the baseline's AUROC)."""
+    import importlib.util
+    import math
+
+    from hyp2former.evaluation import open_world_protocol as owp
+
+    spec = importlib.util.spec_from_file_location("run_demo", REPO / "tools" / "run_demo.py")
+    rd = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rd)
+
+    def row(pq_unk: float, auroc: float) -> dict:
+        r = {k: 1.0 for k in owp.ROW_KEYS}
+        r.update(PQ_unk=pq_unk, AUROC_s=auroc, unknown_recall={})
+        return r
+
+    seeds = {"two seeds": owp.seed_summary({42: row(10.0, 50.0), 43: row(14.0, 52.0)}),
+             "one seed": owp.seed_summary({42: row(21.0, 55.0)}),
+             "no AUROC": owp.seed_summary({42: row(30.0, math.nan), 43: row(32.0, math.nan)})}
+    md = rd.markdown({"models": {}, "table5": [], "seeds_table5": seeds})
+    assert "| two seeds | 42, 43 | 12.0 ± 2.8 | 1.0 ± 0.0 | 1.00 ± 0.00 | 51.0 ± 1.4 |" in md
+    assert "| one seed | 42 | 21.0 | 1.0 | 1.00 | 55.0 |" in md
+    assert "| no AUROC | 42, 43 | 31.0 ± 1.4 | 1.0 ± 0.0 | 1.00 ± 0.00 | — |" in md and "± —" not in md
+
+
 def test_gpu_check_dry_run_writes_every_stage(tmp_path):
     out = tmp_path / "gpu_check.json"
     r = _run(["benchmarks/gpu_check.py", "--dry-run", "--json", str(out)], tmp_path)

@@ -259,17 +259,9 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
     return out
 
 
-def _fmt(stat: dict, digits: int = 1) -> str:
-    """``mean ± sd``; a value from one seed alone has no spread to show, so it has no ``±``."""
-    m, sd = stat["mean"], stat["sd"]
-    if m != m:  # NaN
-        return "—"
-    if sum(v == v for v in stat["per_seed"].values()) < 2:
-        return f"{m:.{digits}f}"
-    return f"{m:.{digits}f} ± {sd:.{digits}f}"
-
-
 def markdown_tables(result: dict, command: str) -> str:
+    from hyp2former.evaluation.open_world_protocol import format_mean_sd as fmt
+
     lines = ["# The paper's ablations on shapes_ow v2", "",
              f"Made by `{command}` (`make paper-tables`); every number is mean ± sd over the seeds "
              "listed (sample sd; a row with one seed shows its value alone), per-seed values below each "
@@ -298,11 +290,10 @@ def markdown_tables(result: dict, command: str) -> str:
                 continue
             fu = " / ".join(f"{s[k]['mean']:.0f}" for k in ("false_unknown_stuff", "false_unknown_clutter",
                                                             "false_unknown_known_thing"))
-            lines.append(
-                f"| {r['label']} | {len(s['seeds'])} of {r['planned_seeds']} | {_fmt(s['PQ_unk'])} | "
-                f"{_fmt(s['PQ_unk_within'])} | {_fmt(s['PQ_unk_outside'])} | {_fmt(s['SQ_unk'])} | "
-                f"{_fmt(s['RQ_unk'])} | {_fmt(s['PQ_known'])} | {_fmt(s['PQ_known_open'])} | "
-                f"{_fmt(s['delta_PQ'], 2)} | {_fmt(s['AUROC_s'])} | {fu} |")
+            cells = [fmt(s[k]) for k in ("PQ_unk", "PQ_unk_within", "PQ_unk_outside", "SQ_unk", "RQ_unk",
+                                         "PQ_known", "PQ_known_open")]
+            cells += [fmt(s["delta_PQ"], 2), fmt(s["AUROC_s"]), fu]
+            lines.append(f"| {r['label']} | {len(s['seeds'])} of {r['planned_seeds']} | " + " | ".join(cells) + " |")
         lines += ["", "Per seed (PQ_unk / PQ_known / AUROC s):", ""]
         for r in t["rows"]:
             s = r["summary"]

@@ -206,7 +206,7 @@ def markdown(s: dict) -> str:
             if not sm["seeds"]:
                 lines.append(f"| {label} | none yet | — | — | — | — |")
                 continue
-            cells = [f"{fmt(sm[k]['mean'], d)} ± {fmt(sm[k]['sd'], d)}"
+            cells = [owp.format_mean_sd(sm[k], d)
                      for k, d in (("PQ_unk", 1), ("PQ_known", 1), ("delta_PQ", 2), ("AUROC_s", 1))]
             lines.append(f"| {label} | {', '.join(map(str, sm['seeds']))} | " + " | ".join(cells) + " |")
     pics = s.get("pictures", {})

@@ -9,7 +9,8 @@ One *row* of a table = a model evaluated with one mining mode:
   ``ΔPQ = PQ(val_closed, closed) − PQ(val_closed, mode)``.
 
 :func:`evaluate` runs one pass and caches its result as JSON; :func:`row` assembles a row;
-:func:`mean_sd` and :func:`seed_summary` aggregate rows over seeds.
+:func:`mean_sd` and :func:`seed_summary` aggregate rows over seeds; :func:`format_mean_sd`
+writes one summary cell for the tables.
 """
 
 from __future__ import annotations
@@ -20,8 +21,8 @@ import statistics
 import time
 from pathlib import Path
 
-__all__ = ["ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate", "mean_sd",
-           "model_config", "row", "seed_summary"]
+__all__ = ["ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate", "format_mean_sd",
+           "mean_sd", "model_config", "row", "seed_summary"]
 
 # Row fields that are averaged over seeds (percent, or counts for false unknowns).
 ROW_KEYS = (
@@ -186,6 +187,18 @@ def mean_sd(values: list[float]) -> tuple[float, float]:
     if not vals:
         return math.nan, math.nan
     return statistics.fmean(vals), statistics.stdev(vals) if len(vals) > 1 else 0.0
+
+
+def format_mean_sd(stat: dict, digits: int = 1) -> str:
+    """One table cell from a :func:`seed_summary` entry ``{"mean", "sd", "per_seed"}``:
+    ``"m ± sd"``; a value from one seed alone has no spread to show, so it has no ``±``;
+    ``"—"`` where no seed has a value."""
+    m, sd = stat["mean"], stat["sd"]
+    if m != m:  # NaN
+        return "—"
+    if sum(v == v for v in stat["per_seed"].values()) < 2:
+        return f"{m:.{digits}f}"
+    return f"{m:.{digits}f} ± {sd:.{digits}f}"
 
 
 def seed_summary(rows: dict[int, dict]) -> dict:
