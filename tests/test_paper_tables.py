@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from conftest import REPO
+from conftest import protocol_row as _row
 from hyp2former.evaluation import open_world_protocol as owp
 
 
@@ -59,12 +60,6 @@ def test_run_states(tmp_path):
     assert pt.run_state(tmp_path) == "partial"  # not done until train_done.json exists
     (tmp_path / "train_done.json").write_text("{}")
     assert pt.run_state(tmp_path) == "done"
-
-
-def _row(pq_unk: float, auroc: float) -> dict:
-    r = {k: 1.0 for k in owp.ROW_KEYS}
-    r.update(PQ_unk=pq_unk, AUROC_s=auroc, unknown_recall={"star3": pq_unk}, candidates={})
-    return r
 
 
 def test_seed_summary_and_markdown():

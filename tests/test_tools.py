@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import REPO, tiny_opts
+from conftest import REPO, protocol_row, tiny_opts
 
 SMALL = tiny_opts(datasets=False)
 
@@ -112,11 +112,7 @@ def test_run_demo_seed_table_uses_the_paper_tables_cells():
     rd = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(rd)
 
-    def row(pq_unk: float, auroc: float) -> dict:
-        r = {k: 1.0 for k in owp.ROW_KEYS}
-        r.update(PQ_unk=pq_unk, AUROC_s=auroc, unknown_recall={})
-        return r
-
+    row = protocol_row
     seeds = {"two seeds": owp.seed_summary({42: row(10.0, 50.0), 43: row(14.0, 52.0)}),
              "one seed": owp.seed_summary({42: row(21.0, 55.0)}),
              "no AUROC": owp.seed_summary({42: row(30.0, math.nan), 43: row(32.0, math.nan)})}
