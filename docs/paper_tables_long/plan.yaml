@@ -1,0 +1,16 @@
+# Table 5 on the long-schedule zoo pair (`python tools/paper_tables.py --plan
+# docs/paper_tables_long/plan.yaml --work output/paper_tables_long --docs docs/paper_tables_long`).
+# The schedule (20,000 iterations) is fixed in the configs before training. Seed 42 is the zoo
+# pair; seeds 43 and 44 follow only if the machines allow (tables.md says how many are in).
+recipes:
+  baseline: {config: configs/shapes_ow/mask2former_mnv2_long.yaml, seeds: [42]}
+  hyp2former: {config: configs/shapes_ow/hyp2former_mnv2_long.yaml, seeds: [42]}
+order: [baseline_s42, hyp2former_s42]
+tables:
+  table5:
+    title: "Table 5 on the 20,000-iteration pair: hierarchical regularization and semantic unknown mining"
+    rows:
+      - {label: "no hierarchy, all remaining", recipe: baseline, mining: all_remaining}
+      - {label: "hierarchy, all remaining", recipe: hyp2former, mining: all_remaining}
+      - {label: "hierarchy, hierarchy mining", recipe: hyp2former, mining: hierarchy}
+      - {label: "hierarchy, hierarchy mining, K tuned", recipe: hyp2former, mining: hierarchy_tuned}
