@@ -10,7 +10,7 @@ setup:  ## create .venv/ and install everything (idempotent: seconds when up to 
 	$(PYTHON) tools/setup_env.py --venv $(VENV)
 
 demo: setup  ## evaluate the model zoo on shapes_ow val_closed and draw it -> output/demo/
-	$(PY) -W ignore tools/run_demo.py --output output/demo
+	$(PY) -W ignore tools/zoo_eval.py --output output/demo
 
 demo-train: setup  ## a ~15 min CPU training run, then its loss / PQ curve
 	$(PY) -W ignore tools/train_net.py --config-file configs/shapes_ow/demo_train.yaml

@@ -29,7 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hyp2former.data.shapes_ow.generator import id2rgb  # noqa: E402
+from hyp2former.data.panoptic_codec import id2rgb  # noqa: E402
 from hyp2former.evaluation.panoptic_files import evaluate_files  # noqa: E402
 
 CATS = [{"id": i, "name": f"thing{i}", "isthing": 1, "supercategory": "t"} for i in range(1, 11)] + \

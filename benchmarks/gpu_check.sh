@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU check (issue 10): set up, then CUDA tests, 200 AMP training iterations of the shapes
+# The GPU check: set up, then CUDA tests, 200 AMP training iterations of the shapes
 # recipe, and R50 Cityscapes inference FPS / peak memory at 1024x2048 -> output/bench/gpu_check.json.
 # Needs only the repository and the package registries; about 8 minutes on one GPU.
 #   bash benchmarks/gpu_check.sh            # on a GPU machine

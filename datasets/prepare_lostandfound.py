@@ -41,7 +41,7 @@ from PIL import Image
 
 from hyp2former.data.cityscapes import cityscapes_categories
 from hyp2former.data.panoptic import UNKNOWN_CATEGORY as UNKNOWN
-from hyp2former.data.shapes_ow.generator import id2rgb
+from hyp2former.data.panoptic_codec import id2rgb
 
 ROAD_ID = 7  # Cityscapes labelId of `road`
 FREE_SPACE, FIRST_OBSTACLE = 1, 2

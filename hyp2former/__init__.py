@@ -8,16 +8,20 @@ built-in datasets (lazily: no data is read at import).
 
 __version__ = "0.1.0"
 
-from . import (
-    data,  # noqa: F401  (registers datasets and mappers)
-    modeling,  # noqa: F401  (registers the model components)
-)
-from .config import add_hyp2former_config
-from .data import build_mapper
-from .evaluation import build_evaluator
-from .model_zoo import load_config
-from .modeling import Hyp2Former, Hyp2FormerHead
-from .solver import build_optimizer
+from .quiet import drop_cpu_only_cuda_notice, importing_dependencies
+
+drop_cpu_only_cuda_notice()
+with importing_dependencies():
+    from . import (
+        data,  # noqa: F401  (registers datasets and mappers)
+        modeling,  # noqa: F401  (registers the model components)
+    )
+    from .config import add_hyp2former_config
+    from .data import build_mapper
+    from .evaluation import build_evaluator
+    from .model_zoo import load_config
+    from .modeling import Hyp2Former, Hyp2FormerHead
+    from .solver import build_optimizer
 
 __all__ = [
     "__version__",

@@ -17,7 +17,7 @@ from typing import Any
 
 from detectron2.config import CfgNode as CN
 
-__all__ = ["add_hyp2former_config", "merge_into", "UnknownConfigKeyError"]
+__all__ = ["add_hyp2former_config", "config_file_path", "merge_into", "UnknownConfigKeyError"]
 
 
 class UnknownConfigKeyError(KeyError):
@@ -155,11 +155,23 @@ def add_hyp2former_config(cfg: CN) -> CN:
     return cfg
 
 
+ZOO_PREFIX = "zoo://"
+
+
+def config_file_path(config_file: str) -> str:
+    """The file to merge for ``config_file``: a zoo model name ``zoo://NAME`` means its
+    ``zoo://NAME/config.yaml`` (read through detectron2's ``PathManager``); anything else is
+    returned as it is."""
+    if config_file.startswith(ZOO_PREFIX) and not config_file.endswith((".yaml", ".yml")):
+        return config_file.rstrip("/") + "/config.yaml"
+    return config_file
+
+
 def merge_into(cfg: CN, config_file: str | None, opts: list[str]) -> None:
-    """Merge a file and overrides into ``cfg``, explaining unknown keys."""
+    """Merge a file (a path or ``zoo://NAME``) and overrides into ``cfg``, explaining unknown keys."""
     try:
         if config_file:
-            cfg.merge_from_file(config_file)
+            cfg.merge_from_file(config_file_path(config_file))
         if opts:
             cfg.merge_from_list(opts)
     except (KeyError, AssertionError) as e:

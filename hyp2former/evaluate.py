@@ -13,7 +13,9 @@ blocks; totals, per-class, per-held-out-class recall, false unknowns; ``delta_PQ
 Gates: every ``--min KEY=VALUE`` (a percent metric of the report, e.g. ``PQ_unk``) must hold;
 ``--compare`` fails when a PQ total of the stored report's ``percent`` block dropped by more than
 ``--tolerance`` points. Exit status: 0 all gates hold, 1 a gate failed (each named on stderr),
-2 bad arguments or inputs.
+2 bad arguments or inputs (a malformed or missing file, an ``--unknown`` name or id that the GT
+categories lack, a ``--min`` key the report does not have, a GT area that disagrees with its
+PNG): one line on stderr naming the file, the image and the field, never a traceback.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import json
 import sys
 from pathlib import Path
 
+from . import jsonio
 from .evaluation.open_set_report import check_gates, compare_reports
 from .evaluation.panoptic_files import PanopticFilesError, evaluate_files
 
@@ -40,6 +43,19 @@ def _gate(text: str) -> tuple[str, float]:
         return key.strip(), float(value)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--min wants KEY=NUMBER (e.g. PQ_unk=25), got {text!r}") from None
+
+
+def _percent(path: str, flag: str) -> dict[str, float]:
+    """The ``percent`` block of a stored report (or a flat ``{metric: value}`` object)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except json.JSONDecodeError as e:
+        raise PanopticFilesError(f"{flag} {path} is not valid JSON: {e}") from e
+    if isinstance(data, dict) and isinstance(data.get("percent"), dict):
+        data = data["percent"]
+    if not isinstance(data, dict) or not all(isinstance(v, (int, float)) for v in data.values()):
+        raise PanopticFilesError(f"{flag} {path}: expected a report with a 'percent' object of numbers")
+    return data
 
 
 def table(report: dict) -> str:
@@ -63,7 +79,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gt-folder", required=True)
     ap.add_argument("--pred-json", required=True)
     ap.add_argument("--pred-folder", required=True)
-    ap.add_argument("--unknown", default="unknown", help="the unknown category: name or id ('none': closed world)")
+    ap.add_argument("--unknown", default=None,
+                    help="the unknown category: name or id ('none': closed world; default: the category named "
+                         "'unknown' if the GT has one, else closed world)")
     ap.add_argument("--output", help="write the JSON report here")
     ap.add_argument("--closed-report", help="report of the same model in the closed world: adds delta_PQ_known")
     ap.add_argument("--subset", action="store_true", help="score only the GT images that have a prediction")
@@ -72,31 +90,37 @@ def main(argv: list[str] | None = None) -> int:
                     help="fail unless the report's percent metric KEY >= VALUE (repeatable)")
     ap.add_argument("--compare", help="a stored report: fail when a PQ total dropped by more than --tolerance")
     ap.add_argument("--tolerance", type=float, default=0.0, help="points of PQ a --compare may drop (default 0)")
-    args = ap.parse_args(argv)
-    unknown: int | str | None = args.unknown
-    if args.unknown.lower() == "none":
+    args = ap.parse_args(argv)  # bad arguments: argparse exits 2 with a usage line
+    unknown: int | str | None = "unknown" if args.unknown is None else args.unknown
+    if unknown.lower() == "none":
         unknown = None
-    elif args.unknown.isdigit():
-        unknown = int(args.unknown)
+    elif unknown.lstrip("-").isdigit():
+        unknown = int(unknown)
     try:
         report = evaluate_files(args.gt_json, args.gt_folder, args.pred_json, args.pred_folder, unknown=unknown,
-                                workers=args.workers, subset=args.subset)
+                                workers=args.workers, subset=args.subset, require_unknown=args.unknown is not None)
         if args.closed_report:
-            closed = json.loads(Path(args.closed_report).read_text())
-            delta = closed["percent"]["PQ_known"] - report["percent"]["PQ_known"]
+            closed = _percent(args.closed_report, "--closed-report")
+            if "PQ_known" not in closed:
+                raise PanopticFilesError(f"--closed-report {args.closed_report}: its 'percent' block has no 'PQ_known'")
+            delta = closed["PQ_known"] - report["percent"]["PQ_known"]
             report["percent"]["delta_PQ_known"] = delta
             report["fraction"]["delta_PQ_known"] = delta / 100
-        stored = json.loads(Path(args.compare).read_text()) if args.compare else None
-    except (PanopticFilesError, OSError, KeyError, json.JSONDecodeError) as e:
-        print(f"error: {e}", file=sys.stderr)
+        stored = _percent(args.compare, "--compare") if args.compare else None
+        absent = sorted(k for k, _ in args.gates if k not in report["percent"])
+        if absent:
+            raise PanopticFilesError(f"--min {', '.join(absent)}: no such metric in this report (it has: "
+                                     f"{', '.join(sorted(report['percent']))})")
+    except (PanopticFilesError, OSError) as e:
+        print(f"error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     if args.output:
         Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.output).write_text(json.dumps(report, indent=2))
+        Path(args.output).write_text(jsonio.dumps(report, indent=2))
     print(table(report))
     failed = check_gates(report["percent"], dict(args.gates))
     if stored is not None:
-        failed += compare_reports(report["percent"], stored.get("percent", stored), args.tolerance)
+        failed += compare_reports(report["percent"], stored, args.tolerance)
     for f in failed:
         print(f"gate failed: {f}", file=sys.stderr)
     return 1 if failed else 0

@@ -125,10 +125,9 @@ def test_cli_writes_a_report_and_enforces_gates(tmp_path):
     rep = json.loads(out.read_text())
     pq_all = rep["percent"]["PQ_all"]
     assert rep["fraction"]["PQ_all"] == pytest.approx(pq_all / 100)
-    r = _cli(*base, "--min", f"PQ_all={pq_all - 1}", "--min", f"PQ_known={rep['percent']['PQ_known'] + 5}",
-             "--min", "PQ_nonsense=1")
+    r = _cli(*base, "--min", f"PQ_all={pq_all - 1}", "--min", f"PQ_known={rep['percent']['PQ_known'] + 5}")
     assert r.returncode == 1
-    assert "gate failed: PQ_known" in r.stderr and "PQ_nonsense missing" in r.stderr
+    assert "gate failed: PQ_known" in r.stderr
     assert "gate failed: PQ_all" not in r.stderr
     assert "panopticapi All" in r.stdout
     # --compare against a stored report with a higher PQ fails beyond the tolerance only.
@@ -170,3 +169,80 @@ def test_spec_names_unknown_by_id_or_name():
     assert OpenSetSpec.from_categories(cats, None).unknown is None
     with pytest.raises(ValueError, match="not in the categories"):
         OpenSetSpec.from_categories(cats, 555)
+
+
+def _bad_inputs(tmp_path, gj: str, pj: str) -> dict[str, tuple[list[str], str]]:
+    """Each malformed input -> (the CLI arguments that replace the defaults, a word the one-line
+    error must contain)."""
+    pred = json.loads(open(pj).read())
+    gt = json.loads(open(gj).read())
+
+    def write(name: str, data) -> str:
+        path = tmp_path / name
+        path.write_text(json.dumps(data))
+        return str(path)
+
+    no_segments = json.loads(json.dumps(pred))
+    del no_segments["annotations"][1]["segments_info"]
+    no_cat = json.loads(json.dumps(pred))
+    del no_cat["annotations"][0]["segments_info"][0]["category_id"]
+    wrong_area = json.loads(json.dumps(gt))
+    seg = wrong_area["annotations"][0]["segments_info"][0]
+    seg["area"] = int(seg["area"]) + 7
+    return {
+        "unknown id not among the categories": (["--unknown", "999"], "999"),
+        "unknown name not among the categories": (["--unknown", "foo"], "foo"),
+        "prediction JSON is a list": (["--pred-json", write("list.json", pred["annotations"])], "list"),
+        "misspelt --min key": (["--min", "PQ_unkk=1"], "PQ_unkk"),
+        "annotation without segments_info": (["--pred-json", write("noseg.json", no_segments)], "segments_info"),
+        "segment without category_id": (["--pred-json", write("nocat.json", no_cat)], "category_id"),
+        "GT area disagrees with its PNG": (["--gt-json", write("area.json", wrong_area)], "area"),
+        "--compare file is a list": (["--compare", write("cmp.json", [1, 2])], "--compare"),
+        "--closed-report without PQ_known": (["--closed-report", write("closed.json", {"percent": {"PQ": 1.0}})],
+                                             "PQ_known"),
+        "prediction JSON is not JSON": (["--pred-json", str(tmp_path / "broken.json")], "not valid JSON"),
+    }
+
+
+def test_every_bad_input_exits_2_with_one_line_naming_it(tmp_path, capsys):
+    """In this process (an exception would fail the test: no traceback reaches a user), and the
+    first case once more through the command line."""
+    _, _, (gj, gf, pj, pf) = _case(tmp_path, 2)
+    (tmp_path / "broken.json").write_text("{not json")
+    defaults = {"--gt-json": gj, "--gt-folder": gf, "--pred-json": pj, "--pred-folder": pf, "--workers": "1"}
+    assert evaluate_main([x for kv in defaults.items() for x in kv]) == 0  # the intact inputs pass
+    capsys.readouterr()
+    cases = _bad_inputs(tmp_path, gj, pj)
+    for case, (extra, word) in cases.items():
+        args = dict(defaults)
+        gates = []
+        for flag, value in zip(extra[::2], extra[1::2]):
+            if flag == "--min":
+                gates += [flag, value]
+            else:
+                args[flag] = value
+        code = evaluate_main([x for kv in args.items() for x in kv] + gates)
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert code == 2, (case, code, lines)
+        assert len(lines) == 1, (case, lines)
+        assert word in lines[0], (case, lines[0])
+        if case.startswith(("annotation", "segment", "GT area")):
+            assert "image" in lines[0], (case, lines[0])  # names the image
+    extra, word = cases["unknown id not among the categories"]
+    r = _cli(*[x for kv in defaults.items() for x in kv], *extra)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and word in r.stderr, r.stderr
+
+
+def test_gt_area_check_accepts_the_real_coco_annotations():
+    from conftest import TEST_DATA
+    from hyp2former.evaluation.panoptic_files import check_gt_areas, read_id_png
+
+    coco = TEST_DATA / "coco_panoptic_sample"
+    gt = json.loads((coco / "annotations" / "panoptic_val2017.json").read_text())
+    assert gt["annotations"]
+    for ann in gt["annotations"]:
+        ids = read_id_png(coco / "panoptic_val2017" / ann["file_name"])
+        check_gt_areas(ids, ann["segments_info"], ann["file_name"])  # raises on a mismatch
+        seg = dict(ann["segments_info"][0], area=ann["segments_info"][0]["area"] + 1)
+        with pytest.raises(PanopticFilesError, match="area"):
+            check_gt_areas(ids, [seg], ann["file_name"])

@@ -9,7 +9,7 @@ import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
 from conftest import TINY_PREFIX
-from hyp2former.data.shapes_ow.generator import id2rgb
+from hyp2former.data.panoptic_codec import id2rgb
 from hyp2former.evaluation import OpenSetPanopticEvaluator, PQStat, pq_image
 
 CATS = [{"id": 1, "name": "a", "isthing": 1}, {"id": 2, "name": "b", "isthing": 1},

@@ -132,6 +132,16 @@ def test_object_threshold_is_chosen_on_the_tuning_split_in_closed_mode(monkeypat
     assert set(seen) == {("closed", pt.TUNE)}
 
 
+def _baseline_plan(tmp_path, seeds: list[int]):
+    """A plan of the baseline recipe with ``seeds`` and one Table 5 row."""
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(
+        f"recipes:\n  baseline: {{config: configs/shapes_ow/mask2former_mnv2.yaml, seeds: {seeds}}}\n"
+        "tables:\n  table5:\n    title: T5\n    rows:\n"
+        "      - {label: a, recipe: baseline, mining: all_remaining}\n")
+    return plan
+
+
 def _fake_training(pt, monkeypatch) -> list[list[str]]:
     """Training subprocesses that finish at once; returns the list their commands go into."""
     launched: list[list[str]] = []
@@ -151,14 +161,10 @@ def _fake_training(pt, monkeypatch) -> list[list[str]]:
 
 
 def test_a_recorded_run_is_not_trained_again_and_enters_the_tables(monkeypatch, tmp_path):
-    """On a fresh clone the weights of earlier sessions' runs are gone; their committed records
+    """On a fresh clone the weights of runs trained elsewhere are gone; their committed records
     (metrics, config, log, train_info) stand for them: no retraining, same tables."""
     pt = _tool()
-    plan = tmp_path / "plan.yaml"
-    plan.write_text(
-        "recipes:\n  baseline: {config: configs/shapes_ow/mask2former_mnv2.yaml, seeds: [42, 43]}\n"
-        "tables:\n  table5:\n    title: T5\n    rows:\n"
-        "      - {label: a, recipe: baseline, mining: all_remaining}\n")
+    plan = _baseline_plan(tmp_path, [42, 43])
     runs, tables = pt.load_plan(plan)
     docs, work = tmp_path / "docs", tmp_path / "work"
     rec = docs / "runs" / "baseline_s42"
@@ -186,13 +192,9 @@ def test_a_recorded_run_is_not_trained_again_and_enters_the_tables(monkeypatch, 
 
 def test_interrupted_runs_resume_before_new_ones_start(monkeypatch, tmp_path):
     """A run with a checkpoint is resumed before any new run starts, whatever its plan position,
-    so that a session's partial progress is not left waiting behind new runs."""
+    so that partial progress is not left waiting behind new runs."""
     pt = _tool()
-    plan = tmp_path / "plan.yaml"
-    plan.write_text(
-        "recipes:\n  baseline: {config: configs/shapes_ow/mask2former_mnv2.yaml, seeds: [42, 43, 44]}\n"
-        "tables:\n  table5:\n    title: T5\n    rows:\n"
-        "      - {label: a, recipe: baseline, mining: all_remaining}\n")
+    plan = _baseline_plan(tmp_path, [42, 43, 44])
     runs, _ = pt.load_plan(plan)
     work = tmp_path / "work"
     (work / "baseline_s44").mkdir(parents=True)
@@ -201,6 +203,36 @@ def test_interrupted_runs_resume_before_new_ones_start(monkeypatch, tmp_path):
     pt.train_all(runs, work, tmp_path / "docs", jobs=1, threads=1)
     assert [c[c.index("SEED") + 1] for c in launched] == ["44", "42", "43"]
     assert "--resume" in launched[0] and not any("--resume" in c for c in launched[1:])
+
+
+def test_a_snapshot_of_an_interrupted_run_resumes_it_on_another_machine(monkeypatch, tmp_path):
+    """``--snapshot`` copies the last checkpoint, log and command of an interrupted run to
+    ``docs/resume/<run>/``; a machine whose work folder is empty restores it and resumes."""
+    pt = _tool()
+    plan = _baseline_plan(tmp_path, [42])
+    runs, _ = pt.load_plan(plan)
+    work, docs = tmp_path / "work", tmp_path / "docs"
+    run = work / "baseline_s42"
+    run.mkdir(parents=True)
+    assert pt.snapshot_partial(runs[0], run, docs) is None  # nothing to snapshot yet
+    (run / "model_0000499.pth").write_bytes(b"old")
+    (run / "model_0000999.pth").write_bytes(b"weights")
+    (run / "last_checkpoint").write_text("model_0000999.pth")
+    (run / "log.txt").write_text("log")
+    snap = pt.snapshot_partial(runs[0], run, docs)
+    assert sorted(p.name for p in snap.iterdir()) == ["command.json", "last_checkpoint", "log.txt",
+                                                     "model_0000999.pth"]
+    assert "--resume" in json.loads((snap / "command.json").read_text())["command"]
+    other = tmp_path / "other_machine"
+    launched = _fake_training(pt, monkeypatch)
+    pt.train_all(runs, other, docs, jobs=1, threads=1)
+    assert (other / "baseline_s42" / "model_0000999.pth").read_bytes() == b"weights"
+    assert len(launched) == 1 and "--resume" in launched[0]
+    assert not (docs / "resume" / "baseline_s42").exists()  # the finished run no longer needs it
+    # Negative control: without the snapshot another machine starts from iteration 0.
+    launched.clear()
+    pt.train_all(runs, tmp_path / "third_machine", docs, jobs=1, threads=1)
+    assert len(launched) == 1 and "--resume" not in launched[0]
 
 
 def test_one_mining_choice_rule_for_both_tools():

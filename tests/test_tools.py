@@ -46,6 +46,46 @@ def test_demo_writes_overlay_png_and_json_for_a_folder(tmp_path):
     assert "segments" in r.stdout
 
 
+def _video(path, frames: int = 3):
+    """A small mp4 of shapes_ow val_open images (the first-32 subset)."""
+    from detectron2.data import DatasetCatalog
+
+    recs = DatasetCatalog.get("shapes_ow_first32_val_open")[:frames]
+    first = cv2.imread(recs[0]["file_name"])
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 5.0, first.shape[1::-1])
+    for rec in recs:
+        writer.write(cv2.imread(rec["file_name"]))
+    writer.release()
+    return path
+
+
+def test_demo_video_webcam_and_confidence_threshold(tmp_path):
+    video = _video(tmp_path / "clip.mp4")
+    zoo = ["--config-file", "zoo://shapes_ow/hyp2former_mnv2"]
+    r = _run(["tools/demo.py", *zoo, "--video-input", str(video), "--output", str(tmp_path / "v")], tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "FutureWarning" not in r.stderr
+    frames = [json.loads(x) for x in (tmp_path / "v" / "clip_segments.jsonl").read_text().splitlines()]
+    assert [f["frame"] for f in frames] == [0, 1, 2] and all(f["segments"] for f in frames)
+    cap = cv2.VideoCapture(str(tmp_path / "v" / "clip_overlay.mp4"))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == 3
+    # A camera given as a device path (the same clip stands in for /dev/video0), two frames, and
+    # a confidence threshold no softmax score reaches: no known segment is left.
+    r = _run(["tools/demo.py", *zoo, "--webcam", str(video), "--max-frames", "2", "--confidence-threshold", "1.0",
+              "--output", str(tmp_path / "w")], tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    cam = [json.loads(x) for x in (tmp_path / "w" / "webcam_segments.jsonl").read_text().splitlines()]
+    assert len(cam) == 2
+    assert all(s["unknown"] for f in cam for s in f["segments"])
+    assert sum(not s["unknown"] for f in frames for s in f["segments"]) > 0  # at the config's threshold
+    r = _run(["tools/demo.py", *zoo, "--webcam", str(tmp_path / "none.mp4"), "--output", str(tmp_path / "x")],
+             tmp_path)
+    assert r.returncode != 0 and "cannot open" in r.stderr
+
+
 def test_plot_hierarchy_distances_writes_a_png(tmp_path):
     inp = _images(tmp_path / "in")
     out = tmp_path / "tree.png"
@@ -76,42 +116,48 @@ def test_plot_training_reads_metrics_and_writes_a_curve(tmp_path):
     assert "40.00" in r.stdout and cv2.imread(str(run / "training_curve.png")) is not None
 
 
-def test_run_demo_takes_a_training_output_folder_for_a_model(tmp_path):
+def _zoo_eval():
     import importlib.util
 
-    import hyp2former
-
-    spec = importlib.util.spec_from_file_location("run_demo", REPO / "tools" / "run_demo.py")
+    spec = importlib.util.spec_from_file_location("zoo_eval", REPO / "tools" / "zoo_eval.py")
     rd = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(rd)
-    cfg = hyp2former.load_config(str(REPO / "configs/shapes_ow/hyp2former_mnv2.yaml"), tiny_opts())
+    return rd
+
+
+def test_zoo_eval_takes_a_training_output_folder_and_applies_no_setting_of_its_own(tmp_path):
+    import hyp2former
+    from hyp2former import model_zoo
+
+    rd = _zoo_eval()
+    cfg = hyp2former.load_config(str(REPO / "configs/shapes_ow/hyp2former_mnv2.yaml"),
+                                 tiny_opts() + ["MODEL.HYP2FORMER.MINING.TOP_K", "3"])
     (tmp_path / "config.yaml").write_text(cfg.dump())
-    got = rd.zoo_cfg(str(tmp_path), "hierarchy", "shapes_ow_val_open", top_k=3, scope="queries")
+    got = rd.zoo_cfg(str(tmp_path), "hierarchy", "shapes_ow_val_open")
     assert got.MODEL.WEIGHTS == str(tmp_path / "model_final.pth")
     assert got.MODEL.HYP2FORMER.HYPERBOLIC_ON and got.MODEL.HYP2FORMER.MINING.TOP_K == 3
-    assert got.MODEL.HYP2FORMER.MINING.TOP_K_SCOPE == "queries" and got.DATASETS.TEST == ("shapes_ow_val_open",)
+    assert got.DATASETS.TEST == ("shapes_ow_val_open",)
+    # A folder's K (3, not the paper's) adds the config-K row; the paper's row keeps ceil(Q/10).
+    rows = rd.table5_rows(str(tmp_path))
+    assert [r.get("top_k") for r in rows] == [None, None, rd.PAPER_K, 3]
+    # The zoo model: every setting is its config's (chosen on val_open_tune), none the tool's.
     zoo = rd.zoo_cfg(rd.HYP2FORMER, "closed", "shapes_ow_val_closed")
+    shipped = model_zoo.get_config(rd.HYP2FORMER)
     assert zoo.MODEL.WEIGHTS == "zoo://" + rd.HYP2FORMER
-    assert zoo.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD == 0.8  # the config's unless given
-    # The pictures use the zoo model's tuned threshold, like the tables.
-    t = rd.object_threshold(rd.HYP2FORMER)
-    assert t is not None and t < 0.8
-    assert rd.zoo_cfg(rd.HYP2FORMER, "hierarchy", "shapes_ow_val_open",
-                      object_threshold=t).MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD == t
+    assert zoo.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD == shipped.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD
+    assert rd.table5_rows(rd.HYP2FORMER)[-1]["top_k"] == shipped.MODEL.HYP2FORMER.MINING.TOP_K
+    source = (REPO / "tools" / "zoo_eval.py").read_text()
+    assert "set_num_threads(os.cpu_count" not in source and "object_threshold=" not in source
 
 
-def test_run_demo_seed_table_uses_the_paper_tables_cells():
+def test_zoo_eval_seed_table_uses_the_paper_tables_cells():
     """The demo's "Table 5 over seeds" cells are the paper tables' cells: ``m ± sd`` over two or
     more seeds, the value alone for one seed, "—" where no seed has a value (the baseline's AUROC)."""
-    import importlib.util
     import math
 
     from hyp2former.evaluation import open_world_protocol as owp
 
-    spec = importlib.util.spec_from_file_location("run_demo", REPO / "tools" / "run_demo.py")
-    rd = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rd)
-
+    rd = _zoo_eval()
     row = protocol_row
     seeds = {"two seeds": owp.seed_summary({42: row(10.0, 50.0), 43: row(14.0, 52.0)}),
              "one seed": owp.seed_summary({42: row(21.0, 55.0)}),

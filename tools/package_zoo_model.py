@@ -2,12 +2,18 @@
 """Package a finished training run as a model-zoo entry (fp16 weights + provenance).
 
     python tools/package_zoo_model.py --run output/shapes_ow/mask2former_mnv2 \
-        --name shapes_ow/mask2former_mnv2 --command "python tools/train_net.py --config-file ..."
+        --name shapes_ow/mask2former_mnv2 --command "python tools/train_net.py --config-file ..." \
+        --mode all_remaining --threshold-record docs/paper_tables/tuning/zoo_..._object_threshold.json \
+        [--top-k-record docs/paper_tables/tuning/zoo_..._top_k.json] [--threads 1 --concurrent-runs 2]
+    python tools/package_zoo_model.py --name NAME --settings-only --mode ... --threshold-record ...
 
 Writes ``hyp2former/model_zoo/checkpoints/<name with / as __>/`` with ``config.yaml`` (the run's
-full config, as detectron2 saved it), ``model_final_fp16.pth``, ``log.txt``, ``metrics.json``
-``train_info.json`` (command, iterations, wall time, hardware, final PQ) and ``regression.json``
-(the regression gate's reports on a fixed subset, :mod:`hyp2former.model_zoo.regression`).
+full config with the inference settings chosen on ``val_open_tune``, see
+:mod:`hyp2former.model_zoo.settings`), ``model_final_fp16.pth``, ``log.txt``, ``metrics.json``,
+``train_info.json`` (command, commit, iterations, wall time, hardware, threads, final PQ, the
+inference settings and their records) and ``regression.json`` (the regression gate's reports on a
+fixed subset, :mod:`hyp2former.model_zoo.regression`). ``--settings-only`` rewrites the settings,
+``train_info.json``'s ``inference_settings`` and ``regression.json`` of a packaged model.
 """
 
 from __future__ import annotations
@@ -38,23 +44,45 @@ def cpu_name() -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", required=True, help="OUTPUT_DIR of the finished run")
+    ap.add_argument("--run", help="OUTPUT_DIR of the finished run")
     ap.add_argument("--name", required=True, help="zoo name, e.g. shapes_ow/mask2former_mnv2")
-    ap.add_argument("--command", required=True, help="the exact training command")
-    ap.add_argument("--note", default="", help="anything else about the run (interruptions, sharing the CPU)")
+    ap.add_argument("--command", help="the exact training command")
+    ap.add_argument("--commit", default="", help="the code's commit the run trained with")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads of the training run")
+    ap.add_argument("--concurrent-runs", type=int, default=1, help="training runs that shared the machine")
+    ap.add_argument("--mode", required=True, choices=("closed", "all_remaining", "hierarchy"),
+                    help="the mining mode the model ships with")
+    ap.add_argument("--threshold-record", help="tools/tune_mining.py record of the object threshold")
+    ap.add_argument("--top-k-record", help="tools/tune_mining.py record of K (hierarchy mode)")
+    ap.add_argument("--settings-only", action="store_true",
+                    help="only rewrite the inference settings (and regression.json) of a packaged model")
     args = ap.parse_args()
-    run = Path(args.run)
+    import hyp2former
+    from hyp2former.model_zoo.settings import settings_from_records, write_zoo_config
+
     dest = ZOO / args.name.replace("/", "__")
+    settings = settings_from_records(args.mode, args.threshold_record, args.top_k_record)
+    if args.settings_only:
+        cfg = hyp2former.load_config(str(dest / "config.yaml"))
+        write_zoo_config(cfg, dest / "config.yaml", args.name, settings)
+        info = json.loads((dest / "train_info.json").read_text())
+        info["inference_settings"] = settings
+        (dest / "train_info.json").write_text(json.dumps(info, indent=2) + "\n")
+        write_regression(args.name)
+        return 0
+    if not args.run or not args.command:
+        ap.error("--run and --command are required unless --settings-only")
+    run = Path(args.run)
     dest.mkdir(parents=True, exist_ok=True)
 
     ckpt = torch.load(run / "model_final.pth", map_location="cpu", weights_only=False)
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in ckpt["model"].items()}
     torch.save({"model": state}, dest / "model_final_fp16.pth")
     # The saved config names the run's output folder; the zoo copy is relocatable.
-    cfg_text = (run / "config.yaml").read_text()
-    cfg_text = re.sub(r"^OUTPUT_DIR: .*$", f"OUTPUT_DIR: output/zoo/{dest.name}", cfg_text, flags=re.M)
-    cfg_text = re.sub(r"^  WEIGHTS: .*$", "  WEIGHTS: ''", cfg_text, flags=re.M)
-    (dest / "config.yaml").write_text(cfg_text)
+    cfg = hyp2former.load_config(str(run / "config.yaml"))
+    cfg.defrost()
+    cfg.OUTPUT_DIR = f"output/zoo/{dest.name}"
+    write_zoo_config(cfg, dest / "config.yaml", args.name, settings)
     shutil.copy(run / "log.txt", dest / "log.txt")
     shutil.copy(run / "metrics.json", dest / "metrics.json")
 
@@ -72,28 +100,36 @@ def main() -> int:
     final_pq = {k.split("/", 1)[1]: v for k, v in metrics[-1].items() if k.startswith("panoptic_seg/")}
     info = {
         "command": args.command,
+        "commit": args.commit,
         "iterations": ckpt.get("iteration", -1) + 1,
         "wall_time": span,
         "wall_time_last_segment": total[-1] if total else None,
         "segments": len(starts),
-        "note": args.note,
         "s_per_iter": float(speed[-1][1]) if speed else None,
         "hardware": f"{os.cpu_count()} CPU cores ({cpu_name()}), no GPU",
+        "threads": args.threads,
+        "concurrent_runs": args.concurrent_runs,
         "torch": torch.__version__,
         "final_eval_in_training_log": final_pq,
         "weights_bytes": (dest / "model_final_fp16.pth").stat().st_size,
+        "inference_settings": settings,
     }
     (dest / "train_info.json").write_text(json.dumps(info, indent=2) + "\n")
     print(json.dumps(info, indent=2))
-    # The regression gate's stored reports (tests/test_zoo_regression.py compares against them).
+    write_regression(args.name)
+    return 0
+
+
+def write_regression(name: str) -> None:
+    """The regression gate's stored reports on the subset (tests/test_zoo_regression.py compares
+    against them) and the zoo's results on the whole splits (``results.json``)."""
     import tempfile
 
-    import hyp2former  # noqa: F401  (registers the model and datasets)
     from hyp2former.model_zoo.regression import write_stored_reports
 
-    with tempfile.TemporaryDirectory() as tmp:
-        print(f"wrote {write_stored_reports(args.name, tmp)}")
-    return 0
+    for full in (False, True):
+        with tempfile.TemporaryDirectory() as tmp:
+            print(f"wrote {write_stored_reports(name, tmp, full)}", flush=True)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ the training order and the tables. For every run ``<recipe>_s<seed>``, in the pl
    interrupted one with ``--resume`` from its ``last_checkpoint``. A finished run's
    ``config.yaml``, ``log.txt`` and ``train_info.json`` are copied to
    ``docs/paper_tables/runs/<run>/``, ready to commit as it lands. A run that is not in
-   ``output/`` but has a committed record there (trained in an earlier session, possibly on
+   ``output/`` but has a committed record there (trained earlier, possibly on
    another machine) is not trained again.
 2. **Evaluate** every finished run with each mining mode its tables need (plus ``closed``), on
    ``val_closed`` and ``val_open``; each result is cached in ``output/paper_tables/<run>/eval/``
@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -95,7 +96,10 @@ def recorded(run: Run, docs: Path) -> dict | None:
     d = docs / "runs" / run.name
     if not all((d / f).is_file() for f in ("metrics.json", "train_info.json", "log.txt", "config.yaml")):
         return None
-    return json.loads((d / "metrics.json").read_text())
+    rec = json.loads((d / "metrics.json").read_text())
+    for r in rec.get("rows", {}).values():  # strict JSON writes NaN (no AUROC without a branch) as null
+        r.update({k: (math.nan if v is None else v) for k, v in r.items() if k != "unknown_recall"})
+    return rec
 
 
 def train_command(run: Run, work: Path, resume: bool) -> list[str]:
@@ -119,12 +123,51 @@ def _git_commit() -> str:
 
 
 def publish_run(run: Run, work: Path, docs: Path) -> None:
-    """Copy a run's config, log and train_info beside its metrics in ``docs``."""
+    """Copy a run's config, log and train_info beside its metrics in ``docs``; its resume
+    snapshot (if any) is no longer needed."""
     dst = docs / "runs" / run.name
     dst.mkdir(parents=True, exist_ok=True)
     for f in ("config.yaml", "log.txt", "train_info.json"):
         if (work / f).is_file():
             shutil.copyfile(work / f, dst / f)
+    shutil.rmtree(docs / "resume" / run.name, ignore_errors=True)
+
+
+SNAPSHOT_FILES = ("last_checkpoint", "config.yaml", "log.txt", "metrics.json")
+
+
+def snapshot_partial(run: Run, work: Path, docs: Path) -> Path | None:
+    """Copy an interrupted run's last checkpoint, with its log, config, metrics and the command
+    that continues it, to ``docs/resume/<run>/`` (to commit, so that another machine resumes
+    it); ``None`` if the run has no checkpoint."""
+    if run_state(work) != "partial":
+        return None
+    ckpt = work / (work / "last_checkpoint").read_text().strip()
+    dst = docs / "resume" / run.name
+    shutil.rmtree(dst, ignore_errors=True)
+    dst.mkdir(parents=True)
+    shutil.copyfile(ckpt, dst / ckpt.name)
+    for f in SNAPSHOT_FILES:
+        if (work / f).is_file():
+            shutil.copyfile(work / f, dst / f)
+    cmd = train_command(run, work, resume=True)
+    (dst / "command.json").write_text(json.dumps({
+        "command": " ".join(["python"] + cmd[3:]).replace(str(REPO) + "/", ""),
+        "checkpoint": ckpt.name, "git_commit": _git_commit()}, indent=2) + "\n")
+    return dst
+
+
+def restore_snapshot(run: Run, work: Path, docs: Path) -> bool:
+    """Put a committed resume snapshot of ``run`` into its empty work folder; True if done."""
+    src = docs / "resume" / run.name
+    if run_state(work) != "new" or not (src / "last_checkpoint").is_file():
+        return False
+    work.mkdir(parents=True, exist_ok=True)
+    for f in src.iterdir():
+        if f.name != "command.json":
+            shutil.copyfile(f, work / f.name)
+    print(f"[paper-tables] {run.name}: restored its checkpoint from {src}", flush=True)
+    return True
 
 
 def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: int) -> None:
@@ -133,6 +176,7 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
     # machine would lose, and finishing them first keeps at most `jobs` partial runs on disk.
     resume, start = [], []
     for r in runs:
+        restore_snapshot(r, work_root / r.name, docs)
         state = run_state(work_root / r.name)
         if state == "done":
             publish_run(r, work_root / r.name, docs)
@@ -255,7 +299,9 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
         out["tuning"] = tuning
     dst = docs / "runs" / run.name
     dst.mkdir(parents=True, exist_ok=True)
-    (dst / "metrics.json").write_text(json.dumps(out, indent=2, sort_keys=True))
+    from hyp2former import jsonio
+
+    (dst / "metrics.json").write_text(jsonio.dumps(out, indent=2, sort_keys=True))
     return out
 
 
@@ -359,7 +405,9 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
             rows.append(row)
         result["tables"][tname] = {"title": t["title"], "rows": rows}
     docs.mkdir(parents=True, exist_ok=True)
-    (docs / "tables.json").write_text(json.dumps(result, indent=2, sort_keys=True, default=str))
+    from hyp2former import jsonio
+
+    (docs / "tables.json").write_text(jsonio.dumps(result, indent=2, sort_keys=True, default=str))
     (docs / "tables.md").write_text(markdown_tables(result, "python tools/paper_tables.py"))
     print(f"[paper-tables] wrote {docs / 'tables.md'} and {docs / 'tables.json'}", flush=True)
     return result
@@ -375,6 +423,9 @@ def main() -> int:
     ap.add_argument("--runs", default="", help="comma-separated run names (default: all, in plan order)")
     ap.add_argument("--train-only", action="store_true")
     ap.add_argument("--eval-only", action="store_true", help="evaluate finished runs and write the tables")
+    ap.add_argument("--snapshot", action="store_true",
+                    help="only copy each interrupted run's last checkpoint, log and command to DOCS/resume/ "
+                         "(to commit; the command continues them from there on another machine)")
     args = ap.parse_args()
     runs, tables = load_plan(Path(args.plan))
     planned = list(runs)
@@ -385,6 +436,11 @@ def main() -> int:
             raise SystemExit(f"unknown runs {missing}; the plan has {[r.name for r in runs]}")
         runs = [r for r in runs if r.name in wanted]
     work, docs = Path(args.work), Path(args.docs)
+    if args.snapshot:
+        for r in runs:
+            dst = snapshot_partial(r, work / r.name, docs)
+            print(f"[paper-tables] {r.name}: " + (f"snapshot in {dst}" if dst else "nothing to snapshot"), flush=True)
+        return 0
     if not args.eval_only:
         train_all(runs, work, docs, args.jobs, args.threads)
     if not args.train_only:

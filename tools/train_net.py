@@ -4,6 +4,7 @@
     python tools/train_net.py --config-file configs/shapes_ow/mask2former_mnv2.yaml
     python tools/train_net.py --config-file ... --resume          # continue exactly from last_checkpoint
     python tools/train_net.py --config-file ... --eval-only MODEL.WEIGHTS path/to/model.pth
+    python tools/train_net.py --config-file zoo://shapes_ow/hyp2former_mnv2 --eval-only  # a zoo model as shipped
     python tools/train_net.py --config-file ... SOLVER.AMP.ENABLED True   # bf16 on CPU, fp16 on CUDA
     python tools/train_net.py --config-file ... --num-gpus 2             # 2 processes (NCCL, or gloo on CPU)
     python tools/train_net.py --config-file ... --num-processes 2        # the same, said for a CPU
@@ -15,15 +16,17 @@ non-finite losses).
 
 from __future__ import annotations
 
-import json
 import os
+
+import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 from detectron2.engine import default_argument_parser, default_setup
 from detectron2.evaluation import verify_results
 from detectron2.utils import comm
 
 import hyp2former
-from hyp2former.config import merge_into
+from hyp2former import jsonio
+from hyp2former.config import config_file_path, merge_into
 from hyp2former.engine import Trainer
 from hyp2former.engine.launch import launch
 from hyp2former.model_zoo import load_checkpoint
@@ -32,6 +35,7 @@ from hyp2former.model_zoo import load_checkpoint
 def setup(args):
     from detectron2.config import get_cfg
 
+    args.config_file = config_file_path(args.config_file)  # zoo://NAME -> zoo://NAME/config.yaml
     cfg = hyp2former.add_hyp2former_config(get_cfg())
     merge_into(cfg, args.config_file, args.opts)
     cfg.freeze()
@@ -48,7 +52,7 @@ def main(args):
         if comm.is_main_process():
             path = os.path.join(cfg.OUTPUT_DIR, "eval_metrics.json")
             with open(path, "w") as f:
-                json.dump(res, f, indent=2)
+                f.write(jsonio.dumps(res, indent=2))
             verify_results(cfg, res)
         return res
     trainer = Trainer(cfg)

@@ -20,10 +20,11 @@ higher threshold, nearer Mask2Former's 0.8).
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import time
 from pathlib import Path
+
+import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 import torch
 from detectron2.data import DatasetCatalog, build_detection_test_loader
@@ -32,7 +33,7 @@ from detectron2.modeling import build_model
 from detectron2.utils.logger import setup_logger
 
 import hyp2former
-from hyp2former import model_zoo
+from hyp2former import jsonio, model_zoo
 from hyp2former.evaluation import open_world_protocol as owp
 
 REPORT_SPLITS = ("shapes_ow_val_open",)
@@ -91,7 +92,7 @@ def main() -> int:
            "trials": trials, "chosen": {"top_k": best["top_k"], "beta": best["beta"]}}
     path = Path(args.output or f"output/tuning/{Path(args.model).name.replace('/', '__')}.json")
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
+    path.write_text(jsonio.dumps(out, indent=2))
     print(f"[tune] chose K = {best['top_k']}, β = {best['beta']:g}; wrote {path}")
     return 0
 
@@ -114,7 +115,7 @@ def sweep_thresholds(args, cfg, model, loader, n: int) -> int:
            "trials": trials, "chosen": {"object_mask_threshold": chosen}}
     path = Path(args.output or f"output/tuning/{Path(args.model).name.replace('/', '__')}_threshold.json")
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
+    path.write_text(jsonio.dumps(out, indent=2))
     print(f"[tune] chose object threshold {chosen:g}; wrote {path}")
     return 0
 

@@ -1,7 +1,7 @@
 # The paper's ablations on shapes_ow v2 (`make paper-tables` -> tools/paper_tables.py).
 # runs: one training run per (recipe, seed); the seed goes in as SEED, the output folder is
 # output/paper_tables/<recipe>_s<seed>. Table 5's checkpoints get 3 seeds, every other
-# ablation 2 (issue 9). tables: each row names a recipe and the mining mode it is evaluated
+# ablation 2. tables: each row names a recipe and the mining mode it is evaluated
 # with; unknown metrics on val_open, known PQ on val_closed (and on val_open) with that mode.
 # Mining "hierarchy_tuned": hierarchy mining with K chosen per run on val_open_tune (the tool's
 # TUNE_TOP_K grid, highest unknown PQ there).
@@ -15,8 +15,7 @@ recipes:
   c1: {config: configs/shapes_ow/hyp2former_mnv2_c1.yaml, seeds: [42, 43]}
 # Training order: Table 5's seed-42 pair first (the zoo), then the other seeds of Table 5,
 # then the ablations table by table (Table 6, Table 7, curvature), so that each table gets all
-# its seeds before the next one starts (leaf_only_s42 and h3_s42 were started first, in session
-# 6's order). Interrupted runs are always resumed before new ones start.
+# its seeds before the next one starts. Interrupted runs are always resumed before new ones start.
 order: [baseline_s42, hyp2former_s42, baseline_s43, hyp2former_s43, baseline_s44, hyp2former_s44,
         leaf_only_s42, h3_s42, leaf_only_s43, h3_s43, h5_s42, h5_s43, c0_s42, c0_s43, c1_s42, c1_s43]
 tables:

@@ -16,9 +16,10 @@ from .panoptic import (
     register_panoptic_dataset,
 )
 from .shapes_ow.generator import ShapesOWSpec, generate_shapes_ow
-from .shapes_ow.register import register_shapes_ow
+from .shapes_ow.register import register_shapes_ow, register_shapes_ow_first
 
 register_shapes_ow()
+register_shapes_ow_first()
 register_coco_openworld()
 register_cityscapes_extras()
 register_lostandfound()
@@ -40,4 +41,5 @@ __all__ = [
     "panoptic_metadata",
     "register_panoptic_dataset",
     "register_shapes_ow",
+    "register_shapes_ow_first",
 ]

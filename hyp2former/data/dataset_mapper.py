@@ -14,6 +14,8 @@ from detectron2.structures import BitMasks, Instances
 from detectron2.utils.registry import Registry
 from PIL import Image
 
+from .panoptic_codec import rgb2id
+
 __all__ = [
     "HYP2FORMER_MAPPER_REGISTRY",
     "ImageDecodeError",
@@ -57,7 +59,7 @@ def read_panoptic_ids(path: str) -> np.ndarray:
             rgb = np.asarray(im.convert("RGB"), dtype=np.int64)
     except (OSError, ValueError, SyntaxError) as e:
         raise ImageDecodeError(f"could not decode panoptic PNG '{path}': {e}") from e
-    return rgb[..., 0] + 256 * rgb[..., 1] + 256 * 256 * rgb[..., 2]
+    return rgb2id(rgb)
 
 
 def lsj_augmentations(image_size: int, min_scale: float, max_scale: float) -> list:

@@ -10,7 +10,7 @@ import cv2
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog, build_detection_test_loader
 
-from ..data.shapes_ow.generator import id2rgb
+from ..data.panoptic_codec import id2rgb
 
 __all__ = ["contiguous_to_dataset", "write_predictions"]
 

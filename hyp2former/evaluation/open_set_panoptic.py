@@ -34,6 +34,7 @@ from detectron2.evaluation import DatasetEvaluator
 from detectron2.utils import comm
 from tabulate import tabulate
 
+from .. import jsonio
 from ..data.dataset_mapper import read_panoptic_ids
 from .export import contiguous_to_dataset
 from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc
@@ -187,7 +188,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         self._log(res)
         if self.output_dir:
             Path(self.output_dir).mkdir(parents=True, exist_ok=True)
-            (Path(self.output_dir) / "open_set_pq.json").write_text(json.dumps(report, indent=2))
+            (Path(self.output_dir) / "open_set_pq.json").write_text(jsonio.dumps(report, indent=2))
         return OrderedDict({"panoptic_seg": res})
 
     def _log(self, res: dict) -> None:

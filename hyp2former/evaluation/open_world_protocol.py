@@ -21,6 +21,8 @@ import statistics
 import time
 from pathlib import Path
 
+from .. import jsonio
+
 __all__ = ["ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate", "format_mean_sd",
            "mean_sd", "model_config", "row", "seed_summary"]
 
@@ -114,7 +116,9 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
           f"{'_diag' if diagnostics else ''}__{dataset}"
     cache = cache_dir / f"{tag}.json" if cache_dir is not None else None
     if cache is not None and cache.is_file():
-        return json.loads(cache.read_text())
+        out = json.loads(cache.read_text())
+        out["metrics"] = jsonio.nan_for_null(out["metrics"])
+        return out
     import torch
     from detectron2.data import DatasetCatalog, build_detection_test_loader
     from detectron2.evaluation import inference_on_dataset
@@ -142,7 +146,7 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
            "forward_reused": reused}
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
-        cache.write_text(json.dumps(out, indent=2))
+        cache.write_text(jsonio.dumps(out, indent=2))
     return out
 
 

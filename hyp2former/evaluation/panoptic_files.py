@@ -21,6 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..data.panoptic_codec import rgb2id
 from .open_set_report import OpenSetAccumulator, OpenSetSpec
 
 __all__ = ["PanopticFilesError", "evaluate_files", "read_id_png"]
@@ -35,10 +36,7 @@ def read_id_png(path: str | os.PathLike) -> np.ndarray:
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
         raise PanopticFilesError(f"could not read panoptic PNG {path}")
-    ids = bgr[..., 0].astype(np.int64) << 16
-    ids |= bgr[..., 1].astype(np.int64) << 8
-    ids |= bgr[..., 2]
-    return ids
+    return rgb2id(bgr[..., ::-1])
 
 
 def _load_json(path: str | os.PathLike, what: str) -> dict:
@@ -51,23 +49,80 @@ def _load_json(path: str | os.PathLike, what: str) -> dict:
         raise PanopticFilesError(f"{what} JSON {path} is not valid JSON: {e}") from e
 
 
-def _spec(gt: dict, unknown: int | str | None) -> OpenSetSpec:
-    if "categories" not in gt:
-        raise PanopticFilesError("GT JSON has no 'categories' list")
+def _spec(gt: dict, gt_json: str | os.PathLike, unknown: int | str | None, require_unknown: bool) -> OpenSetSpec:
+    cats = gt.get("categories")
+    if not isinstance(cats, list) or not cats:
+        raise PanopticFilesError(f"GT JSON {gt_json} has no 'categories' list")
+    for i, c in enumerate(cats):
+        missing = [f for f in ("id", "name", "isthing") if not isinstance(c, dict) or f not in c]
+        if missing:
+            raise PanopticFilesError(f"GT JSON {gt_json}: categories[{i}] has no {', '.join(map(repr, missing))}")
+    names = {int(c["id"]): c["name"] for c in cats}
+    if require_unknown and unknown is not None and unknown not in (set(names) if isinstance(unknown, int)
+                                                                   else set(names.values())):
+        raise PanopticFilesError(f"GT JSON {gt_json}: no category {'id' if isinstance(unknown, int) else 'named'} "
+                                 f"{unknown!r} for --unknown (categories: {sorted(names.items())[:8]} ...; "
+                                 "'none' scores a closed-world split)")
     held = gt.get("held_out_categories", [])
-    return OpenSetSpec.from_categories(
-        gt["categories"], unknown=unknown,
-        held_out={int(c["id"]): c["name"] for c in held},
-        held_out_kinds={int(c["id"]): c["kind"] for c in held if "kind" in c},
-        clutter=[int(c["id"]) for c in gt["categories"] if c.get("clutter")],
-    )
+    try:
+        return OpenSetSpec.from_categories(
+            cats, unknown=unknown,
+            held_out={int(c["id"]): c["name"] for c in held},
+            held_out_kinds={int(c["id"]): c["kind"] for c in held if "kind" in c},
+            clutter=[int(c["id"]) for c in cats if c.get("clutter")],
+        )
+    except (ValueError, KeyError, TypeError) as e:
+        raise PanopticFilesError(f"GT JSON {gt_json}: {e}") from e
+
+
+def _annotations(data: object, path: str | os.PathLike, what: str) -> dict:
+    """``{image_id: annotation}`` of a COCO panoptic JSON, every field a scorer reads checked."""
+    if not isinstance(data, dict):
+        raise PanopticFilesError(f"{what} JSON {path}: the top level is a {type(data).__name__}; expected an "
+                                 "object with an 'annotations' list (COCO panoptic format)")
+    anns = data.get("annotations")
+    if not isinstance(anns, list):
+        raise PanopticFilesError(f"{what} JSON {path} has no 'annotations' list")
+    out = {}
+    for i, a in enumerate(anns):
+        if not isinstance(a, dict):
+            raise PanopticFilesError(f"{what} JSON {path}: annotations[{i}] is a {type(a).__name__}, not an object")
+        image = a.get("image_id", f"at annotations[{i}]")
+        for field in ("image_id", "file_name", "segments_info"):
+            if field not in a:
+                raise PanopticFilesError(f"{what} JSON {path}: image {image} has no '{field}'")
+        if not isinstance(a["segments_info"], list):
+            raise PanopticFilesError(f"{what} JSON {path}: image {image}: 'segments_info' is not a list")
+        for j, seg in enumerate(a["segments_info"]):
+            missing = [f for f in ("id", "category_id") if not isinstance(seg, dict) or f not in seg]
+            if missing:
+                raise PanopticFilesError(f"{what} JSON {path}: image {image}: segments_info[{j}] has no "
+                                         f"{', '.join(map(repr, missing))}")
+        out[a["image_id"]] = a
+    return out
+
+
+def check_gt_areas(gt_ids: np.ndarray, gt_segments: list[dict], where: str) -> None:
+    """Every GT segment's JSON ``area`` must equal its pixel count in the PNG (panopticapi trusts
+    the JSON; a wrong area there gives SQ above 100 %).
+
+    Raises:
+        PanopticFilesError: naming the image, the segment and both counts.
+    """
+    ids, counts = np.unique(gt_ids, return_counts=True)
+    pixels = dict(zip(ids.tolist(), counts.tolist()))
+    for seg in gt_segments:
+        if "area" in seg and int(seg["area"]) != pixels.get(seg["id"], 0):
+            raise PanopticFilesError(f"{where}: GT segment {seg['id']} has area {seg['area']} in the JSON but "
+                                     f"{pixels.get(seg['id'], 0)} pixels in the PNG")
 
 
 def _score(args: tuple) -> OpenSetAccumulator:
     spec, pairs = args
     acc = OpenSetAccumulator(spec)
-    for gt_png, gt_segs, pred_png, pred_segs in pairs:
+    for gt_png, gt_segs, pred_png, pred_segs, where in pairs:
         gt_ids, pred_ids = read_id_png(gt_png), read_id_png(pred_png)
+        check_gt_areas(gt_ids, gt_segs, where)
         try:
             acc.add(gt_ids, gt_segs, pred_ids, pred_segs)
         except ValueError as e:
@@ -78,7 +133,7 @@ def _score(args: tuple) -> OpenSetAccumulator:
 def evaluate_files(
     gt_json: str | os.PathLike, gt_folder: str | os.PathLike, pred_json: str | os.PathLike,
     pred_folder: str | os.PathLike, unknown: int | str | None = "unknown", workers: int | None = None,
-    subset: bool = False, chunk: int = 16,
+    subset: bool = False, chunk: int = 16, require_unknown: bool = False,
 ) -> dict:
     """The open-set report (:meth:`OpenSetAccumulator.report`) of predictions against GT.
 
@@ -86,22 +141,26 @@ def evaluate_files(
         gt_json, gt_folder: GT in COCO panoptic format.
         pred_json, pred_folder: predictions in the same format (``annotations`` with
             ``image_id``, ``file_name`` and ``segments_info``; dataset category ids).
-        unknown: the ``unknown`` category, by name or id; ``None``: a closed-world split.
+        unknown: the ``unknown`` category, by name or id; ``None``: a closed-world split. A name
+            that no GT category has also means a closed-world split, unless ``require_unknown``.
         workers: processes (default: all cores; 0 or 1: in this process).
         subset: score only the GT images that have a prediction (default: every GT image
             must have one, as in panopticapi).
         chunk: images per task given to a worker.
+        require_unknown: an ``unknown`` name or id that no GT category has is an error.
 
     Raises:
-        PanopticFilesError: missing or unreadable files, predictions for unknown images, a
-            GT image without prediction (unless ``subset``), or ids inconsistent with a PNG.
+        PanopticFilesError: missing, unreadable or malformed files (naming the file, the image
+            and the field), an ``unknown`` id not among the categories, predictions for unknown
+            images, a GT image without prediction (unless ``subset``), a GT area that disagrees
+            with its PNG, or ids inconsistent with a PNG.
     """
     gt = _load_json(gt_json, "GT")
     pred = _load_json(pred_json, "prediction")
-    spec = _spec(gt, unknown)
+    gt_anns = _annotations(gt, gt_json, "GT")
+    spec = _spec(gt, gt_json, unknown, require_unknown)
     known_cats = spec.known | ({spec.unknown} if spec.unknown is not None else set())
-    preds = {a["image_id"]: a for a in pred.get("annotations", [])}
-    gt_anns = {a["image_id"]: a for a in gt["annotations"]}
+    preds = _annotations(pred, pred_json, "prediction")
     stray = sorted(set(preds) - set(gt_anns))
     if stray:
         raise PanopticFilesError(f"{pred_json}: predictions for images not in the GT: {stray[:5]}")
@@ -118,8 +177,9 @@ def evaluate_files(
             raise PanopticFilesError(f"{pred_json}: image {image_id} predicts categories {bad} that the GT "
                                      f"categories lack")
         pairs.append((str(Path(gt_folder) / ga["file_name"]), ga["segments_info"],
-                      str(Path(pred_folder) / pa["file_name"]), pa["segments_info"]))
-    for gp, _, pp, _ in pairs[:1]:
+                      str(Path(pred_folder) / pa["file_name"]), pa["segments_info"],
+                      f"GT JSON {gt_json}, image {image_id} ({ga['file_name']})"))
+    for gp, _, pp, _, _ in pairs[:1]:
         for p in (gp, pp):
             if not Path(p).is_file():
                 raise PanopticFilesError(f"panoptic PNG {p} does not exist")

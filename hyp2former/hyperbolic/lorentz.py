@@ -189,7 +189,7 @@ def _pairwise_chord_sq(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
         chord.addcmul_(dt, dt, value=-1.0)
     # Both subtractions err by about eps · (|x̃|² + |ỹ|²): exact enough where the chord is larger.
     # One reduction settles the common case where every pair is far enough.
-    if chord.numel() == 0 or float(chord.amin()) >= FAR * float(xx.amax() + yy.amax()):
+    if chord.numel() == 0 or float(chord.detach().amin()) >= FAR * float((xx.amax() + yy.amax()).detach()):
         return chord
     bad = chord < norms.mul_(FAR)
     idx = bad.nonzero(as_tuple=True)

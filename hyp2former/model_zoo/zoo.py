@@ -10,31 +10,16 @@ import torch
 from torch import nn
 
 from ..config import add_hyp2former_config, merge_into
+from .paths import PREFIX as URI
+from .paths import WEIGHTS_FILE, list_models, register_zoo_handler, resolve
+from .paths import folder as _folder
 
-__all__ = ["ZOO_MODELS", "get", "get_checkpoint_path", "get_config", "list_models", "load_checkpoint",
-           "load_config"]
+__all__ = ["ZOO_MODELS", "get", "get_checkpoint_path", "get_checkpoint_url", "get_config", "get_config_file",
+           "list_models", "load_checkpoint", "load_config"]
 
 logger = logging.getLogger(__name__)
 
-ROOT = Path(__file__).resolve().parent / "checkpoints"
-WEIGHTS_FILE = "model_final_fp16.pth"
-URI = "zoo://"
-
-
-def _folder(name: str) -> Path:
-    return ROOT / name.replace("/", "__")
-
-
-def list_models() -> list[str]:
-    """Names of the models whose folder holds a config and weights."""
-    if not ROOT.is_dir():
-        return []
-    return sorted(
-        p.name.replace("__", "/") for p in ROOT.iterdir()
-        if (p / "config.yaml").is_file() and (p / WEIGHTS_FILE).is_file()
-    )
-
-
+register_zoo_handler()
 ZOO_MODELS = tuple(list_models())
 
 
@@ -53,11 +38,27 @@ def get_checkpoint_path(name: str) -> Path:
     return path
 
 
+def get_config_file(name: str) -> str:
+    """Local path of the zoo model's ``config.yaml`` (as ``detectron2.model_zoo.get_config_file``).
+
+    The file is the training config with the settings chosen for the model on
+    ``val_open_tune`` (object threshold, mining) and ``MODEL.WEIGHTS: zoo://NAME``.
+    """
+    return str(_check(name) / "config.yaml")
+
+
+def get_checkpoint_url(name: str) -> str:
+    """``zoo://NAME``: the weights as a path that detectron2's ``PathManager`` resolves
+    (``MODEL.WEIGHTS``, ``DetectionCheckpointer``), as ``detectron2.model_zoo.get_checkpoint_url``."""
+    _check(name)
+    return URI + name
+
+
 def load_config(config_file: str, opts: list[str] | None = None):
     """Build a cfg with every Hyp2Former key, merge ``config_file`` then ``opts``.
 
-    ``config_file`` may be ``zoo://NAME``: the zoo model's training config, with
-    ``MODEL.WEIGHTS`` pointing at its packaged weights.
+    ``config_file`` may be ``zoo://NAME`` (the zoo model's config, weights included) or any
+    path ``PathManager`` reads.
 
     Raises:
         UnknownConfigKeyError: a key in the file or ``opts`` does not exist; the message
@@ -65,23 +66,19 @@ def load_config(config_file: str, opts: list[str] | None = None):
     """
     from detectron2.config import get_cfg
 
-    if config_file.startswith(URI):
-        cfg = get_config(config_file[len(URI):])
-        merge_into(cfg, None, opts or [])
-        return cfg
     cfg = add_hyp2former_config(get_cfg())
     merge_into(cfg, config_file, opts or [])
     return cfg
 
 
 def get_config(name: str, trained: bool = True):
-    """The model's training config (a detectron2 CfgNode); ``MODEL.WEIGHTS`` set if ``trained``."""
+    """The zoo model's config (a detectron2 CfgNode): its training config with the settings
+    chosen on ``val_open_tune``; ``MODEL.WEIGHTS`` is ``zoo://NAME`` if ``trained``, else ``""``."""
     from detectron2.config import get_cfg
 
     cfg = add_hyp2former_config(get_cfg())
-    merge_into(cfg, str(_check(name) / "config.yaml"), [])
-    if trained:
-        cfg.MODEL.WEIGHTS = URI + name
+    merge_into(cfg, get_config_file(name), [])
+    cfg.MODEL.WEIGHTS = URI + name if trained else ""
     return cfg
 
 
@@ -111,7 +108,7 @@ def load_checkpoint(model: nn.Module, weights: str) -> None:
     if not weights:
         return
     if weights.startswith(URI):
-        weights = str(get_checkpoint_path(weights[len(URI):]))
+        weights = str(resolve(weights))
     if weights.endswith("_fp16.pth"):
         state = torch.load(weights, map_location="cpu", weights_only=True)["model"]
         own = model.state_dict()

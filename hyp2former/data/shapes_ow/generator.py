@@ -65,6 +65,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..panoptic_codec import id2rgb
+
 __all__ = [
     "DISTINCTNESS_BOUND",
     "GENERATOR_VERSION",
@@ -76,7 +78,6 @@ __all__ = [
     "load_categories",
     "generate_split",
     "generate_shapes_ow",
-    "id2rgb",
     "shape_polygons",
 ]
 
@@ -116,12 +117,6 @@ def load_categories() -> dict:
     """The category table: ``{"things": [...], "held_out": [...], "stuff": [...], "unknown": {...}}``."""
     with open(CATEGORIES_FILE) as f:
         return json.load(f)
-
-
-def id2rgb(ids: np.ndarray) -> np.ndarray:
-    """Panoptic segment ids ``[H, W]`` -> COCO panoptic RGB ``[H, W, 3]`` uint8."""
-    ids = ids.astype(np.int64)
-    return np.stack([ids % 256, ids // 256 % 256, ids // 65536 % 256], -1).astype(np.uint8)
 
 
 # ----------------------------------------------------------------- shapes (unit polygons)

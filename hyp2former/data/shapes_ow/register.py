@@ -8,7 +8,9 @@ from pathlib import Path
 from ..panoptic import datasets_root, panoptic_metadata, register_panoptic_dataset
 from .generator import SPLITS, ShapesOWSpec, generate_shapes_ow, load_categories
 
-__all__ = ["register_shapes_ow", "shapes_ow_metadata"]
+__all__ = ["FIRST_IMAGES", "register_shapes_ow", "register_shapes_ow_first", "shapes_ow_metadata"]
+
+FIRST_IMAGES = 32  # images of the `shapes_ow_first32_*` datasets (the regression gate's subset)
 
 LAYOUT = """  shapes_ow/
     images/{train,val_closed,val_open,val_open_tune}/*.png
@@ -61,3 +63,15 @@ def register_shapes_ow(
         )
         names.append(name)
     return names
+
+
+def register_shapes_ow_first(n: int = FIRST_IMAGES, root: str | os.PathLike | None = None) -> list[str]:
+    """Register ``shapes_ow_first<n>_val_closed`` and ``shapes_ow_first<n>_val_open``: the first
+    ``n`` images of those splits, byte-identical to the full splits' (every image is drawn from
+    its own seed), rendered in seconds under ``$DETECTRON2_DATASETS/shapes_ow_first<n>``. Quick
+    checks and the zoo's regression gate use them (``DATASETS.TEST '("shapes_ow_first32_val_closed",)'``)."""
+    from dataclasses import replace
+
+    spec = replace(ShapesOWSpec(), num_images=(("val_closed", n), ("val_open", n)))
+    prefix = f"shapes_ow_first{n}"
+    return register_shapes_ow(prefix, root=root if root is not None else datasets_root() / prefix, spec=spec)

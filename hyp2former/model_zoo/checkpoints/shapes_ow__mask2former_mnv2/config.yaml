@@ -1,3 +1,7 @@
+# Zoo model shapes_ow/mask2former_mnv2: its training config, with the inference settings chosen on
+# val_open_tune (never on val_open or val_closed):
+#   MODEL.HYP2FORMER.MINING.MODE: 'all_remaining' (the model's open-set mode)
+#   MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD: 0.3 (docs/paper_tables/tuning/zoo_mask2former_mnv2_object_threshold.json)
 CUDNN_BENCHMARK: false
 DATALOADER:
   ASPECT_RATIO_GROUPING: true
@@ -97,7 +101,7 @@ MODEL:
       - 2.0
       - 4.0
       - 2.0
-      MODE: closed
+      MODE: all_remaining
       TOP_K: 0
       TOP_K_SCOPE: segments
       UNKNOWN_SCORE: null
@@ -127,7 +131,7 @@ MODEL:
     SIZE_DIVISIBILITY: 32
     TEST:
       INSTANCE_ON: false
-      OBJECT_MASK_THRESHOLD: 0.8
+      OBJECT_MASK_THRESHOLD: 0.3
       OVERLAP_THRESHOLD: 0.8
       PANOPTIC_ON: true
       SEMANTIC_ON: false
@@ -184,7 +188,7 @@ MODEL:
     WIDTH_PER_GROUP: 64
   RETINANET:
     BBOX_REG_LOSS_TYPE: smooth_l1
-    BBOX_REG_WEIGHTS: &id002
+    BBOX_REG_WEIGHTS:
     - 1.0
     - 1.0
     - 1.0
@@ -214,8 +218,7 @@ MODEL:
     TOPK_CANDIDATES_TEST: 1000
   ROI_BOX_CASCADE_HEAD:
     BBOX_REG_WEIGHTS:
-    - &id001
-      - 10.0
+    - - 10.0
       - 10.0
       - 5.0
       - 5.0
@@ -234,7 +237,11 @@ MODEL:
   ROI_BOX_HEAD:
     BBOX_REG_LOSS_TYPE: smooth_l1
     BBOX_REG_LOSS_WEIGHT: 1.0
-    BBOX_REG_WEIGHTS: *id001
+    BBOX_REG_WEIGHTS:
+    - 10.0
+    - 10.0
+    - 5.0
+    - 5.0
     CLS_AGNOSTIC_BBOX_REG: false
     CONV_DIM: 256
     FC_DIM: 1024
@@ -293,7 +300,11 @@ MODEL:
     BATCH_SIZE_PER_IMAGE: 256
     BBOX_REG_LOSS_TYPE: smooth_l1
     BBOX_REG_LOSS_WEIGHT: 1.0
-    BBOX_REG_WEIGHTS: *id002
+    BBOX_REG_WEIGHTS:
+    - 1.0
+    - 1.0
+    - 1.0
+    - 1.0
     BOUNDARY_THRESH: -1
     CONV_DIMS:
     - -1
@@ -339,12 +350,13 @@ MODEL:
     NUM_CLASSES: 28
     PIXEL_DECODER_NAME: H2FMSDeformAttnPixelDecoder
     TRANSFORMER_ENC_LAYERS: 2
-  WEIGHTS: ''
+  WEIGHTS: zoo://shapes_ow/mask2former_mnv2
 OUTPUT_DIR: output/zoo/shapes_ow__mask2former_mnv2
 SEED: 42
 SOLVER:
   AMP:
     ENABLED: false
+    PRECISION: auto
   BACKBONE_MULTIPLIER: 0.1
   BASE_LR: 0.0003
   BIAS_LR_FACTOR: 1.0

@@ -1,12 +1,16 @@
 #!/usr/bin/env python
 """The main job (``make demo``): evaluate the shipped model zoo on ``shapes_ow`` v2 and draw it.
 
-    python tools/run_demo.py [--output output/demo] [--num-vis 4]
+    python tools/zoo_eval.py [--output output/demo] [--num-vis 4] [--threads N]
         [--baseline NAME_OR_RUN_DIR] [--hyp2former NAME_OR_RUN_DIR]
 
 ``--baseline`` / ``--hyp2former`` default to the two zoo models; either may instead be a
 training output folder of ``tools/train_net.py`` (its ``config.yaml`` and ``model_final.pth``),
-e.g. to build the same tables for your own runs.
+e.g. to build the same tables for your own runs. Every setting comes from the model's config:
+a zoo config holds the object threshold, mining mode and K chosen for it on ``val_open_tune``
+(:mod:`hyp2former.model_zoo.settings`); the tool sets only each row's mining mode, and the
+paper's K (``ceil(Q / 10)``) in the row that names it. Torch threads: torch's default (which
+honours ``OMP_NUM_THREADS``) unless ``--threads N``.
 
 1. Generates ``shapes_ow`` under ``$DETECTRON2_DATASETS`` on first use (a line per 10 % of
    each split).
@@ -21,7 +25,8 @@ e.g. to build the same tables for your own runs.
 4. Pictures: overlays of ``val_open`` images (unknown in red) and one hierarchy-distance tree.
 
 Writes ``summary.json`` and ``summary.md`` (with the pictures) in the output folder. A line per
-stage says what is being evaluated, on how many images, and how long it took.
+stage says what is being evaluated, on how many images, and how long it took; inside a stage,
+detectron2's inference lines give the images done, the rate and the ETA every 5 s.
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ import sys
 import time
 from pathlib import Path
 
+import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
+
 import cv2
 import numpy as np
 import torch
@@ -42,8 +49,9 @@ from detectron2.data import DatasetCatalog, MetadataCatalog
 from detectron2.utils.logger import setup_logger
 
 import hyp2former  # noqa: F401  (registers the datasets and the model)
-from hyp2former import model_zoo
+from hyp2former import jsonio, model_zoo
 from hyp2former.evaluation import open_world_protocol as owp
+from hyp2former.evaluation.progress import show_inference_progress
 from hyp2former.predictor import Predictor, draw_panoptic
 
 REPO = Path(__file__).resolve().parent.parent
@@ -51,53 +59,34 @@ BASELINE = "shapes_ow/mask2former_mnv2"
 HYP2FORMER = "shapes_ow/hyp2former_mnv2"
 CLOSED, OPEN = "shapes_ow_val_closed", "shapes_ow_val_open"
 KEYS = ("PQ", "SQ", "RQ", "PQ_th", "SQ_th", "RQ_th", "PQ_st", "SQ_st", "RQ_st")
+PAPER_K = 0  # MODEL.HYP2FORMER.MINING.TOP_K 0 = ceil(Q / 10), the paper's rule
 TABLE5 = (
     {"row": "no hierarchy, all remaining", "model": "baseline", "hierarchy": False, "mining": "all_remaining"},
     {"row": "hierarchy, all remaining", "model": "hyp2former", "hierarchy": True, "mining": "all_remaining"},
-    {"row": "hierarchy, hierarchy mining", "model": "hyp2former", "hierarchy": True, "mining": "hierarchy"},
+    {"row": "hierarchy, hierarchy mining", "model": "hyp2former", "hierarchy": True, "mining": "hierarchy",
+     "top_k": PAPER_K},
 )
 STORED_TABLES = REPO / "docs" / "paper_tables" / "tables.json"
-TUNING = REPO / "docs" / "paper_tables" / "tuning"
-
-
-def tuned(model: str, what: str) -> dict | None:
-    """The zoo model's setting chosen on val_open_tune by ``tools/tune_mining.py`` (never on
-    val_open): ``TUNING/zoo_<name>_<what>.json``'s ``chosen``, or None (no record / not a zoo name)."""
-    path = TUNING / f"zoo_{model.split('/')[-1]}_{what}.json"
-    if model not in model_zoo.list_models() or not path.is_file():
-        return None
-    return json.loads(path.read_text())["chosen"]
-
-
-def object_threshold(model: str) -> float | None:
-    """The zoo model's object-mask threshold chosen on val_open_tune (None: the config's)."""
-    rec = tuned(model, "object_threshold")
-    return None if rec is None else float(rec["object_mask_threshold"])
 
 
 def table5_rows(hyp_model: str) -> list[dict]:
-    """Table 5's rows: the paper's three, and hierarchy mining with the K tuned for the zoo model."""
+    """Table 5's rows: the paper's three, and hierarchy mining with the K of the model's config
+    when it is not the paper's (a zoo config's K was chosen on val_open_tune)."""
     rows = [dict(r) for r in TABLE5]
-    rec = tuned(hyp_model, "top_k")
-    if rec is not None:
-        k = int(rec["top_k"])
-        rows.append({"row": f"hierarchy, hierarchy mining, K = {k} tuned on val_open_tune", "model": "hyp2former",
+    k = int(owp.model_config(hyp_model).MODEL.HYP2FORMER.MINING.TOP_K)
+    if k != PAPER_K:
+        rows.append({"row": f"hierarchy, hierarchy mining, K = {k} (the config's)", "model": "hyp2former",
                      "hierarchy": True, "mining": "hierarchy", "top_k": k})
     return rows
 
 
-def zoo_cfg(name: str, mining: str, dataset: str, top_k: int = 0, scope: str = "segments",
-            object_threshold: float | None = None):
-    """Config of zoo model / run folder ``name`` with ``mining`` on ``dataset`` (and the
-    object-mask threshold, when given)."""
+def zoo_cfg(name: str, mining: str, dataset: str):
+    """Config of zoo model / run folder ``name`` with ``mining`` on ``dataset`` (every other
+    setting the config's)."""
     cfg = owp.model_config(name)
     cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
     cfg.MODEL.HYP2FORMER.MINING.MODE = mining
-    cfg.MODEL.HYP2FORMER.MINING.TOP_K = top_k
-    cfg.MODEL.HYP2FORMER.MINING.TOP_K_SCOPE = scope
-    if object_threshold is not None:
-        cfg.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD = object_threshold
     cfg.DATASETS.TEST = (dataset,)
     cfg.freeze()
     return cfg
@@ -118,10 +107,10 @@ class Stages:
         return out
 
 
-def pictures(out_dir: Path, model: str, num: int, threshold: float | None = None) -> dict:
-    """Overlays of val_open with the full method (at the model's tuned object-mask
-    ``threshold``, as in the tables), and one hierarchy-distance tree."""
-    cfg = zoo_cfg(model, "hierarchy", OPEN, object_threshold=threshold)
+def pictures(out_dir: Path, model: str, num: int) -> dict:
+    """Overlays of val_open with the full method (the config's settings, as in the tables), and
+    one hierarchy-distance tree."""
+    cfg = zoo_cfg(model, "hierarchy", OPEN)
     predictor = Predictor(cfg)
     meta = MetadataCatalog.get(OPEN)
     paths, tree_input = [], None
@@ -132,7 +121,7 @@ def pictures(out_dir: Path, model: str, num: int, threshold: float | None = None
             tree_input = rec["file_name"]
         drawn = draw_panoptic(image, pan, segs, meta, meta.unknown_contiguous_id, scale=3.0)
         raw = cv2.resize(image, (drawn.shape[1], drawn.shape[0]), interpolation=cv2.INTER_NEAREST)
-        path = out_dir / f"val_open_{Path(rec['file_name']).stem}.png"
+        path = out_dir / f"{Path(rec['file_name']).stem}.png"
         cv2.imwrite(str(path), np.concatenate([raw, drawn], 1)[..., ::-1])
         paths.append(path.name)
     out = {"overlays": paths}
@@ -143,8 +132,6 @@ def pictures(out_dir: Path, model: str, num: int, threshold: float | None = None
         cmd = [sys.executable, str(Path(__file__).with_name("plot_hierarchy_distances.py")), "--config-file",
                config, "--input", tree_input, "--output", str(tree),
                "--opts", "MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.DEVICE", "cpu"]
-        if threshold is not None:
-            cmd += ["MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", str(threshold)]
         if run.is_dir():
             cmd += ["MODEL.WEIGHTS", str(run / "model_final.pth")]
         res = subprocess.run(cmd, check=True, capture_output=True, text=True)
@@ -167,15 +154,12 @@ def stored_seed_rows() -> dict[str, dict]:
 def markdown(s: dict) -> str:
     lines = ["# Hyp2Former demo: the model zoo on shapes_ow v2", "",
              "## Closed world (`val_closed`, mining off)", "",
-             "Object-mask threshold: chosen per zoo model on `val_open_tune` "
-             "(`docs/paper_tables/tuning/zoo_*_object_threshold.json`; config's 0.8 where none).", "",
+             "Object-mask threshold: the model config's (a zoo config's was chosen on `val_open_tune`).", "",
              "| model | object threshold | PQ | SQ | RQ | PQ_th | PQ_st | s / image |",
              "|---|---|---|---|---|---|---|---|"]
     for name, m in s["models"].items():
         v = m["val_closed"]
-        thr = m.get("object_mask_threshold")
-        thr_text = "config's" if thr is None else f"{thr:g}"
-        lines.append(f"| {name} | {thr_text} | {fmt(v['PQ'])} | "
+        lines.append(f"| {name} | {m['object_mask_threshold']:g} | {fmt(v['PQ'])} | "
                      f"{fmt(v['SQ'])} | {fmt(v['RQ'])} | {fmt(v['PQ_th'])} | "
                      f"{fmt(v['PQ_st'])} | {m['infer_s_per_image']:.3f} |")
     lines += ["", "## Table 5 on shapes_ow v2, zoo weights (seed 42)", "",
@@ -184,7 +168,8 @@ def markdown(s: dict) -> str:
               "| hierarchy | mining | PQ_unk | within | outside | SQ_unk | RQ_unk | PQ_known | PQ_known open | "
               "ΔPQ | AUROC s | FU stuff / clutter / things |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in s["table5"]:
-        mining = r["mining"] if r.get("top_k") is None else f"{r['mining']}, K = {r['top_k']} (tuned)"
+        k = r.get("top_k")
+        mining = r["mining"] if k is None else f"{r['mining']}, K = {'ceil(Q/10)' if k == PAPER_K else k}"
         lines.append(
             f"| {'yes' if r['hierarchy'] else 'no'} | {mining} | {fmt(r['PQ_unk'])} | {fmt(r['PQ_unk_within'])} | "
             f"{fmt(r['PQ_unk_outside'])} | {fmt(r['SQ_unk'])} | {fmt(r['RQ_unk'])} | {fmt(r['PQ_known'])} | "
@@ -224,12 +209,15 @@ def main() -> int:
     ap.add_argument("--num-vis", type=int, default=4)
     ap.add_argument("--baseline", default=BASELINE, help="zoo name or training output folder")
     ap.add_argument("--hyp2former", default=HYP2FORMER, help="zoo name or training output folder")
+    ap.add_argument("--threads", type=int, default=0,
+                    help="torch threads (default: torch's own, which honours OMP_NUM_THREADS)")
     args = ap.parse_args()
     roles = {"baseline": args.baseline, "hyp2former": args.hyp2former}
     setup_logger(name="hyp2former")
-    logging.getLogger("detectron2").setLevel(logging.WARNING)
     logging.getLogger("hyp2former").setLevel(logging.WARNING)
-    torch.set_num_threads(os.cpu_count() or 1)
+    show_inference_progress()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     missing = [n for n in roles.values() if not Path(n).is_dir() and n not in model_zoo.list_models()]
@@ -240,13 +228,14 @@ def main() -> int:
     print("[demo] shapes_ow v2 under $DETECTRON2_DATASETS (generated on first use, ~1 min)", flush=True)
     n_closed, n_open = len(DatasetCatalog.get(CLOSED)), len(DatasetCatalog.get(OPEN))
     table5 = table5_rows(args.hyp2former)
-    thresholds = {role: object_threshold(name) for role, name in roles.items()}
+    thresholds = {role: float(owp.model_config(name).MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD)
+                  for role, name in roles.items()}
     stages = Stages(2 + 2 * len(table5) + (1 if args.num_vis > 0 else 0))
     summary: dict = {"models": {}, "table5": []}
     closed = {}
     for role, name in roles.items():
         r = stages.run(f"{role} ({name}), closed mode, val_closed", n_closed,
-                       lambda name=name, t=thresholds[role]: owp.evaluate(name, "closed", CLOSED, object_threshold=t))
+                       lambda name=name: owp.evaluate(name, "closed", CLOSED))
         closed[role] = r
         summary["models"][name] = {"val_closed": {k: r["metrics"][k] for k in KEYS},
                                    "object_mask_threshold": thresholds[role],
@@ -255,14 +244,13 @@ def main() -> int:
         print(f"[demo] {name}: val_closed PQ {r['metrics']['PQ']:.1f}, PQ_th {r['metrics']['PQ_th']:.1f}, "
               f"PQ_st {r['metrics']['PQ_st']:.1f}", flush=True)
     for spec in table5:
-        name, k, t = roles[spec["model"]], spec.get("top_k"), thresholds[spec["model"]]
+        name, k = roles[spec["model"]], spec.get("top_k")
         what = f"{spec['model']}, {spec['mining']}{'' if k is None else f' K={k}'}"
         known = stages.run(f"{what}, val_closed", n_closed,
-                           lambda n=name, m=spec["mining"], k=k, t=t: owp.evaluate(n, m, CLOSED, top_k=k,
-                                                                                     object_threshold=t))
+                           lambda n=name, m=spec["mining"], k=k: owp.evaluate(n, m, CLOSED, top_k=k))
         opened = stages.run(f"{what}, val_open", n_open,
-                            lambda n=name, m=spec["mining"], k=k, t=t: owp.evaluate(
-                                n, m, OPEN, top_k=k, diagnostics=True, object_threshold=t))
+                            lambda n=name, m=spec["mining"], k=k: owp.evaluate(n, m, OPEN, top_k=k,
+                                                                               diagnostics=True))
         entry = {**spec, "model": name, **owp.row(closed[spec["model"]], known, opened)}
         summary["table5"].append(entry)
         print(f"[demo] Table 5 row ({spec['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}, "
@@ -273,9 +261,8 @@ def main() -> int:
     summary["infer_s_per_image"] = first["infer_s_per_image"]
     if args.num_vis > 0:
         summary["pictures"] = stages.run("pictures (hyp2former, hierarchy mining, val_open)", args.num_vis,
-                                         lambda: pictures(out, args.hyp2former, args.num_vis,
-                                                          thresholds["hyp2former"]))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+                                         lambda: pictures(out, args.hyp2former, args.num_vis))
+    (out / "summary.json").write_text(jsonio.dumps(summary, indent=2, default=str))
     md = markdown(summary)
     (out / "summary.md").write_text(md)
     print(md.split("## Pictures")[0])
