@@ -16,7 +16,9 @@
    the whole-model times are noisy here, the same run is also split: the network forward
    (identical in both modes) and, on each forward's outputs, the post-processing (hook +
    panoptic merge) of each mode, interleaved 5 times;
-   ``ratio_parts = (forward + post_hierarchy) / (forward + post_closed)``, medians.
+   ``ratio_parts = (forward + post_hierarchy) / (forward + post_closed)``, medians; and, beside
+   it, hierarchy mode with the segment cap decided on every candidate's full-resolution mask
+   (``segment_cap.ENABLED = False``), the same answer by the other route.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import hyp2former
 from benchmarks_common import register_coco133, write_json
 from hyp2former.data.coco_openworld import coco_categories
 from hyp2former.hyperbolic import HierarchicalProxies, load_hierarchy, lorentz
+from hyp2former.modeling import segment_cap
 from hyp2former.modeling.unknown_mining import ClosedWorld, HierarchyMining
 
 REPO = Path(__file__).resolve().parent.parent
@@ -74,6 +77,9 @@ E2E = {
     # segments, hierarchy mode adds the mined ones (random weights would keep nothing in closed
     # mode and make the mask competition look free).
     "shapes_128_zoo": ("zoo://shapes_ow/hyp2former_mnv2", [], 128, 10),
+    # The same trained model at the R50 case's output size: 4 x 8 val_open images side by side,
+    # 512 x 1024 (trained masks: confident away from their borders).
+    "shapes_512x1024_zoo": ("zoo://shapes_ow/hyp2former_mnv2", ["INPUT.MAX_SIZE_TEST", "1024"], 512, 1),
     # No trained R50 exists here: random weights (closed mode then keeps almost no query).
     "r50_coco133_512": ("configs/coco/hyp2former_R50_ow.yaml", ["MODEL.WEIGHTS", ""], 512, 1),
 }
@@ -101,8 +107,12 @@ def bench_e2e(name: str, reps: int) -> dict:
     if cfg_file.startswith("zoo://"):
         from detectron2.data import DatasetCatalog
 
-        rec = DatasetCatalog.get("shapes_ow_val_open")[0]
-        image = hyp2former.build_mapper(cfg, False)(rec)
+        recs = DatasetCatalog.get("shapes_ow_val_open")
+        image = hyp2former.build_mapper(cfg, False)(recs[0])
+        if side > 128:  # a mosaic of val_open images at the requested size
+            tiles = [hyp2former.build_mapper(cfg, False)(r)["image"] for r in recs[: (side // 128) * (2 * side // 128)]]
+            rows = [torch.cat(tiles[i:i + 2 * side // 128], 2) for i in range(0, len(tiles), 2 * side // 128)]
+            image = {"image": torch.cat(rows, 1)}
     tc, th = [], []
     with torch.no_grad():
         for i in range(reps + 2):
@@ -119,7 +129,7 @@ def bench_e2e(name: str, reps: int) -> dict:
         # The same, split: the network forward, then the post-processing of both modes
         # (interleaved, 5 each) on its outputs.
         images = model.preprocess([image])
-        fwd, pc, ph = [], [], []
+        fwd, pc, ph, pf = [], [], [], []
         for i in range(reps + 2):
             t0 = time.perf_counter()
             outputs = model.sem_seg_head(model.backbone(images.tensor))
@@ -128,20 +138,23 @@ def bench_e2e(name: str, reps: int) -> dict:
             if i >= 2:
                 fwd.append(time.perf_counter() - t0)
             for _ in range(5):
-                for hook, store in ((closed, pc), (hier, ph)):
+                for hook, store, lowres in ((closed, pc, True), (hier, ph, True), (hier, pf, False)):
                     model.inference_hook = hook
+                    segment_cap.ENABLED = lowres  # False: the cap on every candidate's full-resolution mask
                     t0 = time.perf_counter()
                     model.inference([image], images, outputs)
                     if i >= 2:
                         store.append(time.perf_counter() - t0)
+        segment_cap.ENABLED = True
     model.inference_hook = hier
     mc, mh = statistics.median(tc), statistics.median(th)
-    f, c, hh = statistics.median(fwd), statistics.median(pc), statistics.median(ph)
+    f, c, hh, hf = statistics.median(fwd), statistics.median(pc), statistics.median(ph), statistics.median(pf)
     paired = statistics.median(h / c for h, c in zip(th, tc))  # each pair ran back to back
     return {"name": f"e2e_{name}", "closed_s": round(mc, 4), "hierarchy_s": round(mh, 4), "ratio": round(mh / mc, 4),
             "ratio_paired": round(paired, 4),
             "forward_s": round(f, 4), "post_closed_ms": round(1e3 * c, 3), "post_hierarchy_ms": round(1e3 * hh, 3),
-            "ratio_parts": round((f + hh) / (f + c), 4)}
+            "ratio_parts": round((f + hh) / (f + c), 4), "post_hierarchy_full_cap_ms": round(1e3 * hf, 3),
+            "ratio_parts_full_cap": round((f + hf) / (f + c), 4)}
 
 
 def main() -> int:
@@ -161,12 +174,13 @@ def main() -> int:
           f"hook alone {hook['hook_only_median_ms']:.3f} ms")
     print(f"{'case':<22} {'closed s':>9} {'hierarchy s':>12} {'ratio':>7} {'paired':>7} | {'forward s':>9} "
           f"{'post closed ms':>15} "
-          f"{'post hier ms':>13} {'ratio_parts':>11}")
+          f"{'post hier ms':>13} {'ratio_parts':>11} | {'full-res cap ms':>15} {'ratio_parts':>11}")
     for r in rows:
         print(f"{r['name']:<22} {r['closed_s']:>9.4f} {r['hierarchy_s']:>12.4f} {r['ratio']:>7.3f} "
               f"{r['ratio_paired']:>7.3f} | "
               f"{r['forward_s']:>9.4f} {r['post_closed_ms']:>15.2f} {r['post_hierarchy_ms']:>13.2f} "
-              f"{r['ratio_parts']:>11.3f}")
+              f"{r['ratio_parts']:>11.3f} | {r['post_hierarchy_full_cap_ms']:>15.2f} "
+              f"{r['ratio_parts_full_cap']:>11.3f}")
     write_json(args.json, {"hook": hook, "cases": rows})
     return 0
 

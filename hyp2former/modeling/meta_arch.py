@@ -18,6 +18,7 @@ from torch import Tensor, nn
 
 from ..config_check import check_num_classes, validate_config
 from ..hyperbolic import HyperbolicBranch, build_hyperbolic_branch
+from . import segment_cap
 from .criterion import SetCriterion
 from .matcher import HungarianMatcher
 from .panoptic_inference import PanopticInference, QuerySelection
@@ -327,12 +328,20 @@ class Hyp2Former(nn.Module):
                 else:
                     part = known_b.keep if extra is None else known_b.keep | extra.keep
                     idx = part.nonzero().squeeze(1)
+                    capped = extra is not None and extra.max_segments is not None and idx.numel() > 0
+                    if capped and segment_cap.applies(low_masks.shape[-2:], padded, image_size, (height, width)):
+                        # K counts segments: which candidates would win one at output resolution,
+                        # decided from the low-resolution masks (the same answer, segment_cap.py);
+                        # then only the known queries and the K survivors are upsampled.
+                        extra = self.panoptic_inference.cap_extra_lowres(low_masks[b, idx], extra, known_b, idx,
+                                                                         (height, width))
+                        idx = (known_b.keep | extra.keep).nonzero().squeeze(1)
+                        capped = False
                     if idx.numel() == 0:
                         pan, info = torch.zeros((height, width), dtype=torch.int32, device=self.device), []
                     else:
                         sub = upsample(b, idx, image_size, height, width)
-                        if extra is not None and extra.max_segments is not None:
-                            # K counts segments: a first competition on the same output-resolution masks.
+                        if capped:  # a second resize to the original size: the cap on those masks
                             extra = self.panoptic_inference.cap_extra(sub, extra, known_b, mask_index=idx)
                         pan, info = self.panoptic_inference(mask_cls[b], sub, extra, known_b, mask_index=idx)
                     res["panoptic_seg"] = (pan, info)

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
+from .segment_cap import compete, surviving_queries
+
 __all__ = ["PanopticInference", "QuerySelection"]
 
 
@@ -210,36 +212,9 @@ class PanopticInference(nn.Module):
         return known.keep | extra.keep, labels, scores
 
     def _compete(self, logits: Tensor, scores: Tensor, overwrite: bool = False) -> tuple[Tensor, Tensor, Tensor]:
-        """The mask competition of ``N`` queries.
-
-        Args:
-            logits: ``[N, H, W]`` mask logits.
-            scores: ``[N]`` competition scores.
-            overwrite: ``logits`` is a float32 copy the caller no longer needs (saves a buffer).
-
-        Returns:
-            ``winner`` ``[H, W]`` (index of the largest ``score * mask prob``, first on ties),
-            ``won_fg`` ``[H, W]`` (the winner's own mask prob is >= 0.5) and ``valid`` ``[N]``
-            (won area non-empty and >= ``overlap_threshold`` of the query's mask).
-        """
-        n = logits.shape[0]
-        fg = logits >= 0  # mask prob >= 0.5
-        # max(0) is several times faster than argmax(0) on CPU; the product is made in place.
-        if overwrite and logits.dtype == torch.float32:
-            weighted = logits.sigmoid_()
-        else:
-            weighted = logits.float().sigmoid()
-        weighted = weighted.mul_(scores.to(weighted)[:, None, None])
-        winner = weighted.max(0).indices
-        won_fg = torch.gather(fg, 0, winner[None])[0]
-        flat = winner.flatten()
-        won_area = torch.zeros(n, dtype=torch.int32, device=flat.device).index_add_(
-            0, flat, torch.ones((), dtype=torch.int32, device=flat.device).expand(flat.numel()))
-        final_area = torch.zeros_like(won_area).index_add_(0, flat, won_fg.flatten().to(torch.int32))
-        orig_area = torch.count_nonzero(fg.flatten(1), dim=1)  # no int64 copy of the masks
-        # final > 0 implies won > 0 and orig > 0.
-        valid = (final_area > 0) & (won_area >= orig_area * self.overlap_threshold)
-        return winner, won_fg, valid
+        """The mask competition of ``N`` queries (:func:`~.segment_cap.compete` at this module's
+        overlap threshold)."""
+        return compete(logits, scores, self.overlap_threshold, overwrite)
 
     def cap_extra(self, mask_pred: Tensor, extra: QuerySelection, known: QuerySelection,
                   mask_index: Tensor | None = None) -> QuerySelection:
@@ -268,5 +243,30 @@ class PanopticInference(nn.Module):
             _, _, valid_part = self._compete(mask_pred, comp[mask_index])
             valid = torch.zeros_like(keep)
             valid[mask_index] = valid_part
+        return self._survivors(valid, extra)
+
+    def cap_extra_lowres(self, low_masks: Tensor, extra: QuerySelection, known: QuerySelection,
+                         mask_index: Tensor, out_hw: tuple[int, int]) -> QuerySelection:
+        """:meth:`cap_extra` from the low-resolution masks: the same selection, without
+        upsampling every candidate (:func:`~.segment_cap.surviving_queries`; the caller checks
+        :func:`~.segment_cap.applies`).
+
+        ``low_masks`` ``[N, h, w]``: the mask logits of the sorted queries ``mask_index`` (every
+        query of both selections), at 1/4 of the padded input; ``out_hw``: the output size.
+        """
+        if extra.max_segments is None:
+            return extra
+        keep, _, scores = self._merged(known, extra)
+        if int(keep[mask_index].sum()) != int(keep.sum()):
+            raise ValueError("mask_index must hold every query kept by the known or extra selection")
+        rows = keep[mask_index].nonzero().squeeze(1)
+        valid = torch.zeros_like(keep)
+        valid[mask_index[rows]] = surviving_queries(low_masks[rows], scores[mask_index[rows]], out_hw,
+                                                    self.overlap_threshold)
+        return self._survivors(valid, extra)
+
+    @staticmethod
+    def _survivors(valid: Tensor, extra: QuerySelection) -> QuerySelection:
+        """The ``max_segments`` extra queries of highest rank among the ``valid`` ones."""
         survivors = _top_ranked(valid & extra.keep, extra.priority, extra.max_segments)
         return QuerySelection(survivors, extra.labels, extra.scores, extra.rank, None)
