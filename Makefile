@@ -9,8 +9,10 @@ export DETECTRON2_DATASETS ?= $(CURDIR)/datasets
 setup:  ## create .venv/ and install everything (idempotent: seconds when up to date)
 	$(PYTHON) tools/setup_env.py --venv $(VENV)
 
+# OpenMP threads sleep instead of spinning while they wait (unless OMP_WAIT_POLICY is set): on
+# a machine that other jobs share, spinning threads slow every stage of the demo many times over.
 demo: setup  ## evaluate the model zoo on shapes_ow val_closed and draw it -> output/demo/
-	$(PY) -W ignore tools/zoo_eval.py --output output/demo
+	OMP_WAIT_POLICY=$${OMP_WAIT_POLICY:-PASSIVE} $(PY) -W ignore tools/zoo_eval.py --output output/demo
 
 demo-train: setup  ## a ~15 min CPU training run, then its loss / PQ curve
 	$(PY) -W ignore tools/train_net.py --config-file configs/shapes_ow/demo_train.yaml

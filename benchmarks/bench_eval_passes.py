@@ -4,7 +4,7 @@
     python benchmarks/bench_eval_passes.py [--model shapes_ow/hyp2former_mnv2] [--dataset shapes_ow_val_open_tune]
         [--images 100] [--json PATH]
 
-One process, one model: ``tools/paper_tables.py``'s object-threshold sweep (6 closed passes)
+One process, one model: the tuning sweeps of ``hyp2former.experiments.tuning`` (6 closed passes)
 and its K sweep (5 hierarchy passes) over the first ``--images`` images of a split, first
 with ``reuse_forward=False`` (every pass runs the network), then with the default reuse (the
 network runs in the first pass only). Prints the seconds of each pass and the ratio of the
@@ -20,11 +20,10 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(REPO), str(REPO / "tools")]
-
-from paper_tables import TUNE_THRESHOLDS, TUNE_TOP_K  # noqa: E402  (the sweeps this times)
+sys.path[:0] = [str(REPO)]
 
 from benchmarks_common import write_json  # noqa: E402
+from hyp2former.experiments.tuning import THRESHOLD_GRID, TOP_K_GRID  # noqa: E402  (the sweeps this times)
 
 
 def main() -> int:
@@ -40,7 +39,7 @@ def main() -> int:
     from detectron2.utils.logger import setup_logger
 
     import hyp2former  # noqa: F401  (registers the datasets)
-    from hyp2former.evaluation import open_world_protocol as owp
+    from hyp2former.experiments import protocol as owp
 
     setup_logger(name="hyp2former")
     logging.getLogger("detectron2").setLevel(logging.WARNING)
@@ -51,8 +50,8 @@ def main() -> int:
         DatasetCatalog.register(sub, lambda: DatasetCatalog.get(args.dataset)[: args.images])
         MetadataCatalog.get(sub).set(**{k: v for k, v in MetadataCatalog.get(args.dataset).as_dict().items()
                                         if k != "name"})
-    passes = [("closed", {"object_threshold": t}) for t in TUNE_THRESHOLDS] + \
-             [("hierarchy", {"top_k": k, "object_threshold": 0.3}) for k in TUNE_TOP_K]
+    passes = [("closed", {"object_threshold": t}) for t in THRESHOLD_GRID] + \
+             [("hierarchy", {"top_k": k, "object_threshold": 0.3}) for k in TOP_K_GRID]
     rows, metrics = [], {}
     for reuse in (False, True):
         owp.clear_memo()

@@ -29,6 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from hyp2former import jsonio  # noqa: E402
 from hyp2former.data.panoptic_codec import id2rgb  # noqa: E402
 from hyp2former.evaluation.panoptic_files import evaluate_files  # noqa: E402
 
@@ -143,7 +144,7 @@ def main() -> int:
               f"{r['max_abs_pq_difference']:10.2e}")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"images": args.images, "size": [h, w], "workers": args.workers,
+        Path(args.json).write_text(jsonio.dumps({"images": args.images, "size": [h, w], "workers": args.workers,
                                                "rounds": args.rounds, "rows": rows}, indent=2))
     bad = [r["tool"] for r in rows if r["max_abs_pq_difference"] > 1e-9]
     if bad:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+
+import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 import torch
 from detectron2.data import MetadataCatalog
 
+from hyp2former import jsonio
 from hyp2former.data import panoptic_metadata
 from hyp2former.data.coco_openworld import coco_categories
 
@@ -28,5 +30,5 @@ def write_json(path: str, payload: dict) -> None:
     if not path:
         return
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps({**payload, "threads": torch.get_num_threads(), "torch": torch.__version__},
+    Path(path).write_text(jsonio.dumps({**payload, "threads": torch.get_num_threads(), "torch": torch.__version__},
                                      indent=2))

@@ -14,6 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from .hyperbolic.embedding_head import curvature_problem
+
 __all__ = ["ConfigValueError", "RULES", "check_num_classes", "validate_config"]
 
 
@@ -134,7 +136,7 @@ RULES: dict[str, Rule] = {
     "MODEL.MOBILENET_V2.PRETRAINED": _choice("", "fdet-offline"),
     # MODEL.HYP2FORMER
     "MODEL.HYP2FORMER.HYPERBOLIC_ON": _bool(),
-    "MODEL.HYP2FORMER.CURVATURE": _num(0.0),
+    "MODEL.HYP2FORMER.CURVATURE": _num(),  # its range: curvature_problem (cross-key checks below)
     "MODEL.HYP2FORMER.LEARN_CURVATURE": _bool(),
     "MODEL.HYP2FORMER.HIERARCHY": _str(),
     "MODEL.HYP2FORMER.PROXY_INIT_STD": _num(0.0),
@@ -180,9 +182,10 @@ def _relations(cfg) -> list[str]:
         bad.append(f"MODEL.MASK_FORMER.HIDDEN_DIM ({mf.HIDDEN_DIM}) must be a multiple of "
                    f"MODEL.MASK_FORMER.NHEADS ({mf.NHEADS})")
     h = cfg.MODEL.HYP2FORMER
-    if h.LEARN_CURVATURE and h.CURVATURE <= 0:
-        bad.append("MODEL.HYP2FORMER.LEARN_CURVATURE needs MODEL.HYP2FORMER.CURVATURE > 0 (it learns log c), "
-                   f"got {h.CURVATURE}")
+    if _number(h.CURVATURE) and isinstance(h.LEARN_CURVATURE, bool):
+        problem = curvature_problem(h.CURVATURE, h.LEARN_CURVATURE)
+        if problem:
+            bad.append(f"MODEL.HYP2FORMER.CURVATURE must be {problem} (LEARN_CURVATURE {h.LEARN_CURVATURE})")
     if h.EMBED_HEAD.PROJECTION == "identity" and h.EMBED_HEAD.DIM != mf.HIDDEN_DIM:
         bad.append(f"MODEL.HYP2FORMER.EMBED_HEAD.PROJECTION 'identity' needs EMBED_HEAD.DIM ({h.EMBED_HEAD.DIM}) "
                    f"== MODEL.MASK_FORMER.HIDDEN_DIM ({mf.HIDDEN_DIM})")

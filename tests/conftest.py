@@ -81,7 +81,7 @@ def two_segment_instances(classes=(0, 25), size: int = 64):
 def protocol_row(pq_unk: float, auroc: float) -> dict:
     """One evaluation row of ``owp.ROW_KEYS``, every value 1.0 but ``PQ_unk`` and ``AUROC_s``;
     its one held-out class ``star3`` has recall ``pq_unk``."""
-    from hyp2former.evaluation import open_world_protocol as owp
+    from hyp2former.experiments import protocol as owp
 
     r = {k: 1.0 for k in owp.ROW_KEYS}
     r.update(PQ_unk=pq_unk, AUROC_s=auroc, unknown_recall={"star3": pq_unk}, candidates={})

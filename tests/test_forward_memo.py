@@ -8,7 +8,7 @@ import pytest
 from detectron2.data import DatasetCatalog
 
 from conftest import TINY_PREFIX
-from hyp2former.evaluation import open_world_protocol as owp
+from hyp2former.experiments import protocol as owp
 
 ZOO = "shapes_ow/hyp2former_mnv2"
 

@@ -11,7 +11,8 @@ import pytest
 
 from conftest import REPO
 from conftest import protocol_row as _row
-from hyp2former.evaluation import open_world_protocol as owp
+from hyp2former.experiments import protocol as owp
+from hyp2former.experiments.tuning import TOP_K_GRID
 
 
 def _tool():
@@ -91,7 +92,7 @@ def test_tuned_k_is_chosen_on_the_tuning_split_only(monkeypatch, tmp_path):
 
     monkeypatch.setattr(owp, "evaluate", fake)
     rec = pt.tune_top_k(tmp_path, tmp_path / "eval")
-    assert rec["chosen_top_k"] == 3 and [t["top_k"] for t in rec["trials"]] == list(pt.TUNE_TOP_K)
+    assert rec["chosen_top_k"] == 3 and [t["top_k"] for t in rec["trials"]] == list(TOP_K_GRID)
     assert {d for d, _ in seen} == {pt.TUNE} and pt.OPEN not in {d for d, _ in seen}
 
 
@@ -124,7 +125,7 @@ def test_object_threshold_is_chosen_on_the_tuning_split_in_closed_mode(monkeypat
 
     def fake(model, mode, dataset, cache_dir=None, object_threshold=None, **kw):
         seen.append((mode, dataset))
-        return {"metrics": {"PQ": pq[object_threshold], "PQ_th": 0.0}}
+        return {"metrics": {"PQ": pq[object_threshold], "PQ_th": 0.0, "PQ_st": 0.0}}
 
     monkeypatch.setattr(owp, "evaluate", fake)
     rec = pt.tune_object_threshold(tmp_path, tmp_path / "eval")
@@ -241,5 +242,8 @@ def test_one_mining_choice_rule_for_both_tools():
               {"top_k": 2, "beta": 1.0, "PQ_unk": 30.0}, {"top_k": 6, "beta": 1.0, "PQ_unk": 29.0}]
     assert owp.choose_mining(trials) == trials[2]  # tie to 1e-6: smaller K, then β nearest 1
     assert owp.choose_mining([{"top_k": 3, "PQ_unk": 1.0}, {"top_k": 1, "PQ_unk": 2.0}])["top_k"] == 1
+    # One sweep: both tools call hyp2former.experiments.tuning, which applies the rule.
+    assert "protocol.choose_mining(trials)" in (REPO / "hyp2former" / "experiments" / "tuning.py").read_text()
     for tool in ("paper_tables.py", "tune_mining.py"):
-        assert "owp.choose_mining(trials)" in (REPO / "tools" / tool).read_text()
+        text = (REPO / "tools" / tool).read_text()
+        assert "tuning.tune_top_k(" in text and "choose_mining" not in text

@@ -97,3 +97,49 @@ def test_a_quarter_scale_decision_gets_the_thin_segment_wrong():
 ])
 def test_the_low_resolution_route_applies_only_to_a_x4_upsampling_without_resize(low_hw, padded, image, out, ok):
     assert applies(low_hw, padded, image, out) is ok
+
+
+def test_the_model_gives_the_same_panoptic_result_by_both_routes_and_without_candidates(monkeypatch):
+    """The zoo model on a val_open image, the low-resolution route forced (no size minimum): the
+    same segments as with the cap on full-resolution masks; a hook that mines nothing gives the
+    closed result."""
+    from detectron2.data import DatasetCatalog
+    from detectron2.modeling import build_model
+
+    import hyp2former
+    from hyp2former.modeling import segment_cap
+    from hyp2former.modeling.panoptic_inference import QuerySelection
+
+    cfg = hyp2former.load_config("zoo://shapes_ow/hyp2former_mnv2")
+    model = build_model(cfg).eval()
+    hyp2former.model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
+    image = hyp2former.build_mapper(cfg, False)(DatasetCatalog.get("shapes_ow_first32_val_open")[0])
+    monkeypatch.setattr(segment_cap, "MIN_ELEMENTS", 0)
+    import hyp2former.modeling.panoptic_inference as pi
+
+    calls = []
+    real = pi.surviving_queries
+    monkeypatch.setattr(pi, "surviving_queries", lambda *a, **k: calls.append(1) or real(*a, **k))
+
+    class MinesNothing(torch.nn.Module):
+        def forward(self, logits, keep, distances):
+            b, q = keep.shape
+            return QuerySelection(torch.zeros_like(keep), torch.zeros((b, q), dtype=torch.long),
+                                  torch.zeros((b, q)), None, 4)
+
+    with torch.no_grad():
+        images = model.preprocess([image])
+        outputs = model.hyperbolic(model.sem_seg_head(model.backbone(images.tensor)))
+        low_route = model.inference([image], images, outputs)[0]["panoptic_seg"]
+        assert calls  # the low-resolution route ran
+        monkeypatch.setattr(segment_cap, "ENABLED", False)
+        full_route = model.inference([image], images, outputs)[0]["panoptic_seg"]
+        assert len(calls) == 1
+        assert torch.equal(low_route[0], full_route[0]) and low_route[1] == full_route[1]
+        hook = model.inference_hook
+        model.inference_hook = MinesNothing()
+        mined_nothing = model.inference([image], images, outputs)[0]["panoptic_seg"]
+        model.inference_hook = None
+        closed = model.inference([image], images, outputs)[0]["panoptic_seg"]
+        model.inference_hook = hook
+    assert torch.equal(mined_nothing[0], closed[0]) and mined_nothing[1] == closed[1]

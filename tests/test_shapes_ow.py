@@ -12,6 +12,7 @@ import yaml
 from detectron2.data import DatasetCatalog
 
 from conftest import TINY_PREFIX
+from hyp2former.data.shapes_ow.backgrounds import warped_voronoi
 from hyp2former.data.shapes_ow.generator import (
     DISTINCTNESS_BOUND,
     GENERATOR_VERSION,
@@ -19,7 +20,6 @@ from hyp2former.data.shapes_ow.generator import (
     SPLITS,
     ShapesOWSpec,
     _render,
-    _warped_voronoi,
     best_aligned_iou,
     draw_shape,
     load_categories,
@@ -147,8 +147,8 @@ def test_stuff_borders_are_irregular():
     relabelled per pixel of straight border (the mean displacement of the border, in px)."""
     shifts = []
     for i in range(30):
-        warped = _warped_voronoi(128, 3, np.random.default_rng(i))
-        straight = _warped_voronoi(128, 3, np.random.default_rng(i), warp=False)
+        warped = warped_voronoi(128, 3, np.random.default_rng(i))
+        straight = warped_voronoi(128, 3, np.random.default_rng(i), warp=False)
         shifts.append((warped != straight).sum() / max(_border_length(straight), 1))
     assert np.median(shifts) > 2.0
 

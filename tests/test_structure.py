@@ -10,13 +10,17 @@ from conftest import REPO
 PKG = REPO / "hyp2former"
 
 
-def _module_name(path: Path) -> str:
-    parts = path.relative_to(REPO).with_suffix("").parts
+def _module_name(path: Path, root: Path = REPO) -> str:
+    parts = path.relative_to(root).with_suffix("").parts
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _imports(path: Path, name: str) -> set[str]:
-    """Project modules imported anywhere in ``path`` (top level or inside functions)."""
+def _imports(path: Path, name: str, modules: set[str] | None = None) -> set[str]:
+    """Project modules imported anywhere in ``path`` (top level or inside functions).
+
+    With ``modules`` (every module's name), ``from PKG import a, b`` names the submodules
+    ``PKG.a`` / ``PKG.b`` where those are modules, and ``PKG`` itself only for names that are not
+    (what its ``__init__`` defines or re-exports)."""
     package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
@@ -27,12 +31,40 @@ def _imports(path: Path, name: str) -> set[str]:
                 mod = ".".join(base + ([node.module] if node.module else []))
             else:
                 mod = node.module or ""
-            if mod.startswith("hyp2former"):
-                out.add(mod)
-                out.update(f"{mod}.{a.name}" for a in node.names)
+            if not mod.startswith("hyp2former"):
+                continue
+            subs = {f"{mod}.{a.name}" for a in node.names}
+            if modules is None:
+                out |= {mod} | subs
+            else:
+                out |= {m for m in subs if m in modules}
+                if any(m not in modules for m in subs):
+                    out.add(mod)
         elif isinstance(node, ast.Import):
             out.update(a.name for a in node.names if a.name.startswith("hyp2former"))
     return out
+
+
+def folder_of(module: str) -> str:
+    """A module's folder: its first-level subpackage (``hyp2former.data``), or the module itself
+    for the package's top-level files (``hyp2former.config``)."""
+    parts = module.split(".")
+    return ".".join(parts[:2])
+
+
+def folder_graph(root: Path = PKG) -> dict[str, dict[str, list[str]]]:
+    """``{folder: {folder it imports: [the importing module -> imported module, ...]}}``, every
+    import counted (function-level ones included). Importing the package ``hyp2former`` itself
+    from inside it is an edge to ``hyp2former`` (its ``__init__`` imports nearly everything)."""
+    files = {_module_name(p, root.parent): p for p in root.rglob("*.py")}
+    graph: dict[str, dict[str, list[str]]] = {}
+    for name, path in files.items():
+        src = folder_of(name)
+        for dep in _imports(path, name, set(files)):
+            dst = folder_of(dep)
+            if dep in files and dst != src and not (name == "hyp2former" and dep.startswith("hyp2former.")):
+                graph.setdefault(src, {}).setdefault(dst, []).append(f"{name} -> {dep}")
+    return graph
 
 
 def _graph() -> dict[str, set[str]]:
@@ -84,3 +116,24 @@ def test_the_two_reported_circles_are_gone():
     assert "hyp2former.model_zoo" not in g["hyp2former.config"]
     assert not any(d.startswith("hyp2former.model_zoo") for d in g["hyp2former.config"])
     assert not any(d.startswith("hyp2former.solver") for d in g["hyp2former.hyperbolic.proxies"])
+
+
+def test_folders_depend_one_way_function_level_imports_included():
+    graph = folder_graph()
+    simple = {k: set(v) for k, v in graph.items()}
+    cycle = _cycle(simple)
+    assert cycle is None, " -> ".join(cycle) + ": " + "; ".join(
+        e for a, b in zip(cycle, cycle[1:]) for e in graph[a][b])
+
+
+def test_the_folder_check_finds_a_planted_loop(tmp_path):
+    """Negative control: two folders that import each other inside functions form a loop."""
+    pkg = tmp_path / "hyp2former"
+    for sub in ("alpha", "beta"):
+        (pkg / sub).mkdir(parents=True)
+        (pkg / sub / "__init__.py").write_text("")
+    (pkg / "__init__.py").write_text("")
+    (pkg / "alpha" / "a.py").write_text("def f():\n    from ..beta import b\n")
+    (pkg / "beta" / "b.py").write_text("def g():\n    from hyp2former.alpha.a import f\n")
+    graph = {k: set(v) for k, v in folder_graph(pkg).items()}
+    assert _cycle(graph) is not None

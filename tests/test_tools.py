@@ -155,7 +155,7 @@ def test_zoo_eval_seed_table_uses_the_paper_tables_cells():
     more seeds, the value alone for one seed, "—" where no seed has a value (the baseline's AUROC)."""
     import math
 
-    from hyp2former.evaluation import open_world_protocol as owp
+    from hyp2former.experiments import protocol as owp
 
     rd = _zoo_eval()
     row = protocol_row
@@ -166,6 +166,12 @@ def test_zoo_eval_seed_table_uses_the_paper_tables_cells():
     assert "| two seeds | 42, 43 | 12.0 ± 2.8 | 1.0 ± 0.0 | 1.00 ± 0.00 | 51.0 ± 1.4 |" in md
     assert "| one seed | 42 | 21.0 | 1.0 | 1.00 | 55.0 |" in md
     assert "| no AUROC | 42, 43 | 31.0 ± 1.4 | 1.0 ± 0.0 | 1.00 ± 0.00 | — |" in md and "± —" not in md
+    # The same summaries after a round trip through strict JSON (NaN written as null), as the
+    # demo reads them from docs/paper_tables/tables.json.
+    from hyp2former import jsonio
+
+    again = json.loads(jsonio.dumps(seeds))
+    assert rd.markdown({"models": {}, "table5": [], "seeds_table5": again}) == md
 
 
 def test_gpu_check_dry_run_writes_every_stage(tmp_path):

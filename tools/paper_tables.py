@@ -227,40 +227,28 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
 
 
 CLOSED, OPEN, TUNE = "shapes_ow_val_closed", "shapes_ow_val_open", "shapes_ow_val_open_tune"
-# The ``hierarchy_tuned`` mining mode: hierarchy mining with the K of this grid that gives the
-# highest unknown PQ on val_open_tune (ties: the smaller K), chosen per run; val_open is only
-# read with the chosen K.
-TUNE_TOP_K = (1, 2, 3, 4, 6)
+# The ``hierarchy_tuned`` mining mode: hierarchy mining with the K of the tuning grid that gives
+# the highest unknown PQ on val_open_tune, chosen per run; every run's object-mask threshold is
+# chosen on val_open_tune too (hyp2former.experiments.tuning); val_open is only read with them.
 TUNED = "hierarchy_tuned"
-# Every run's object-mask threshold (the known queries' score threshold, Mask2Former's 0.8) is
-# chosen on val_open_tune in closed mode: the highest known PQ (ties: the higher threshold).
-# Short CPU schedules leave the classifier under-confident, so 0.8 drops most thing queries.
-TUNE_THRESHOLDS = (0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
 
 
 def tune_object_threshold(work: Path, cache: Path) -> dict:
     """Choose the run's object-mask threshold on val_open_tune; returns the trials and the choice."""
-    from hyp2former.evaluation import open_world_protocol as owp
+    from hyp2former.experiments import tuning
 
-    trials = []
-    for t in TUNE_THRESHOLDS:
-        m = owp.evaluate(str(work), "closed", TUNE, cache, object_threshold=t)["metrics"]
-        trials.append({"object_mask_threshold": t, "PQ_known": m["PQ"], "PQ_known_th": m["PQ_th"]})
-    return {"split": TUNE, "mode": "closed", "grid": list(TUNE_THRESHOLDS),
-            "rule": "highest known PQ on val_open_tune in closed mode; ties: the higher threshold",
-            "trials": trials, "chosen_object_mask_threshold": owp.choose_object_threshold(trials)}
+    rec = tuning.tune_object_threshold(str(work), TUNE, cache=cache, log=lambda *a: None)
+    return {"split": TUNE, "mode": "closed", "grid": rec["grid"], "rule": rec["rule"], "trials": rec["trials"],
+            "chosen_object_mask_threshold": rec["chosen"]["object_mask_threshold"]}
 
 
 def tune_top_k(work: Path, cache: Path, object_threshold: float | None = None) -> dict:
     """Choose K for ``hierarchy_tuned`` on val_open_tune; returns the trials and the choice."""
-    from hyp2former.evaluation import open_world_protocol as owp
+    from hyp2former.experiments import tuning
 
-    trials = []
-    for k in TUNE_TOP_K:
-        m = owp.evaluate(str(work), "hierarchy", TUNE, cache, top_k=k, object_threshold=object_threshold)["metrics"]
-        trials.append({"top_k": k, "PQ_unk": m.get("PQ_unk", 0.0), "PQ": m["PQ"]})
-    return {"split": TUNE, "grid": list(TUNE_TOP_K), "rule": "highest PQ_unk on val_open_tune; ties: the smaller K",
-            "trials": trials, "chosen_top_k": owp.choose_mining(trials)["top_k"]}
+    rec = tuning.tune_top_k(str(work), TUNE, object_threshold=object_threshold, cache=cache, log=lambda *a: None)
+    return {"split": TUNE, "grid": rec["grid"], "rule": rec["rule"], "trials": rec["trials"],
+            "chosen_top_k": rec["chosen"]["top_k"]}
 
 
 def _modes(tables: dict, recipe: str) -> list[str]:
@@ -269,7 +257,7 @@ def _modes(tables: dict, recipe: str) -> list[str]:
 
 def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
     """Every pass the tables need for one finished run (cached); writes its metrics.json."""
-    from hyp2former.evaluation import open_world_protocol as owp
+    from hyp2former.experiments import protocol as owp
 
     cache = work / "eval"
     threshold = tune_object_threshold(work, cache)
@@ -306,7 +294,8 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
 
 
 def markdown_tables(result: dict, command: str) -> str:
-    from hyp2former.evaluation.open_world_protocol import format_mean_sd as fmt
+    from hyp2former.experiments.protocol import format_mean_sd as fmt
+    from hyp2former.experiments.tuning import THRESHOLD_GRID, TOP_K_GRID
 
     lines = ["# The paper's ablations on shapes_ow v2", "",
              f"Made by `{command}` (`make paper-tables`); every number is mean ± sd over the seeds "
@@ -319,10 +308,10 @@ def markdown_tables(result: dict, command: str) -> str:
              "stuff / on clutter stuff / on known things, summed over `val_open`. Mining settings: the "
              "config's (β = 1, a = (2, 4, 2), w = (2, 3, 3, 0.5), K = ceil(Q/10) = 2 counting segments), "
              "except in rows marked *K tuned*: there K is chosen per run from "
-             f"{{{', '.join(map(str, TUNE_TOP_K))}}} by the highest unknown PQ on `val_open_tune` (ties: the "
+             f"{{{', '.join(map(str, TOP_K_GRID))}}} by the highest unknown PQ on `val_open_tune` (ties: the "
              "smaller K; each run's choice and trials are in its `metrics.json`). Object-mask threshold "
              "(the known queries' score threshold; Mask2Former's 0.8): chosen per run from "
-             f"{{{', '.join(map(str, TUNE_THRESHOLDS))}}} by the highest known PQ on `val_open_tune` in closed "
+             f"{{{', '.join(map(str, THRESHOLD_GRID))}}} by the highest known PQ on `val_open_tune` in closed "
              "mode (ties: the higher) and used in every row. Nothing was chosen on `val_open` or `val_closed`.", ""]
     for t in result["tables"].values():
         lines += [f"## {t['title']}", "",
@@ -368,7 +357,7 @@ def markdown_tables(result: dict, command: str) -> str:
 def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: Path, plan: Path) -> dict:
     """Evaluate the finished runs and write ``tables.md`` / ``tables.json`` in ``docs``."""
     import hyp2former  # noqa: F401  (registers the datasets)
-    from hyp2former.evaluation import open_world_protocol as owp
+    from hyp2former.experiments import protocol as owp
 
     per_run = {}
     for run in runs:

@@ -15,8 +15,8 @@ honours ``OMP_NUM_THREADS``) unless ``--threads N``.
 1. Generates ``shapes_ow`` under ``$DETECTRON2_DATASETS`` on first use (a line per 10 % of
    each split).
 2. Closed world: both models on ``val_closed`` (PQ/SQ/RQ of things, stuff, all; s/image).
-3. The paper's Table 5 for ``shapes_ow`` from these weights (``hyp2former.evaluation.
-   open_world_protocol``): (no hierarchy, all_remaining) from the baseline, (hierarchy,
+3. The paper's Table 5 for ``shapes_ow`` from these weights (``hyp2former.experiments.
+   protocol``): (no hierarchy, all_remaining) from the baseline, (hierarchy,
    all_remaining) and (hierarchy, hierarchy mining) from Hyp2Former; unknown PQ/SQ/RQ (all,
    within-taxonomy, out-of-taxonomy), known PQ on ``val_closed`` with mining on and on
    ``val_open``, ΔPQ, AUROC of ``s``, false unknowns on stuff / clutter / known things, and
@@ -50,8 +50,8 @@ from detectron2.utils.logger import setup_logger
 
 import hyp2former  # noqa: F401  (registers the datasets and the model)
 from hyp2former import jsonio, model_zoo
-from hyp2former.evaluation import open_world_protocol as owp
 from hyp2former.evaluation.progress import show_inference_progress
+from hyp2former.experiments import protocol as owp
 from hyp2former.predictor import Predictor, draw_panoptic
 
 REPO = Path(__file__).resolve().parent.parent

@@ -10,6 +10,7 @@ import cv2
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog, build_detection_test_loader
 
+from ..data import build_mapper
 from ..data.panoptic_codec import id2rgb
 
 __all__ = ["contiguous_to_dataset", "write_predictions"]
@@ -29,8 +30,6 @@ def write_predictions(model: torch.nn.Module, cfg, dataset: str, out_dir: str | 
                       limit: int | None = None) -> tuple[Path, Path]:
     """Run ``model`` (eval mode) over ``dataset`` (its first ``limit`` images) and write
     ``out_dir/panoptic/<stem>.png`` and ``out_dir/predictions.json``. Returns both paths."""
-    import hyp2former
-
     out_dir = Path(out_dir)
     png_dir = out_dir / "panoptic"
     png_dir.mkdir(parents=True, exist_ok=True)
@@ -39,7 +38,7 @@ def write_predictions(model: torch.nn.Module, cfg, dataset: str, out_dir: str | 
     records = DatasetCatalog.get(dataset)
     if limit is not None:
         records = records[:limit]
-    loader = build_detection_test_loader(records, mapper=hyp2former.build_mapper(cfg, False), num_workers=0)
+    loader = build_detection_test_loader(records, mapper=build_mapper(cfg, False), num_workers=0)
     annotations = []
     model.eval()
     with torch.inference_mode():

@@ -12,7 +12,8 @@ from ..param_tags import tag_param_group
 from .lorentz import exp_map0
 from .proxies import HYPERBOLIC_PARAM_GROUP
 
-__all__ = ["HYP2FORMER_EMBEDDING_HEAD_REGISTRY", "LorentzEmbeddingHead", "Curvature", "MAX_LOG_SCALE"]
+__all__ = ["HYP2FORMER_EMBEDDING_HEAD_REGISTRY", "LorentzEmbeddingHead", "Curvature", "MAX_LOG_SCALE",
+           "curvature_problem"]
 
 HYP2FORMER_EMBEDDING_HEAD_REGISTRY = Registry("HYP2FORMER_EMBEDDING_HEAD")
 HYP2FORMER_EMBEDDING_HEAD_REGISTRY.__doc__ = """
@@ -24,15 +25,24 @@ learn_scale=...)`` and maps normalised query embeddings ``[..., hidden_dim]`` pl
 MAX_LOG_SCALE = 0.0  # the learnable scale α is clamped to <= 1
 
 
+def curvature_problem(c: float, learnable: bool) -> str | None:
+    """What ``c`` must be and is not (``"must be " + answer``), or ``None``: the one place of
+    this rule (:class:`Curvature` raises it, ``config_check`` reports it under the config key)."""
+    if c < 0:
+        return f">= 0 (the space's curvature is -c), got {c}"
+    if learnable and c == 0:
+        return "> 0 when it is learnable (it learns log c; c = 0 is the fixed Euclidean limit)"
+    return None
+
+
 class Curvature(nn.Module):
     """Curvature ``c`` of the space (curvature ``-c``): fixed, or learnable as ``log c``."""
 
     def __init__(self, c: float, learnable: bool = False) -> None:
         super().__init__()
-        if c < 0:
-            raise ValueError(f"curvature must be >= 0, got {c}")
-        if learnable and c == 0:
-            raise ValueError("a learnable curvature needs c > 0 (c = 0 is the fixed Euclidean limit)")
+        problem = curvature_problem(c, learnable)
+        if problem:
+            raise ValueError(f"the curvature c must be {problem}")
         self.learnable = learnable
         self.value = float(c)
         if learnable:

@@ -6,6 +6,8 @@ pixel decoder, masked-attention decoder, set criterion, and panoptic inference.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import torch
 import torch.nn.functional as F
 from detectron2.config import configurable
@@ -83,7 +85,7 @@ class Hyp2Former(nn.Module):
     Attribute ``head_outputs_memo`` (inference only, default ``None``): a dict that memoises the
     network's outputs per input ``file_name``. Passes over one split that differ only after the
     network (mining mode, K, β, object threshold, diagnostics) then run the backbone and the
-    head once per image; :func:`hyp2former.evaluation.open_world_protocol.evaluate` sets it.
+    head once per image; :func:`hyp2former.experiments.protocol.evaluate` sets it.
     """
 
     # What inference reads from the network's outputs, per image (``[Q, ...]``) and shared.
@@ -328,8 +330,11 @@ class Hyp2Former(nn.Module):
                 else:
                     part = known_b.keep if extra is None else known_b.keep | extra.keep
                     idx = part.nonzero().squeeze(1)
-                    capped = extra is not None and extra.max_segments is not None and idx.numel() > 0
-                    if capped and segment_cap.applies(low_masks.shape[-2:], padded, image_size, (height, width)):
+                    capped = extra is not None and extra.max_segments is not None
+                    if capped and not bool(extra.keep.any()):  # no candidate: nothing to cap
+                        extra, capped = replace(extra, max_segments=None), False
+                    if (capped and idx.numel() * height * width >= segment_cap.MIN_ELEMENTS
+                            and segment_cap.applies(low_masks.shape[-2:], padded, image_size, (height, width))):
                         # K counts segments: which candidates would win one at output resolution,
                         # decided from the low-resolution masks (the same answer, segment_cap.py);
                         # then only the known queries and the K survivors are upsampled.
@@ -341,9 +346,13 @@ class Hyp2Former(nn.Module):
                         pan, info = torch.zeros((height, width), dtype=torch.int32, device=self.device), []
                     else:
                         sub = upsample(b, idx, image_size, height, width)
-                        if capped:  # a second resize to the original size: the cap on those masks
-                            extra = self.panoptic_inference.cap_extra(sub, extra, known_b, mask_index=idx)
-                        pan, info = self.panoptic_inference(mask_cls[b], sub, extra, known_b, mask_index=idx)
+                        first = None
+                        if capped:  # the cap on these masks; when every candidate survives it,
+                            # its competition is the real one
+                            extra, first = self.panoptic_inference.cap_extra_with_competition(
+                                sub, extra, known_b, mask_index=idx)
+                        pan, info = self.panoptic_inference(mask_cls[b], sub, extra, known_b, mask_index=idx,
+                                                            competition=first)
                     res["panoptic_seg"] = (pan, info)
                 if extra is not None:
                     # Semantic and instance outputs show the extra (unknown) queries that won a segment.

@@ -132,6 +132,7 @@ class PanopticInference(nn.Module):
     def forward(
         self, mask_cls: Tensor, mask_pred: Tensor, extra: QuerySelection | None = None,
         known: QuerySelection | None = None, mask_index: Tensor | None = None,
+        competition: tuple[Tensor, Tensor, Tensor] | None = None,
     ) -> tuple[Tensor, list[dict]]:
         """
         Args:
@@ -142,6 +143,9 @@ class PanopticInference(nn.Module):
             known: ``select_known(mask_cls)`` when the caller already has it.
             mask_index: ``[N]`` sorted query indices when ``mask_pred`` ``[N, H, W]`` holds only
                 those queries' masks (at least every query kept by ``known`` or ``extra``).
+            competition: the :func:`~.segment_cap.compete` result of exactly the kept queries
+                (in query order) on these masks with these scores, when the caller has it
+                (:meth:`cap_extra_with_competition` returns it when every candidate survives).
 
         Returns:
             ``panoptic_seg [H, W]`` int32 (0 = void) and ``segments_info``: per segment
@@ -166,7 +170,9 @@ class PanopticInference(nn.Module):
             rows = torch.searchsorted(mask_index, idx).clamp_max(mask_index.numel() - 1)
             if not torch.equal(mask_index[rows], idx):
                 raise ValueError("mask_index must hold every query kept by the known or extra selection")
-        if rows.numel() == mask_pred.shape[0]:  # rows are sorted and unique: all masks, in order (no copy)
+        if competition is not None:
+            winner, won_fg, valid = competition
+        elif rows.numel() == mask_pred.shape[0]:  # rows are sorted and unique: all masks, in order (no copy)
             winner, won_fg, valid = self._compete(mask_pred, cur_scores)
         else:
             winner, won_fg, valid = self._compete(mask_pred[rows], cur_scores, overwrite=True)
@@ -229,21 +235,31 @@ class PanopticInference(nn.Module):
         exactly the segments the real one would keep without the cap (coarser masks drop
         small segments that survive at full resolution).
         """
+        return self.cap_extra_with_competition(mask_pred, extra, known, mask_index)[0]
+
+    def cap_extra_with_competition(
+        self, mask_pred: Tensor, extra: QuerySelection, known: QuerySelection, mask_index: Tensor | None = None,
+    ) -> tuple[QuerySelection, tuple[Tensor, Tensor, Tensor] | None]:
+        """:meth:`cap_extra`, and its first competition's result when that competition is the
+        real one: ``mask_index`` holds exactly the kept known and extra queries and every
+        candidate survives (pass it to :meth:`forward` as ``competition``); else ``None``."""
         if extra.max_segments is None:
-            return extra
+            return extra, None
+        keep, _, scores = self._merged(known, extra)
         # Queries in neither selection get score -1, so they win no pixel (every competing
         # query's score * mask prob is >= 0) and are never valid.
-        keep, _, scores = self._merged(known, extra)
         comp = torch.where(keep, scores, -1.0)
         if mask_index is None:
             _, _, valid = self._compete(mask_pred, comp)
-        else:
-            if int(keep[mask_index].sum()) != int(keep.sum()):
-                raise ValueError("mask_index must hold every query kept by the known or extra selection")
-            _, _, valid_part = self._compete(mask_pred, comp[mask_index])
-            valid = torch.zeros_like(keep)
-            valid[mask_index] = valid_part
-        return self._survivors(valid, extra)
+            return self._survivors(valid, extra), None
+        if int(keep[mask_index].sum()) != int(keep.sum()):
+            raise ValueError("mask_index must hold every query kept by the known or extra selection")
+        first = self._compete(mask_pred, comp[mask_index])
+        valid = torch.zeros_like(keep)
+        valid[mask_index] = first[2]
+        capped = self._survivors(valid, extra)
+        same = bool(keep[mask_index].all()) and torch.equal(capped.keep, extra.keep)
+        return capped, first if same else None
 
     def cap_extra_lowres(self, low_masks: Tensor, extra: QuerySelection, known: QuerySelection,
                          mask_index: Tensor, out_hw: tuple[int, int]) -> QuerySelection:

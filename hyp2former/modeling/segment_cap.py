@@ -32,11 +32,12 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-__all__ = ["STRIDE", "TILE", "applies", "compete", "surviving_queries"]
+__all__ = ["MIN_ELEMENTS", "STRIDE", "TILE", "applies", "compete", "surviving_queries"]
 
 STRIDE = 4  # output pixels per low-resolution mask pixel
 TILE = 16  # output pixels per tile side (4 low-resolution cells)
 WINDOW = TILE // STRIDE + 2  # low-resolution rows / columns a tile's pixels interpolate from
+MIN_ELEMENTS = 2**23  # candidates x output pixels below which the full competition is cheaper outright
 ENABLED = True  # False: callers take the full-resolution path (benchmarks compare the two)
 FULL_PATH_SHARE = 0.5  # verify tiles only while that costs less than this share of the full competition
 REL_MARGIN = 1e-6  # |tile upsampling - full upsampling| <= a few ulps << this x (1 + |logit|)

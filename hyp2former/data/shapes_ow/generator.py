@@ -58,7 +58,7 @@ import math
 import os
 import shutil
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,6 +66,8 @@ import cv2
 import numpy as np
 
 from ..panoptic_codec import id2rgb
+from .backgrounds import clutter_mask, stuff_texture, warped_voronoi
+from .geometry import best_aligned_iou, draw_shape, shape_polygons
 
 __all__ = [
     "DISTINCTNESS_BOUND",
@@ -90,7 +92,6 @@ MIN_VISIBLE_FRACTION = 0.35  # an occluded thing keeps at least this share of it
 MIN_VISIBLE_PIXELS = 30
 DISTINCTNESS_BOUND = 0.72  # max best-aligned IoU of a held-out class with a known class it is compared to
 P_EXTRA_UNKNOWN = 0.2  # open splits: chance that a non-forced thing is held-out too
-BAR = 0.28  # half-width of a block bar, in unit shape coordinates
 
 
 @dataclass(frozen=True)
@@ -119,239 +120,6 @@ def load_categories() -> dict:
         return json.load(f)
 
 
-# ----------------------------------------------------------------- shapes (unit polygons)
-def _regular(n: int, phase: float = 0.0, r: float = 1.0) -> np.ndarray:
-    t = phase + np.arange(n) * 2 * math.pi / n
-    return np.stack([r * np.cos(t), r * np.sin(t)], -1)
-
-
-def _star(points: int, inner: float) -> np.ndarray:
-    t = -math.pi / 2 + np.arange(2 * points) * math.pi / points
-    r = np.where(np.arange(2 * points) % 2 == 0, 1.0, inner)
-    return np.stack([r * np.cos(t), r * np.sin(t)], -1)
-
-
-def _arc(a0: float, a1: float, r: float = 1.0, n: int = 48, sx: float = 1.0, sy: float = 1.0) -> np.ndarray:
-    t = np.linspace(a0, a1, n)
-    return np.stack([r * sx * np.cos(t), r * sy * np.sin(t)], -1)
-
-
-def _bars(rects: list[tuple[float, float, float, float]]) -> list[np.ndarray]:
-    return [np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float) for x0, y0, x1, y1 in rects]
-
-
-def _wave() -> np.ndarray:
-    x = np.linspace(-1, 1, 40)
-    y = 0.45 * np.sin(x * math.pi * 1.5)
-    return np.concatenate([np.stack([x, y + 0.22], -1), np.stack([x[::-1], y[::-1] - 0.22], -1)])
-
-
-_W = BAR
-_DIAMOND = np.array([[1.0, 0.0], [0.0, 0.6], [-1.0, 0.0], [0.0, -0.6]])
-_SHAPES: dict[str, Callable[[], tuple[list[np.ndarray], list[np.ndarray]]]] = {
-    # polygon: convex, straight edges
-    "triangle": lambda: ([_regular(3, -math.pi / 2)], []),
-    "square": lambda: ([_regular(4, math.pi / 4)], []),
-    "rhombus": lambda: ([np.array([[1.0, 0.0], [0.0, 0.5], [-1.0, 0.0], [0.0, -0.5]])], []),
-    "rectangle": lambda: ([np.array([[1.0, 0.4], [-1.0, 0.4], [-1.0, -0.4], [1.0, -0.4]])], []),
-    "trapezoid": lambda: ([np.array([[1.0, -0.5], [0.4, 0.5], [-0.4, 0.5], [-1.0, -0.5]])], []),
-    # round: circular / elliptic arcs, at most one straight cut
-    "circle": lambda: ([_arc(0, 2 * math.pi, n=64)], []),
-    "ellipse": lambda: ([_arc(0, 2 * math.pi, n=64, sy=0.5)], []),
-    "half_disc": lambda: ([_arc(0, math.pi, n=48)], []),
-    "quarter_disc": lambda: ([np.concatenate([[[0.0, 0.0]], _arc(0, math.pi / 2, n=32)])], []),
-    "crescent": lambda: ([np.concatenate([_arc(-math.pi / 2, math.pi / 2, n=48),
-                                          _arc(math.pi / 2, -math.pi / 2, n=48, sx=0.45)])], []),
-    # block: axis-aligned bars of half-width BAR
-    "plus": lambda: (_bars([(-1, -_W, 1, _W), (-_W, -1, _W, 1)]), []),
-    "tee": lambda: (_bars([(-1, -1, 1, -1 + 2 * _W), (-_W, -1, _W, 1)]), []),
-    "ell": lambda: (_bars([(-0.8, -1, -0.8 + 2 * _W, 1), (-0.8, 1 - 2 * _W, 0.9, 1)]), []),
-    "letter_h": lambda: (_bars([(-0.9, -1, -0.9 + 2 * _W, 1), (0.9 - 2 * _W, -1, 0.9, 1), (-0.9, -_W, 0.9, _W)]), []),
-    "zigzag": lambda: (_bars([(-1, -1, _W, -1 + 2 * _W), (-_W, -1, _W, 1), (-_W, 1 - 2 * _W, 1, 1)]), []),
-    # star: radial spikes
-    "star3": lambda: ([_star(3, 0.3)], []),
-    "star4": lambda: ([_star(4, 0.35)], []),
-    "star5": lambda: ([_star(5, 0.42)], []),
-    "star6": lambda: ([_star(6, 0.5)], []),
-    "star8": lambda: ([_star(8, 0.6)], []),
-    # frame: hollow outline of a convex shape
-    "ring": lambda: ([_arc(0, 2 * math.pi, n=64)], [_arc(0, 2 * math.pi, 0.6, 48)]),
-    "square_frame": lambda: ([_regular(4, math.pi / 4)], [_regular(4, math.pi / 4, 0.6)]),
-    "diamond_frame": lambda: ([_DIAMOND], [_DIAMOND * 0.55]),
-    "oval_frame": lambda: ([_arc(0, 2 * math.pi, n=64, sy=0.55)], [_arc(0, 2 * math.pi, 0.6, 48, sy=0.45)]),
-    "triangle_frame": lambda: ([_regular(3, -math.pi / 2)], [_regular(3, -math.pi / 2, 0.5)]),
-    # out of taxonomy: no family's trait
-    "wave": lambda: ([_wave()], []),
-    "bolt": lambda: ([np.array([[-0.3, -1], [0.5, -1], [0.1, -0.15], [0.6, -0.15], [-0.4, 1],
-                                [-0.05, 0.1], [-0.55, 0.1]])], []),
-}
-
-
-def shape_polygons(kind: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Unit-size outline of a shape: (filled polygons, hole polygons) in ``[-1, 1]²``."""
-    if kind not in _SHAPES:
-        raise KeyError(f"unknown shape kind {kind!r}; known: {sorted(_SHAPES)}")
-    return _SHAPES[kind]()
-
-
-def draw_shape(size: int, kind: str, cx: float, cy: float, r: float, angle: float) -> np.ndarray:
-    """Mask ``[size, size]`` bool of shape ``kind`` with radius ``r`` px at ``(cx, cy)``.
-
-    Each polygon is filled on its own (``cv2.fillPoly`` with several polygons would XOR
-    their overlaps), then the holes are cleared.
-    """
-    polys, holes = shape_polygons(kind)
-    rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
-    mask = np.zeros((size, size), np.uint8)
-    shift = 4  # sub-pixel precision of cv2.fillPoly
-
-    def to_px(p: np.ndarray) -> np.ndarray:
-        q = (p @ rot.T) * r + np.array([cx, cy])
-        return np.round(q * (1 << shift)).astype(np.int32)
-
-    for p in polys:
-        cv2.fillPoly(mask, [to_px(p)], 1, lineType=cv2.LINE_8, shift=shift)
-    for p in holes:
-        cv2.fillPoly(mask, [to_px(p)], 0, lineType=cv2.LINE_8, shift=shift)
-    return mask.astype(bool)
-
-
-def _canonical(kind: str, size: int, area: float, angle: float) -> np.ndarray:
-    """``kind`` rotated by ``angle`` with ``area`` pixels, its centroid at the canvas centre."""
-    probe = draw_shape(size, kind, size / 2, size / 2, size / 4, angle)
-    r = size / 4 * math.sqrt(area / max(int(probe.sum()), 1))
-    m = draw_shape(size, kind, size / 2, size / 2, r, angle)
-    ys, xs = np.nonzero(m)
-    shift = np.float32([[1, 0, size / 2 - xs.mean()], [0, 1, size / 2 - ys.mean()]])
-    return cv2.warpAffine(m.astype(np.uint8), shift, (size, size), flags=cv2.INTER_NEAREST).astype(bool)
-
-
-def best_aligned_iou(a: str, b: str, size: int = 128, rotations: int = 72,
-                     scales: tuple[float, ...] = (0.8, 0.9, 1.0, 1.1, 1.25)) -> float:
-    """Best mask IoU of shape ``b`` against shape ``a`` over rotation and scale.
-
-    Both are rasterised on a ``size`` canvas with their centroids at the centre; ``a`` with
-    ``size² / 6.5`` pixels, ``b`` with that area times each of ``scales`` and rotated by each
-    of ``rotations`` equal steps. Shapes are never mirrored (the generator only rotates them).
-    """
-    area = size * size / 6.5
-    ref = _canonical(a, size, area, 0.0)
-    best = 0.0
-    for k in range(rotations):
-        for s in scales:
-            m = _canonical(b, size, area * s, 2 * math.pi * k / rotations)
-            best = max(best, float((ref & m).sum() / (ref | m).sum()))
-    return best
-
-
-# ----------------------------------------------------------------- stuff and clutter
-def _smooth_noise(size: int, cells: int, rng: np.random.Generator) -> np.ndarray:
-    """Smooth noise ``[size, size]`` in [0, 1] (bicubic upsampling of a ``cells²`` grid)."""
-    small = rng.random((cells, cells)).astype(np.float32)
-    return cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC).clip(0, 1)
-
-
-def _two_colours(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    c0 = rng.integers(0, 256, 3).astype(np.float32)
-    c1 = rng.integers(0, 256, 3).astype(np.float32)
-    return c0, c1
-
-
-def _texture(kind: str, size: int, rng: np.random.Generator) -> np.ndarray:
-    """RGB float ``[size, size, 3]`` of a stuff texture; every parameter drawn per call."""
-    c0, c1 = _two_colours(rng)
-    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
-    if kind == "stripes":
-        th = rng.uniform(0, math.pi)
-        period = rng.uniform(5, 14)
-        duty = rng.uniform(-0.5, 0.5)
-        t = (np.sin((xx * math.cos(th) + yy * math.sin(th)) * 2 * math.pi / period) > duty).astype(np.float32)
-    elif kind == "checker":
-        cell = rng.uniform(4, 11)
-        th = rng.uniform(0, math.pi / 2)
-        u, v = xx * math.cos(th) + yy * math.sin(th), -xx * math.sin(th) + yy * math.cos(th)
-        t = ((np.floor(u / cell) + np.floor(v / cell)) % 2).astype(np.float32)
-    elif kind == "clouds":  # smooth, low-frequency
-        t = _smooth_noise(size, int(rng.integers(3, 7)), rng)
-    elif kind == "grain":  # high-frequency speckle, slightly anisotropic
-        stretch = int(rng.integers(1, 3))
-        fine = rng.random((size // 2, size // (2 * stretch))).astype(np.float32)
-        t = cv2.resize(fine, (size, size), interpolation=cv2.INTER_NEAREST)
-        t = cv2.GaussianBlur(t, (0, 0), rng.uniform(0.4, 1.0))
-        t = ((t - t.min()) / max(float(np.ptp(t)), 1e-6))
-    else:
-        raise KeyError(f"unknown texture {kind!r}")
-    return c0 * (1 - t[..., None]) + c1 * t[..., None]
-
-
-def _warped_voronoi(size: int, n: int, rng: np.random.Generator, warp: bool = True) -> np.ndarray:
-    """Region labels ``[size, size]`` in ``0..n-1``: Voronoi cells with noise-warped borders
-    (``warp=False``: the same cells, straight borders; for tests)."""
-    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
-    amp = rng.uniform(4, 12) * warp
-    wx = (_smooth_noise(size, 5, rng) - 0.5) * 2 * amp
-    wy = (_smooth_noise(size, 5, rng) - 0.5) * 2 * amp
-    seeds = rng.uniform(0, size, (n, 2)).astype(np.float32)
-    d = (xx[None] + wx - seeds[:, 0, None, None]) ** 2 + (yy[None] + wy - seeds[:, 1, None, None]) ** 2
-    return d.argmin(0)
-
-
-def _blob_mask(size: int, cx: float, cy: float, r: float, rng: np.random.Generator) -> np.ndarray:
-    """An amorphous blob: a closed polygon with a smooth random radius around ``(cx, cy)``."""
-    n = 24
-    t = np.arange(n) * 2 * math.pi / n
-    k = np.arange(1, 4)
-    amp = rng.uniform(0.1, 0.35, 3) / k
-    phase = rng.uniform(0, 2 * math.pi, 3)
-    rad = r * (1 + (amp[:, None] * np.sin(k[:, None] * t[None] + phase[:, None])).sum(0))
-    pts = np.stack([cx + rad * np.cos(t), cy + rad * np.sin(t)], -1)
-    m = np.zeros((size, size), np.uint8)
-    cv2.fillPoly(m, [np.round(pts * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
-    return m.astype(bool)
-
-
-def _clutter(kind: str, size: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Mask ``[S, S]`` bool and RGB float ``[S, S, 3]`` of one clutter stuff class."""
-    mask = np.zeros((size, size), bool)
-    colour = np.zeros((size, size, 3), np.float32)  # only read under ``mask``; zeros keep the shading finite
-    if kind == "blobs":
-        for _ in range(int(rng.integers(1, 5))):
-            m = _blob_mask(size, *rng.uniform(0, size, 2), rng.uniform(6, 14), rng)
-            colour[m] = rng.integers(0, 256, 3)
-            mask |= m
-    elif kind == "scribbles":
-        for _ in range(int(rng.integers(1, 4))):
-            steps = int(rng.integers(4, 9))
-            p = rng.uniform(0, size, 2)
-            heading = rng.uniform(0, 2 * math.pi)
-            pts = [p.copy()]
-            for _ in range(steps):
-                heading += rng.normal(0, 0.9)
-                p = p + rng.uniform(6, 14) * np.array([math.cos(heading), math.sin(heading)])
-                pts.append(p.copy())
-            m = np.zeros((size, size), np.uint8)
-            cv2.polylines(m, [np.round(np.array(pts)).astype(np.int32)], False, 1,
-                          thickness=int(rng.integers(3, 6)), lineType=cv2.LINE_8)
-            m = m.astype(bool)
-            colour[m] = rng.integers(0, 256, 3)
-            mask |= m
-    elif kind == "fragments":
-        tex = _texture(("stripes", "checker", "clouds", "grain")[int(rng.integers(4))], size, rng)
-        for _ in range(int(rng.integers(1, 4))):
-            mask |= _blob_mask(size, *rng.uniform(0, size, 2), rng.uniform(6, 13), rng)
-        colour[:] = tex
-    elif kind == "specks":
-        c = rng.integers(0, 256, 3)
-        m = np.zeros((size, size), np.uint8)
-        for _ in range(int(rng.integers(10, 30))):
-            cv2.circle(m, tuple(int(v) for v in rng.integers(0, size, 2)), int(rng.integers(2, 5)), 1, -1)
-        mask = m.astype(bool)
-        colour[:] = c
-    else:
-        raise KeyError(f"unknown clutter {kind!r}")
-    return mask, colour
-
-
 # ----------------------------------------------------------------- one image
 def _render(spec: ShapesOWSpec, split: str, index: int, cats: dict) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """One image: RGB ``[S, S, 3]`` uint8, segment ids ``[S, S]`` and segments_info."""
@@ -373,15 +141,15 @@ def _render(spec: ShapesOWSpec, split: str, index: int, cats: dict) -> tuple[np.
 
     # Background: 2-4 regions with warped borders, each a region stuff class (own appearance).
     n_regions = int(rng.integers(2, 5))
-    labels = _warped_voronoi(s, n_regions, rng)
+    labels = warped_voronoi(s, n_regions, rng)
     for r in range(n_regions):
         cat = regions_cls[int(rng.integers(len(regions_cls)))]
-        paint_stuff(cat, labels == r, _texture(cat["name"], s, rng))
+        paint_stuff(cat, labels == r, stuff_texture(cat["name"], s, rng))
     # Clutter: 0-2 clutter classes, under the things.
     n_clutter = int(rng.choice([0, 1, 2], p=[0.2, 0.5, 0.3]))
     for k in rng.choice(len(clutter_cls), size=n_clutter, replace=False):
         cat = clutter_cls[int(k)]
-        mask, pixels = _clutter(cat["name"], s, rng)
+        mask, pixels = clutter_mask(cat["name"], s, rng)
         shade = rng.uniform(0.85, 1.15, (s, s, 1)).astype(np.float32)
         paint_stuff(cat, mask, (pixels * shade).clip(0, 255))
 

@@ -21,7 +21,9 @@ import statistics
 import time
 from pathlib import Path
 
-from .. import jsonio
+from .. import jsonio, model_zoo
+from ..data import build_mapper
+from ..evaluation import build_evaluator
 
 __all__ = ["ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate", "format_mean_sd",
            "mean_sd", "model_config", "row", "seed_summary"]
@@ -62,12 +64,9 @@ def clear_memo() -> None:
 def model_config(name: str):
     """Config of a zoo model or of a training output folder (its ``config.yaml`` and
     ``model_final.pth``), weights set."""
-    import hyp2former
-    from hyp2former import model_zoo
-
     run = Path(name)
     if run.is_dir():
-        cfg = hyp2former.load_config(str(run / "config.yaml"))
+        cfg = model_zoo.load_config(str(run / "config.yaml"))
         cfg.defrost()
         cfg.MODEL.WEIGHTS = str(run / "model_final.pth")
         return cfg
@@ -124,9 +123,6 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     from detectron2.evaluation import inference_on_dataset
     from detectron2.modeling import build_model
 
-    import hyp2former
-    from hyp2former import model_zoo
-
     cfg = _configure(model_config(model), mode, dataset, top_k, scope, beta, diagnostics, object_threshold)
     net = build_model(cfg)
     model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
@@ -134,14 +130,15 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     memo = _memo_for(model, cfg.MODEL.WEIGHTS, dataset) if reuse_forward else None
     before = 0 if memo is None else len(memo)
     net.head_outputs_memo = memo
-    loader = build_detection_test_loader(cfg, dataset, mapper=hyp2former.build_mapper(cfg, False))
-    evaluator = hyp2former.build_evaluator(cfg, dataset, None if cache_dir is None else str(cache_dir / tag))
+    loader = build_detection_test_loader(cfg, dataset, mapper=build_mapper(cfg, False))
+    evaluator = build_evaluator(cfg, dataset, None if cache_dir is None else str(cache_dir / tag))
     start = time.perf_counter()
     with torch.inference_mode():
         res = dict(inference_on_dataset(net, loader, evaluator)["panoptic_seg"])
     seconds = (time.perf_counter() - start) / len(DatasetCatalog.get(dataset))
     reused = memo is not None and before > 0 and len(memo) == before  # no image needed the network
-    out = {"model": model, "mode": mode, "dataset": dataset, "top_k": top_k, "scope": scope, "beta": beta,
+    out = {"model": model, "mode": mode, "dataset": dataset, "images": len(DatasetCatalog.get(dataset)),
+           "top_k": top_k, "scope": scope, "beta": beta,
            "metrics": {k: round(float(v), 4) for k, v in res.items()}, "s_per_image": round(seconds, 4),
            "forward_reused": reused}
     if cache is not None:
@@ -198,9 +195,9 @@ def format_mean_sd(stat: dict, digits: int = 1) -> str:
     ``"m ± sd"``; a value from one seed alone has no spread to show, so it has no ``±``;
     ``"—"`` where no seed has a value."""
     m, sd = stat["mean"], stat["sd"]
-    if m != m:  # NaN
+    if m is None or m != m:  # NaN (null in strict JSON)
         return "—"
-    if sum(v == v for v in stat["per_seed"].values()) < 2:
+    if sum(v is not None and v == v for v in stat["per_seed"].values()) < 2:
         return f"{m:.{digits}f}"
     return f"{m:.{digits}f} ± {sd:.{digits}f}"
 

@@ -1,0 +1,77 @@
+"""The one tuning sweep: settings chosen on the tuning split, every trial recorded.
+
+Both ``tools/tune_mining.py`` and ``tools/paper_tables.py`` call these. Each trial is one
+:func:`~.protocol.evaluate` pass with the setting in the model's config (so it passes the
+config checks like any other run); the network runs once per image for the whole sweep
+(``reuse_forward``). A report split is refused: nothing is ever chosen on it.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from . import protocol
+
+__all__ = ["REPORT_SPLITS", "THRESHOLD_GRID", "TOP_K_GRID", "tune_object_threshold", "tune_top_k"]
+
+REPORT_SPLITS = ("shapes_ow_val_open", "shapes_ow_val_closed")
+TUNING_SPLIT = "shapes_ow_val_open_tune"
+# Short CPU schedules leave the classifier under-confident, so Mask2Former's 0.8 drops most
+# thing queries; the grid runs from it down.
+THRESHOLD_GRID = (0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
+TOP_K_GRID = (1, 2, 3, 4, 6)
+
+
+def _check_split(dataset: str) -> None:
+    if dataset in REPORT_SPLITS:
+        raise ValueError(f"{dataset} is a report split: settings are chosen on {TUNING_SPLIT} only")
+
+
+def tune_object_threshold(model: str, dataset: str = TUNING_SPLIT, grid=THRESHOLD_GRID,
+                          cache: Path | None = None, log=print) -> dict:
+    """The object-mask threshold with the highest known PQ in closed mode (ties: the higher).
+
+    Returns the record: model, dataset, images, mode, grid, rule, trials and ``chosen``
+    (``{"object_mask_threshold": t}``)."""
+    _check_split(dataset)
+    trials, images = [], None
+    for t in grid:
+        start = time.perf_counter()
+        r = protocol.evaluate(model, "closed", dataset, cache, object_threshold=t)
+        m, images = r["metrics"], r.get("images", images)
+        trials.append({"object_mask_threshold": t, "PQ_known": m["PQ"], "PQ_known_th": m["PQ_th"],
+                       "PQ_known_st": m["PQ_st"], "seconds": round(time.perf_counter() - start, 1)})
+        log(f"[tune] object threshold {t:g}: known PQ {m['PQ']:.2f} (things {m['PQ_th']:.2f}) on {dataset}")
+    return {"model": model, "dataset": dataset, "images": images, "mode": "closed", "grid": list(grid),
+            "rule": "highest known PQ on the tuning split in closed mode; ties: the higher threshold",
+            "trials": trials, "chosen": {"object_mask_threshold": protocol.choose_object_threshold(trials)}}
+
+
+def tune_top_k(model: str, dataset: str = TUNING_SPLIT, grid=TOP_K_GRID, betas=(None,),
+               object_threshold: float | None = None, cache: Path | None = None, log=print) -> dict:
+    """K (and β) of hierarchy mining with the highest unknown PQ (ties: the smaller K, then the
+    β nearest the paper's small-class-set rule, 1), at ``object_threshold`` (the config's if
+    ``None``); ``betas``: β values to try (``None``: the config's, left out of the trials).
+    Returns the record, ``chosen`` = ``{"top_k", "beta"}`` (``beta`` ``None``: the config's)."""
+    _check_split(dataset)
+    trials, images = [], None
+    for beta in betas:
+        for k in grid:
+            start = time.perf_counter()
+            r = protocol.evaluate(model, "hierarchy", dataset, cache, top_k=k, beta=beta,
+                                  object_threshold=object_threshold)
+            m, images = r["metrics"], r.get("images", images)
+            trial = {"top_k": k, "PQ_unk": m.get("PQ_unk", 0.0), "PQ_known_open": m["PQ"],
+                     "PQ_unk_within": m.get("PQ_unk_within"), "PQ_unk_outside": m.get("PQ_unk_outside"),
+                     "seconds": round(time.perf_counter() - start, 1)}
+            if beta is not None:
+                trial["beta"] = float(beta)
+            trials.append(trial)
+            log(f"[tune] K = {k}{'' if beta is None else f', β = {beta:g}'}: PQ_unk {trial['PQ_unk']:.2f} "
+                f"on {dataset}")
+    best = protocol.choose_mining(trials)
+    return {"model": model, "dataset": dataset, "images": images, "mode": "hierarchy",
+            "grid": list(grid), "betas": list(betas), "object_mask_threshold": object_threshold,
+            "rule": "highest PQ_unk on the tuning split; ties: smaller K, then β closest to 1",
+            "trials": trials, "chosen": {"top_k": best["top_k"], "beta": best.get("beta")}}
