@@ -12,6 +12,7 @@ import pytest
 from conftest import REPO
 from conftest import protocol_row as _row
 from hyp2former.experiments import protocol as owp
+from hyp2former.experiments.tables import markdown_tables
 from hyp2former.experiments.tuning import TOP_K_GRID
 
 
@@ -68,12 +69,11 @@ def test_seed_summary_and_markdown():
     assert s["PQ_unk"]["mean"] == pytest.approx(12.0) and s["PQ_unk"]["sd"] == pytest.approx(2.8284271)
     assert s["AUROC_s"]["mean"] == 60.0 and s["AUROC_s"]["sd"] == 0.0  # NaN seeds are left out
     assert s["unknown_recall"]["star3"]["per_seed"] == {42: 10.0, 43: 14.0}
-    pt = _tool()
     result = {"tables": {"table5": {"title": "T5", "rows": [
         {"label": "a", "recipe": "baseline", "mining": "all_remaining", "planned_seeds": 3, "summary": s},
         {"label": "b", "recipe": "hyp2former", "mining": "hierarchy", "planned_seeds": 3,
          "summary": owp.seed_summary({})}]}}}
-    md = pt.markdown_tables(result, "python tools/paper_tables.py")
+    md = markdown_tables(result, "python tools/paper_tables.py")
     assert "| a | 2 of 3 | 12.0 ± 2.8 |" in md and "| b | 0 of 3 | not run yet" in md
     assert "s42: 10.0 / 1.0 / 60.0" in md and "s43: 14.0 / 1.0 / —" in md
     assert "| 1.00 ± 0.00 | 60.0 | " in md  # ΔPQ from 2 seeds; AUROC from 1 (one NaN): no ±
@@ -104,7 +104,7 @@ def test_plan_has_the_tuned_row_and_the_markdown_names_each_seeds_k():
     result = {"tables": {"table5": {"title": "T5", "rows": [
         {"label": "t", "recipe": "hyp2former", "mining": pt.TUNED, "planned_seeds": 3, "summary": s,
          "chosen_top_k": {42: 6, 43: 4}}]}}}
-    assert "(K chosen on val_open_tune: s42: 6, s43: 4)" in pt.markdown_tables(result, "cmd")
+    assert "(K chosen on val_open_tune: s42: 6, s43: 4)" in markdown_tables(result, "cmd")
 
 
 def test_protocol_overrides_reach_the_config_and_the_cache_key(tmp_path, monkeypatch):

@@ -153,3 +153,34 @@ def test_readme_zoo_table_equals_the_stored_results():
                 f"{shipped['PQ_known']:.1f}", f"{opened['PQ_unk']:.1f}"]
         assert cells[0].strip("`") == mode and float(cells[1]) == cfg.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD
         assert cells[2:7] == want, (name, cells, want)
+
+
+def test_tools_demo_gives_the_stored_numbers(tmp_path):
+    """``tools/demo.py --config-file zoo://NAME`` on the first 32 images of val_closed: its
+    panoptic PNGs and segments, scored by the standalone evaluator, give the stored report."""
+    name = "shapes_ow/hyp2former_mnv2"
+    ds = subset_dataset(SPLIT)
+    recs = DatasetCatalog.get(ds)
+    inp = tmp_path / "in"
+    inp.mkdir()
+    for rec in recs:
+        (inp / rec["file_name"].rsplit("/", 1)[-1]).symlink_to(rec["file_name"])
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "tools/demo.py", "--config-file", f"zoo://{name}", "--input", str(inp),
+                        "--output", str(out)], cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    meta = MetadataCatalog.get(ds)
+    to_dataset = contiguous_to_dataset(meta)
+    annotations = []
+    for rec in recs:
+        stem = rec["file_name"].rsplit("/", 1)[-1].rsplit(".", 1)[0]
+        segs = json.loads((out / f"{stem}_segments.json").read_text())["segments"]
+        annotations.append({"image_id": rec["image_id"], "file_name": f"{stem}_panoptic.png", "segments_info": [
+            {"id": s["id"], "category_id": to_dataset[s["category_id"]]} for s in segs]})
+    (tmp_path / "pred.json").write_text(json.dumps({"annotations": annotations}))
+    mode = model_zoo.get_config(name).MODEL.HYP2FORMER.MINING.MODE
+    got = evaluate_files(open_world_gt(meta, tmp_path / "gt.json"), meta.panoptic_root, tmp_path / "pred.json",
+                         out, unknown="unknown", workers=0)["percent"]
+    stored = stored_reports(name)["reports"][f"{SPLIT}/{mode}"]["percent"]
+    for key in ("PQ_known", "PQ_known_th", "PQ_known_st"):
+        assert got[key] == pytest.approx(stored[key], abs=1e-6), key

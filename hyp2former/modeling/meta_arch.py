@@ -20,7 +20,7 @@ from torch import Tensor, nn
 
 from ..config_check import check_num_classes, validate_config
 from ..hyperbolic import HyperbolicBranch, build_hyperbolic_branch
-from . import segment_cap
+from . import outputs_memo, segment_cap
 from .criterion import SetCriterion
 from .matcher import HungarianMatcher
 from .panoptic_inference import PanopticInference, QuerySelection
@@ -83,14 +83,9 @@ class Hyp2Former(nn.Module):
         test_topk_per_image: instances kept per image by instance inference.
 
     Attribute ``head_outputs_memo`` (inference only, default ``None``): a dict that memoises the
-    network's outputs per input ``file_name``. Passes over one split that differ only after the
-    network (mining mode, K, β, object threshold, diagnostics) then run the backbone and the
-    head once per image; :func:`hyp2former.experiments.protocol.evaluate` sets it.
+    network's outputs per input image (:mod:`.outputs_memo`), so that passes over one split that
+    differ only after the network run the backbone and the head once per image.
     """
-
-    # What inference reads from the network's outputs, per image (``[Q, ...]``) and shared.
-    MEMO_PER_IMAGE = ("pred_logits", "pred_masks", "hyp_embed")
-    MEMO_SHARED = ("hyp_proxies",)
 
     @configurable
     def __init__(
@@ -235,14 +230,14 @@ class Hyp2Former(nn.Module):
             ``sem_seg`` ``[K, H, W]`` and ``instances``.
         """
         images = self.preprocess(batched_inputs)
-        outputs = None if self.training else self._remembered(batched_inputs, images)
+        outputs = None if self.training else outputs_memo.recall(self.head_outputs_memo, batched_inputs, images)
         if outputs is None:
             features = self.backbone(images.tensor)
             outputs = self.sem_seg_head(features)
             if self.hyperbolic is not None:
                 outputs = self.hyperbolic(outputs)
             if not self.training:
-                self._remember(batched_inputs, images, outputs)
+                outputs_memo.store(self.head_outputs_memo, batched_inputs, images, outputs)
         if self.training:
             if "instances" not in batched_inputs[0]:
                 raise ValueError("training inputs need 'instances' (use the training mapper)")
@@ -257,32 +252,6 @@ class Hyp2Former(nn.Module):
                 raise KeyError(f"losses without a weight in weight_dict: {unknown}")
             return {k: v * weights[k] for k, v in losses.items()}
         return self.inference(batched_inputs, images, outputs)
-
-    def _memo_keys(self, batched_inputs: list[dict], images: ImageList) -> list[tuple] | None:
-        names = [x.get("file_name") for x in batched_inputs]
-        if self.head_outputs_memo is None or None in names:
-            return None
-        padded = tuple(images.tensor.shape[-2:])
-        return [(n, tuple(s), padded) for n, s in zip(names, images.image_sizes)]
-
-    def _remembered(self, batched_inputs: list[dict], images: ImageList) -> dict | None:
-        """The memoised outputs of this batch (``[B, ...]`` stacks), or ``None`` if any image is new."""
-        keys = self._memo_keys(batched_inputs, images)
-        if keys is None or any(k not in self.head_outputs_memo for k in keys):
-            return None
-        entries = [self.head_outputs_memo[k] for k in keys]
-        out = {k: torch.stack([e[k] for e in entries]) for k in self.MEMO_PER_IMAGE if k in entries[0]}
-        out.update({k: entries[0][k] for k in self.MEMO_SHARED if k in entries[0]})
-        return out
-
-    def _remember(self, batched_inputs: list[dict], images: ImageList, outputs: dict) -> None:
-        keys = self._memo_keys(batched_inputs, images)
-        if keys is None:
-            return
-        shared = {k: outputs[k] for k in self.MEMO_SHARED if k in outputs}
-        for i, key in enumerate(keys):
-            self.head_outputs_memo[key] = {**{k: outputs[k][i] for k in self.MEMO_PER_IMAGE if k in outputs},
-                                           **shared}
 
     def select_unknowns(self, outputs: dict) -> tuple[QuerySelection, QuerySelection | None, Tensor | None]:
         """Known selection and the inference hook on the whole batch.

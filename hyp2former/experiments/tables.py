@@ -1,0 +1,71 @@
+"""The paper tables written as markdown (``docs/paper_tables/tables.md``)."""
+
+from __future__ import annotations
+
+from .protocol import format_mean_sd
+from .tuning import THRESHOLD_GRID, TOP_K_GRID
+
+__all__ = ["markdown_tables"]
+
+
+def markdown_tables(result: dict, command: str) -> str:
+    """``tables.md`` of the paper tables' ``result`` (:func:`evaluate_and_tabulate` in
+    ``tools/paper_tables.py``): per table, mean ± sd over the finished seeds, per-seed values and
+    the unknown recall per held-out class; ``command`` is the command that made it."""
+    fmt = format_mean_sd
+
+    lines = ["# The paper's ablations on shapes_ow v2", "",
+             f"Made by `{command}` (`make paper-tables`); every number is mean ± sd over the seeds "
+             "listed (sample sd; a row with one seed shows its value alone), per-seed values below each "
+             "table. Unknown metrics: "
+             "`val_open` (300 images); known PQ: `val_closed` (200 images) with the row's mining mode, "
+             "and on `val_open` (PQ_known open); ΔPQ = closed-world − open-world known PQ on `val_closed`. "
+             "AUROC of s: true unknowns vs the other object-consistent candidates (— without a "
+             "hyperbolic branch). FU: false unknowns (unmatched `unknown` segments) lying mostly on "
+             "stuff / on clutter stuff / on known things, summed over `val_open`. Mining settings: the "
+             "config's (β = 1, a = (2, 4, 2), w = (2, 3, 3, 0.5), K = ceil(Q/10) = 2 counting segments), "
+             "except in rows marked *K tuned*: there K is chosen per run from "
+             f"{{{', '.join(map(str, TOP_K_GRID))}}} by the highest unknown PQ on `val_open_tune` (ties: the "
+             "smaller K; each run's choice and trials are in its `metrics.json`). Object-mask threshold "
+             "(the known queries' score threshold; Mask2Former's 0.8): chosen per run from "
+             f"{{{', '.join(map(str, THRESHOLD_GRID))}}} by the highest known PQ on `val_open_tune` in closed "
+             "mode (ties: the higher) and used in every row. Nothing was chosen on `val_open` or `val_closed`.", ""]
+    for t in result["tables"].values():
+        lines += [f"## {t['title']}", "",
+                  "| row | seeds | PQ_unk | PQ_unk within | PQ_unk outside | SQ_unk | RQ_unk | PQ_known | "
+                  "PQ_known open | ΔPQ | AUROC s | FU stuff / clutter / things |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in t["rows"]:
+            s = r["summary"]
+            if not s["seeds"]:
+                lines.append(f"| {r['label']} | 0 of {r['planned_seeds']} | " + " | ".join(["not run yet"] * 10) + " |")
+                continue
+            fu = " / ".join(f"{s[k]['mean']:.0f}" for k in ("false_unknown_stuff", "false_unknown_clutter",
+                                                            "false_unknown_known_thing"))
+            cells = [fmt(s[k]) for k in ("PQ_unk", "PQ_unk_within", "PQ_unk_outside", "SQ_unk", "RQ_unk",
+                                         "PQ_known", "PQ_known_open")]
+            cells += [fmt(s["delta_PQ"], 2), fmt(s["AUROC_s"]), fu]
+            lines.append(f"| {r['label']} | {len(s['seeds'])} of {r['planned_seeds']} | " + " | ".join(cells) + " |")
+        lines += ["", "Per seed (PQ_unk / PQ_known / AUROC s):", ""]
+        for r in t["rows"]:
+            s = r["summary"]
+            per = ", ".join(
+                f"s{seed}: {s['PQ_unk']['per_seed'][seed]:.1f} / {s['PQ_known']['per_seed'][seed]:.1f} / "
+                + ("—" if s["AUROC_s"]["per_seed"][seed] != s["AUROC_s"]["per_seed"][seed]
+                   else f"{s['AUROC_s']['per_seed'][seed]:.1f}") for seed in s["seeds"])
+            ts = r.get("object_threshold")
+            t_note = f" (object threshold: {', '.join(f's{a}: {b:g}' for a, b in sorted(ts.items()))})" if ts else ""
+            ks = r.get("chosen_top_k")
+            k_note = f" (K chosen on val_open_tune: {', '.join(f's{a}: {b}' for a, b in sorted(ks.items()))})" \
+                if ks else ""
+            lines.append(f"* {r['label']}: {per or 'no finished seed'}{t_note}{k_note}")
+        recall_classes = sorted({c for r in t["rows"] for c in r["summary"]["unknown_recall"]})
+        if recall_classes:
+            lines += ["", "Unknown recall per held-out class (%, mean over seeds):", "",
+                      "| row | " + " | ".join(recall_classes) + " |", "|---" * (len(recall_classes) + 1) + "|"]
+            for r in t["rows"]:
+                rec = r["summary"]["unknown_recall"]
+                lines.append(f"| {r['label']} | " + " | ".join(
+                    f"{rec[c]['mean']:.1f}" if c in rec else "—" for c in recall_classes) + " |")
+        lines.append("")
+    return "\n".join(lines)
