@@ -133,7 +133,7 @@ def publish_run(run: Run, work: Path, docs: Path) -> None:
     shutil.rmtree(docs / "resume" / run.name, ignore_errors=True)
 
 
-SNAPSHOT_FILES = ("last_checkpoint", "config.yaml", "log.txt", "metrics.json")
+SNAPSHOT_FILES = ("last_checkpoint", "config.yaml", "log.txt", "metrics.json", "started.json")
 
 
 def snapshot_partial(run: Run, work: Path, docs: Path) -> Path | None:
@@ -151,9 +151,11 @@ def snapshot_partial(run: Run, work: Path, docs: Path) -> Path | None:
         if (work / f).is_file():
             shutil.copyfile(work / f, dst / f)
     cmd = train_command(run, work, resume=True)
+    started = json.loads((work / "started.json").read_text()) if (work / "started.json").is_file() else {}
     (dst / "command.json").write_text(json.dumps({
         "command": " ".join(["python"] + cmd[3:]).replace(str(REPO) + "/", ""),
-        "checkpoint": ckpt.name, "git_commit": _git_commit()}, indent=2) + "\n")
+        "checkpoint": ckpt.name, "git_commit_at_start": started.get("git_commit", "unknown"),
+        "git_commit_at_snapshot": _git_commit()}, indent=2) + "\n")
     return dst
 
 
@@ -199,6 +201,9 @@ def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: 
             cmd = train_command(run, work, resume=state == "partial")
             print(f"[paper-tables] train {run.name} ({'resume' if state == 'partial' else 'start'}): "
                   f"{' '.join(cmd[3:])}", flush=True)
+            if not (work / "started.json").is_file():  # the code the run starts with, kept with its snapshots
+                (work / "started.json").write_text(json.dumps({"git_commit": _git_commit(),
+                                                               "command": " ".join(cmd[3:])}, indent=2))
             out = open(work / "stdout.txt", "a")
             active.append((run, subprocess.Popen(cmd, cwd=REPO, env=env, stdout=out, stderr=subprocess.STDOUT),
                            time.time(), cmd, _git_commit()))  # the code the run starts with
