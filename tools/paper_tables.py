@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import shutil
 import subprocess
@@ -96,9 +95,11 @@ def recorded(run: Run, docs: Path) -> dict | None:
     d = docs / "runs" / run.name
     if not all((d / f).is_file() for f in ("metrics.json", "train_info.json", "log.txt", "config.yaml")):
         return None
+    from hyp2former import jsonio
+
     rec = json.loads((d / "metrics.json").read_text())
     for r in rec.get("rows", {}).values():  # strict JSON writes NaN (no AUROC without a branch) as null
-        r.update({k: (math.nan if v is None else v) for k, v in r.items() if k != "unknown_recall"})
+        r.update(jsonio.nan_for_null({k: v for k, v in r.items() if k != "unknown_recall"}))
     return rec
 
 

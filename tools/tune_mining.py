@@ -41,10 +41,20 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated object-mask thresholds: sweep those in closed mode instead")
     ap.add_argument("--output", default="")
     args = ap.parse_args(argv)
-    if args.dataset in tuning.REPORT_SPLITS:
-        raise SystemExit(f"{args.dataset} is a report split: settings are chosen on {tuning.TUNING_SPLIT} only")
+    try:
+        tuning.check_split(args.dataset)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
     show_inference_progress()
-    stem = Path(args.model).name.replace("/", "__")
+    out, path, what = _sweep(args, Path(args.model).name.replace("/", "__"))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(jsonio.dumps(out, indent=2))
+    print(f"[tune] chose {what}; wrote {path}")
+    return 0
+
+
+def _sweep(args: argparse.Namespace, stem: str) -> tuple[dict, Path, str]:
+    """The record, its path and the choice in words, of the sweep ``args`` ask for."""
     if args.object_thresholds:
         out = tuning.tune_object_threshold(args.model, args.dataset,
                                            tuple(float(t) for t in args.object_thresholds.split(",")))
@@ -57,10 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         path = Path(args.output or f"output/tuning/{stem}.json")
         beta = out["chosen"]["beta"]
         what = f"K = {out['chosen']['top_k']}" + ("" if beta is None else f", β = {beta:g}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(jsonio.dumps(out, indent=2))
-    print(f"[tune] chose {what}; wrote {path}")
-    return 0
+    return out, path, what
 
 
 if __name__ == "__main__":

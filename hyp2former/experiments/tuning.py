@@ -13,7 +13,7 @@ from pathlib import Path
 
 from . import protocol
 
-__all__ = ["REPORT_SPLITS", "THRESHOLD_GRID", "TOP_K_GRID", "tune_object_threshold", "tune_top_k"]
+__all__ = ["REPORT_SPLITS", "check_split", "THRESHOLD_GRID", "TOP_K_GRID", "tune_object_threshold", "tune_top_k"]
 
 REPORT_SPLITS = ("shapes_ow_val_open", "shapes_ow_val_closed")
 TUNING_SPLIT = "shapes_ow_val_open_tune"
@@ -23,7 +23,8 @@ THRESHOLD_GRID = (0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
 TOP_K_GRID = (1, 2, 3, 4, 6)
 
 
-def _check_split(dataset: str) -> None:
+def check_split(dataset: str) -> None:
+    """Refuse a report split (``ValueError``): settings are chosen on the tuning split only."""
     if dataset in REPORT_SPLITS:
         raise ValueError(f"{dataset} is a report split: settings are chosen on {TUNING_SPLIT} only")
 
@@ -34,7 +35,7 @@ def tune_object_threshold(model: str, dataset: str = TUNING_SPLIT, grid=THRESHOL
 
     Returns the record: model, dataset, images, mode, grid, rule, trials and ``chosen``
     (``{"object_mask_threshold": t}``)."""
-    _check_split(dataset)
+    check_split(dataset)
     trials, images = [], None
     for t in grid:
         start = time.perf_counter()
@@ -54,7 +55,7 @@ def tune_top_k(model: str, dataset: str = TUNING_SPLIT, grid=TOP_K_GRID, betas=(
     β nearest the paper's small-class-set rule, 1), at ``object_threshold`` (the config's if
     ``None``); ``betas``: β values to try (``None``: the config's, left out of the trials).
     Returns the record, ``chosen`` = ``{"top_k", "beta"}`` (``beta`` ``None``: the config's)."""
-    _check_split(dataset)
+    check_split(dataset)
     trials, images = [], None
     for beta in betas:
         for k in grid:

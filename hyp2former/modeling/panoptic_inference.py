@@ -34,6 +34,11 @@ def _top_ranked(candidates: Tensor, rank: Tensor, k: int) -> Tensor:
     return torch.zeros_like(candidates).scatter_(-1, top, True) & candidates
 
 
+def _check_mask_index(keep: Tensor, mask_index: Tensor) -> None:
+    if int(keep[mask_index].sum()) != int(keep.sum()):
+        raise ValueError("mask_index must hold every query kept by the known or extra selection")
+
+
 @dataclass
 class QuerySelection:
     """Queries that enter the mask competition.
@@ -252,8 +257,7 @@ class PanopticInference(nn.Module):
         if mask_index is None:
             _, _, valid = self._compete(mask_pred, comp)
             return self._survivors(valid, extra), None
-        if int(keep[mask_index].sum()) != int(keep.sum()):
-            raise ValueError("mask_index must hold every query kept by the known or extra selection")
+        _check_mask_index(keep, mask_index)
         first = self._compete(mask_pred, comp[mask_index])
         valid = torch.zeros_like(keep)
         valid[mask_index] = first[2]
@@ -273,8 +277,7 @@ class PanopticInference(nn.Module):
         if extra.max_segments is None:
             return extra
         keep, _, scores = self._merged(known, extra)
-        if int(keep[mask_index].sum()) != int(keep.sum()):
-            raise ValueError("mask_index must hold every query kept by the known or extra selection")
+        _check_mask_index(keep, mask_index)
         rows = keep[mask_index].nonzero().squeeze(1)
         valid = torch.zeros_like(keep)
         valid[mask_index[rows]] = surviving_queries(low_masks[rows], scores[mask_index[rows]], out_hw,
