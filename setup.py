@@ -28,7 +28,7 @@ setup(
     "(a detectron2 plugin)",
     license="Apache-2.0",
     python_requires=">=3.9",
-    packages=find_packages(include=("hyp2former", "hyp2former.*")),
+    packages=find_packages(include=("hyp2former", "hyp2former.*", "hyp2former_runtime", "hyp2former_runtime.*")),
     include_package_data=True,
     package_data={
         "hyp2former": [
@@ -52,5 +52,8 @@ setup(
         "cityscapes": ["cityscapesscripts"],
         # benchmarks/bench_inference_hf.py: the Hugging Face Mask2Former it is compared with
         "bench": ["transformers>=4.40,<5"],
+        # tools/export_model.py (onnx + onnxscript: torch.onnx's exporter) and hyp2former_runtime
+        # (onnxruntime runs the export; numpy and opencv-python-headless are the only other needs)
+        "deploy": ["onnx", "onnxscript", "onnxruntime"],
     },
 )

@@ -9,6 +9,9 @@
 3. Inference of the R50 Cityscapes configs at 1024×2048, batch 1, random weights: frames per
    second and peak GPU memory, for closed and hierarchy mining, Euclidean (c = 0) and
    hyperbolic (c = 0.1), beside the paper's 6.51 FPS / 6.21 GB (RTX 4060 Ti, Lost&Found).
+4. The zoo model exported to ONNX and run by ONNX Runtime's CUDA provider (seconds per image,
+   segments equal to the CPU provider's); skipped, and said so, where onnxruntime has no CUDA
+   provider (the CPU wheel of ``requirements/pins.txt``; ``onnxruntime-gpu`` has it).
 
 ``--dry-run`` runs every stage on the CPU at toy sizes (2 iterations, a 64×128 image, one
 timed call), to keep the script tested where no GPU is; its numbers mean nothing. The JSON
@@ -109,6 +112,47 @@ def inference(device: str, dry: bool, reps: int) -> list[dict]:
     return rows
 
 
+def onnxruntime_cuda(dry: bool, reps: int) -> dict:
+    """The zoo model exported to ONNX, run by ONNX Runtime's CUDA provider on a ``val_open`` image:
+    its time per image and whether its segments equal the CPU provider's. Skipped (and said so)
+    where onnxruntime has no CUDA provider (``pip install onnxruntime-gpu`` adds it)."""
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        return {"skipped": "onnxruntime is not installed (pip install 'hyp2former[deploy]')"}
+    available = ort.get_available_providers()
+    if "CUDAExecutionProvider" not in available:
+        return {"skipped": f"onnxruntime {ort.__version__} has no CUDAExecutionProvider here (providers: {available}); "
+                           "pip install onnxruntime-gpu adds it"}
+    import tempfile
+
+    import cv2
+    from detectron2.data import DatasetCatalog, MetadataCatalog
+
+    import hyp2former
+    from hyp2former.export import export_model
+    from hyp2former_runtime import PanopticRuntime
+
+    name = "shapes_ow/hyp2former_mnv2"
+    cfg = hyp2former.model_zoo.get_config(name)
+    model = hyp2former.model_zoo.get(name)
+    image = cv2.imread(DatasetCatalog.get("shapes_ow_val_open")[0]["file_name"])
+    with tempfile.TemporaryDirectory() as tmp:
+        export_model(model, cfg, MetadataCatalog.get(cfg.DATASETS.TEST[0]), tmp, "onnx")
+        cpu = PanopticRuntime(tmp)(image)
+        gpu_rt = PanopticRuntime(tmp, providers=["CUDAExecutionProvider", "CPUExecutionProvider"])
+        gpu = gpu_rt(image)  # warm-up
+        start = time.perf_counter()
+        for _ in range(reps):
+            gpu = gpu_rt(image)
+        seconds = (time.perf_counter() - start) / reps
+    keys = ("id", "category_id", "query")
+    same = [tuple(x[k] for k in keys) for x in cpu["segments_info"]] == [tuple(x[k] for k in keys)
+                                                                          for x in gpu["segments_info"]]
+    return {"model": name, "providers": gpu_rt.backend.providers, "seconds_per_image": round(seconds, 5),
+            "segments_equal_cpu": same, "pixels_equal_cpu": float((cpu["panoptic_seg"] == gpu["panoptic_seg"]).mean())}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dry-run", action="store_true", help="CPU, toy sizes: checks the script, not the GPU")
@@ -131,6 +175,8 @@ def main() -> int:
     out["inference"] = inference(device, dry, 1 if dry else args.reps)
     for r in out["inference"]:
         print(f"[gpu-check] {r['space']:22s} {r['mining']:9s} {r['fps']:8.3f} FPS  peak {r['peak_memory_gb']} GB")
+    out["onnxruntime_cuda"] = onnxruntime_cuda(dry, 1 if dry else args.reps)
+    print(f"[gpu-check] ONNX Runtime CUDA: {out['onnxruntime_cuda']}", flush=True)
     out["seconds"] = round(time.perf_counter() - t0, 1)
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(out, indent=2))

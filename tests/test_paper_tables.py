@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-import sys
 
 import pytest
 
@@ -17,11 +15,9 @@ from hyp2former.experiments.tuning import TOP_K_GRID
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("paper_tables", REPO / "tools" / "paper_tables.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["paper_tables"] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
+    from hyp2former.experiments import paper_plan
+
+    return paper_plan
 
 
 def test_the_committed_plan_has_3_seeds_for_table5_and_2_for_every_ablation():
@@ -244,6 +240,8 @@ def test_one_mining_choice_rule_for_both_tools():
     assert owp.choose_mining([{"top_k": 3, "PQ_unk": 1.0}, {"top_k": 1, "PQ_unk": 2.0}])["top_k"] == 1
     # One sweep: both tools call hyp2former.experiments.tuning, which applies the rule.
     assert "protocol.choose_mining(trials)" in (REPO / "hyp2former" / "experiments" / "tuning.py").read_text()
-    for tool in ("paper_tables.py", "tune_mining.py"):
-        text = (REPO / "tools" / tool).read_text()
+    # The tools are thin command lines over library modules that call the one sweep.
+    for tool, lib in (("paper_tables.py", "paper_plan.py"), ("tune_mining.py", "tuning_cli.py")):
+        assert f"hyp2former.experiments.{lib[:-3]} import" in (REPO / "tools" / tool).read_text()
+        text = (REPO / "hyp2former" / "experiments" / lib).read_text()
         assert "tuning.tune_top_k(" in text and "choose_mining" not in text

@@ -1,6 +1,5 @@
 """Data preparation: the open-world COCO split builder and the Lost&Found converter."""
 
-import importlib.util
 import json
 import shutil
 
@@ -9,7 +8,7 @@ import pytest
 from detectron2.data import DatasetCatalog
 from PIL import Image
 
-from conftest import REPO, TEST_DATA
+from conftest import TEST_DATA
 from hyp2former.data import DatasetMissingError, register_panoptic_dataset
 from hyp2former.data.cityscapes import register_lostandfound
 from hyp2former.data.coco_openworld import coco_openworld_metadata
@@ -19,10 +18,10 @@ SAMPLE = TEST_DATA / "coco_panoptic_sample"
 
 
 def _script(name):
-    spec = importlib.util.spec_from_file_location(name, REPO / "datasets" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """The module behind ``datasets/<name>.py`` (the script is its thin command line)."""
+    import importlib
+
+    return importlib.import_module(f"hyp2former.data.{name}")
 
 
 @pytest.fixture

@@ -117,12 +117,9 @@ def test_plot_training_reads_metrics_and_writes_a_curve(tmp_path):
 
 
 def _zoo_eval():
-    import importlib.util
+    from hyp2former.experiments import zoo_report
 
-    spec = importlib.util.spec_from_file_location("zoo_eval", REPO / "tools" / "zoo_eval.py")
-    rd = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rd)
-    return rd
+    return zoo_report
 
 
 def test_zoo_eval_takes_a_training_output_folder_and_applies_no_setting_of_its_own(tmp_path):
@@ -146,8 +143,9 @@ def test_zoo_eval_takes_a_training_output_folder_and_applies_no_setting_of_its_o
     assert zoo.MODEL.WEIGHTS == "zoo://" + rd.HYP2FORMER
     assert zoo.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD == shipped.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD
     assert rd.table5_rows(rd.HYP2FORMER)[-1]["top_k"] == shipped.MODEL.HYP2FORMER.MINING.TOP_K
-    source = (REPO / "tools" / "zoo_eval.py").read_text()
-    assert "set_num_threads(os.cpu_count" not in source and "object_threshold=" not in source
+    for source in (REPO / "tools" / "zoo_eval.py", REPO / "hyp2former" / "experiments" / "zoo_report.py"):
+        text = source.read_text()
+        assert "set_num_threads(os.cpu_count" not in text and "object_threshold=" not in text
 
 
 def test_zoo_eval_seed_table_uses_the_paper_tables_cells():
@@ -184,15 +182,7 @@ def test_gpu_check_dry_run_writes_every_stage(tmp_path):
     assert {(x["space"], x["mining"]) for x in data["inference"]} == {
         (s, m) for s in ("euclidean (c = 0)", "hyperbolic (c = 0.1)") for m in ("closed", "hierarchy")}
     assert all(x["fps"] > 0 for x in data["inference"])
-
-
-def _tool(name):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(name, REPO / "tools" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    assert "CUDAExecutionProvider" in data["onnxruntime_cuda"]["skipped"]  # the CPU wheel: skipped, and said so
 
 
 def test_tune_mining_writes_every_trial_and_refuses_the_report_split(tiny_root, tmp_path, monkeypatch):
@@ -208,7 +198,7 @@ def test_tune_mining_writes_every_trial_and_refuses_the_report_split(tiny_root, 
     run.mkdir()
     (run / "config.yaml").write_text(cfg.dump())
     torch.save({"model": build_model(cfg).state_dict()}, run / "model_final.pth")
-    tm = _tool("tune_mining")
+    from hyp2former.experiments import tuning_cli as tm
     out = tmp_path / "tune.json"
     monkeypatch.setattr(sys, "argv", ["tune_mining.py", "--model", str(run), "--dataset",
                                       f"{TINY_PREFIX}_val_open_tune", "--top-k", "1,3", "--beta", "1,4",

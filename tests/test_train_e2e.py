@@ -1,6 +1,5 @@
 """End to end: train a tiny model for 20 iterations with the real trainer, then evaluate."""
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -11,10 +10,10 @@ from conftest import REPO, tiny_cfg
 
 
 def _train_net():
-    spec = importlib.util.spec_from_file_location("train_net", REPO / "tools" / "train_net.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """The trainer and the command line behind ``tools/train_net.py``."""
+    from hyp2former.engine import train_cli
+
+    return train_cli
 
 
 def _cfg(out: Path, extra: list[str]):

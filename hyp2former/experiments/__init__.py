@@ -1,7 +1,10 @@
 """Experiments over trained models: the open-world protocol of the paper's tables
-(:mod:`.protocol`: one evaluation pass, table rows, seed summaries) and the one tuning sweep
-(:mod:`.tuning`: settings chosen on ``val_open_tune``). They build on the model zoo and the
-evaluators; nothing below them imports them."""
+(:mod:`.protocol`: one evaluation pass, table rows, seed summaries), the one tuning sweep
+(:mod:`.tuning`, its command line :mod:`.tuning_cli`: settings chosen on ``val_open_tune``), the
+paper-tables plan runner (:mod:`.paper_plan`), the zoo report of ``make demo``
+(:mod:`.zoo_report`) and the mining diagnostics (:mod:`.mining_diagnostics`). They build on the
+model zoo and the evaluators; nothing below them imports them. The tools in ``tools/`` are thin
+command lines over these modules."""
 
 from . import protocol, tuning
 

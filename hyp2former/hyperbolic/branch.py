@@ -45,12 +45,13 @@ class HyperbolicBranch(nn.Module):
             s["hyp_curvature"] = c
         return outputs
 
-    def distances(self, emb: Tensor, proxies: Tensor) -> Tensor:
-        """``[..., D]`` embeddings x ``[P, D]`` proxies -> ``[..., P]`` distances."""
+    def distances(self, emb: Tensor, proxies: Tensor, dense: bool = False) -> Tensor:
+        """``[..., D]`` embeddings x ``[P, D]`` proxies -> ``[..., P]`` distances (``dense``: without
+        data-dependent control flow, for export)."""
         from .lorentz import pairwise_dist
 
         flat = emb.reshape(-1, emb.shape[-1])
-        return pairwise_dist(flat, proxies, self.curvature()).reshape(*emb.shape[:-1], proxies.shape[0])
+        return pairwise_dist(flat, proxies, self.curvature(), dense).reshape(*emb.shape[:-1], proxies.shape[0])
 
 
 def build_hyperbolic_branch(

@@ -171,12 +171,14 @@ def dist(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
     return _dist_from_sq(_chord_sq(x, y, c), c)
 
 
-def _pairwise_chord_sq(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
+def _pairwise_chord_sq(x: Tensor, y: Tensor, c: float | Tensor, dense: bool = False) -> Tensor:
     """``L`` for all pairs of ``x`` ``[..., N, n]`` and ``y`` ``[..., M, n]`` -> ``[..., N, M]``.
 
     One matrix product gives every pair (memory ``O(NM)``); the pairs where it would cancel
     (near each other relative to their norms, or with a Lorentzian chord much shorter than the
-    Euclidean one) are recomputed element-wise with :func:`_chord_sq`.
+    Euclidean one) are recomputed element-wise with :func:`_chord_sq`. ``dense``: the same
+    values at fixed shapes, without a data-dependent branch (for export): the element-wise
+    formula of every pair (memory ``O(NMn)``), taken where the product would cancel.
     """
     xx = (x * x).sum(-1)
     yy = (y * y).sum(-1)
@@ -188,6 +190,9 @@ def _pairwise_chord_sq(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
         dt = (xx[..., :, None] - yy[..., None, :]).div_(tx[..., :, None] + ty[..., None, :])  # x_t − y_t
         chord.addcmul_(dt, dt, value=-1.0)
     # Both subtractions err by about eps · (|x̃|² + |ỹ|²): exact enough where the chord is larger.
+    if dense:
+        exact = _chord_sq(x[..., :, None, :], y[..., None, :, :], c)
+        return torch.where(chord < norms * FAR, exact, chord)
     # One reduction settles the common case where every pair is far enough.
     if chord.numel() == 0 or float(chord.detach().amin()) >= FAR * float((xx.amax() + yy.amax()).detach()):
         return chord
@@ -204,10 +209,11 @@ def _pairwise_chord_sq(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
 
 
 @_fp32
-def pairwise_dist(x: Tensor, y: Tensor, c: float | Tensor) -> Tensor:
+def pairwise_dist(x: Tensor, y: Tensor, c: float | Tensor, dense: bool = False) -> Tensor:
     """All distances between ``x`` ``[..., N, n]`` and ``y`` ``[..., M, n]`` -> ``[..., N, M]``,
-    as accurate as :func:`dist` (exactly 0 for equal points)."""
-    return _dist_from_sq(_pairwise_chord_sq(x, y, c), c)
+    as accurate as :func:`dist` (exactly 0 for equal points). ``dense``: without data-dependent
+    control flow, for export (:func:`_pairwise_chord_sq`)."""
+    return _dist_from_sq(_pairwise_chord_sq(x, y, c, dense), c)
 
 
 @_fp32

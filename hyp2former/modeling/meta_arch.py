@@ -9,12 +9,10 @@ from __future__ import annotations
 from dataclasses import replace
 
 import torch
-import torch.nn.functional as F
 from detectron2.config import configurable
 from detectron2.data import MetadataCatalog
 from detectron2.modeling import META_ARCH_REGISTRY, build_backbone, build_sem_seg_head
 from detectron2.modeling.backbone import Backbone
-from detectron2.modeling.postprocessing import sem_seg_postprocess
 from detectron2.structures import BitMasks, ImageList, Instances
 from torch import Tensor, nn
 
@@ -22,6 +20,7 @@ from ..config_check import check_num_classes, validate_config
 from ..hyperbolic import HyperbolicBranch, build_hyperbolic_branch
 from . import outputs_memo, segment_cap
 from .criterion import SetCriterion
+from .mask_resize import masks_at_output
 from .matcher import HungarianMatcher
 from .panoptic_inference import PanopticInference, QuerySelection
 from .unknown_mining import HierarchyMining, build_inference_hook
@@ -278,11 +277,7 @@ class Hyp2Former(nn.Module):
 
         def upsample(b: int, queries: Tensor | None, image_size, height: int, width: int) -> Tensor:
             low = low_masks[b] if queries is None else low_masks[b, queries]
-            up = F.interpolate(low[None], size=padded, mode="bilinear", align_corners=False)[0]
-            up = up[:, : image_size[0], : image_size[1]]  # drop the padding
-            if tuple(up.shape[-2:]) == (height, width):  # detectron2's resize would be the identity
-                return up
-            return sem_seg_postprocess(up, image_size, height, width)
+            return masks_at_output(low, padded, image_size, (height, width))
 
         known, unknowns, distances = self.select_unknowns(outputs)
         results = []

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
+from hyp2former_runtime.segments import segments_info
+
 from .segment_cap import compete, surviving_queries
 
 __all__ = ["PanopticInference", "QuerySelection"]
@@ -31,7 +33,7 @@ def _top_ranked(candidates: Tensor, rank: Tensor, k: int) -> Tensor:
     """``[..., Q]`` bool: the (at most) ``k`` candidates of highest ``rank`` along the last dim."""
     ranked = torch.where(candidates, rank.float(), -math.inf)
     top = ranked.topk(min(max(k, 0), ranked.shape[-1]), dim=-1).indices
-    return torch.zeros_like(candidates).scatter_(-1, top, True) & candidates
+    return torch.zeros_like(candidates).scatter(-1, top, torch.ones_like(top, dtype=torch.bool)) & candidates
 
 
 def _check_mask_index(keep: Tensor, mask_index: Tensor) -> None:
@@ -169,7 +171,6 @@ class PanopticInference(nn.Module):
         if idx.numel() == 0:
             return panoptic, []
         cur_scores, cur_labels = scores[idx], labels[idx]
-        n = idx.numel()
         rows = idx
         if mask_index is not None:
             rows = torch.searchsorted(mask_index, idx).clamp_max(mask_index.numel() - 1)
@@ -183,35 +184,42 @@ class PanopticInference(nn.Module):
             winner, won_fg, valid = self._compete(mask_pred[rows], cur_scores, overwrite=True)
         if not bool(valid.any()):
             return panoptic, []
+        panoptic, first, area = self.number(winner, won_fg, valid, cur_labels)
+        return panoptic, segments_info(first, cur_labels, self.is_thing[cur_labels], cur_scores.float(), area, idx)
 
-        # Segment ids: things one per query, stuff one per class; numbered 1.. in the order
-        # of their first query.
-        vi = valid.nonzero().squeeze(1)
-        vlabels = cur_labels[vi]
-        is_thing = self.is_thing[vlabels]
-        order = torch.arange(vi.numel(), device=vi.device)
-        key = torch.where(is_thing, self.is_thing.numel() + order, vlabels)
-        uniq, inverse = torch.unique(key, return_inverse=True)
-        first = torch.full((uniq.numel(),), vi.numel(), dtype=torch.long, device=vi.device)
-        first = first.scatter_reduce(0, inverse, order, reduce="amin")
-        rank = torch.empty_like(first)
-        rank[first.argsort()] = torch.arange(first.numel(), device=first.device)
-        seg_of_query = torch.zeros(n, dtype=torch.int32, device=vi.device)
-        seg_of_query[vi] = (rank[inverse] + 1).to(torch.int32)
-        panoptic = torch.where(won_fg, seg_of_query[winner], panoptic)
-        areas = torch.bincount(panoptic.flatten().long(), minlength=uniq.numel() + 1)
+    def number(self, winner: Tensor, won_fg: Tensor, valid: Tensor, labels: Tensor,
+               onehot: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+        """Segments from a competition's result (:func:`~.segment_cap.compete`) of ``N`` rows:
+        things one per row, stuff one per class, numbered ``1..`` in the order of their first
+        row. Fixed shapes, no data-dependent control flow (the exported post-processing runs it).
 
-        seg_first = vi[first.sort().values]  # first query of each segment, by segment id
-        labs = cur_labels[seg_first]
-        info = [
-            {"id": sid, "category_id": lab, "isthing": thing, "score": score, "area": area, "query": q}
-            for sid, (lab, thing, score, area, q) in enumerate(
-                zip(labs.tolist(), self.is_thing[labs].tolist(), cur_scores[seg_first].float().tolist(),
-                    areas[1:].tolist(), idx[seg_first].tolist()),
-                start=1,
-            )
-        ]
-        return panoptic, info
+        Args:
+            winner: ``[H, W]`` long, the winning row of each pixel.
+            won_fg: ``[H, W]`` bool, the winner's mask covers the pixel.
+            valid: ``[N]`` bool, the rows that make a segment.
+            labels: ``[N]`` long, contiguous class ids.
+            onehot: count areas without a scatter-add (:func:`~.segment_cap.compete`).
+
+        Returns:
+            ``panoptic [H, W]`` int32 (0 = void), ``first [N]`` int32 (the id of the segment each
+            row opens, 0 for the others) and ``area [N]`` long (the area of each row's segment).
+        """
+        n = valid.shape[0]
+        rows = torch.arange(n, device=valid.device)
+        thing = self.is_thing[labels]
+        same = ((labels[:, None] == labels[None, :]) & ~thing[:, None]) | (rows[:, None] == rows[None, :])
+        same = same & valid[:, None] & valid[None, :]  # [N, N]: row j belongs to row i's segment
+        opens = valid & ~(same & (rows[:, None] < rows[None, :])).any(0)
+        first = opens.to(torch.int32).cumsum(0).to(torch.int32) * opens
+        segment = torch.where(same & opens[:, None], first[:, None], 0).amax(0)  # [N]: each row's segment id
+        panoptic = torch.where(won_fg, segment[winner], 0).to(torch.int32)
+        if onehot:  # [N, H, W] comparisons; rows outside a segment get 0
+            area = (panoptic[None] == segment[:, None, None]).flatten(1).sum(1) * (segment > 0)
+            return panoptic, first, area
+        flat = panoptic.flatten().long()
+        areas = torch.zeros(n + 1, dtype=torch.long, device=flat.device).index_add_(
+            0, flat, torch.ones((), dtype=torch.long, device=flat.device).expand(flat.numel()))
+        return panoptic, first, areas[segment.long()]
 
     @staticmethod
     def _merged(known: QuerySelection, extra: QuerySelection | None) -> tuple[Tensor, Tensor, Tensor]:
@@ -222,13 +230,39 @@ class PanopticInference(nn.Module):
         scores = torch.where(extra.keep, extra.scores.to(known.scores), known.scores)
         return known.keep | extra.keep, labels, scores
 
-    def _compete(self, logits: Tensor, scores: Tensor, overwrite: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+    def _compete(self, logits: Tensor, scores: Tensor, overwrite: bool = False,
+                 keep: Tensor | None = None, onehot: bool = False) -> tuple[Tensor, Tensor, Tensor]:
         """The mask competition of ``N`` queries (:func:`~.segment_cap.compete` at this module's
         overlap threshold)."""
-        return compete(logits, scores, self.overlap_threshold, overwrite)
+        return compete(logits, scores, self.overlap_threshold, overwrite, keep, onehot)
+
+    def dense(self, mask_cls: Tensor, mask_pred: Tensor, extra: QuerySelection | None,
+              known: QuerySelection) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """:meth:`forward` at fixed shapes, on every query's mask, with per-query outputs: the
+        exported post-processing (no data-dependent shapes or branches). The same segments
+        as :meth:`forward` (which competes only the kept queries' masks).
+
+        Args:
+            mask_cls: ``[Q, K+1]`` class logits of one image.
+            mask_pred: ``[Q, H, W]`` mask logits at output resolution.
+            extra: the inference hook's ``[Q]`` selection, or ``None``.
+            known: ``select_known(mask_cls)``.
+
+        Returns:
+            ``panoptic [H, W]`` int32, and per query ``[Q]``: ``first`` int32 (the id of the
+            segment the query opens, 0 for the others), ``category`` long, ``isthing`` bool,
+            ``score`` float and ``area`` long (of the query's segment) — the arguments of
+            :func:`hyp2former_runtime.segments.segments_info`.
+        """
+        if extra is not None and extra.max_segments is not None:
+            extra = self.cap_extra(mask_pred, extra, known, onehot=True)
+        keep, labels, scores = self._merged(known, extra)
+        winner, won_fg, valid = self._compete(mask_pred, scores, keep=keep, onehot=True)
+        panoptic, first, area = self.number(winner, won_fg, valid, labels, onehot=True)
+        return panoptic, first, labels, self.is_thing[labels], scores.float(), area
 
     def cap_extra(self, mask_pred: Tensor, extra: QuerySelection, known: QuerySelection,
-                  mask_index: Tensor | None = None) -> QuerySelection:
+                  mask_index: Tensor | None = None, onehot: bool = False) -> QuerySelection:
         """Apply ``extra.max_segments``: run the competition of the known and extra queries on
         ``mask_pred`` and keep, of the extra queries that survive it, the ``max_segments`` with
         the highest ``rank``. Returns the extra selection without a cap; the known queries then
@@ -238,12 +272,14 @@ class PanopticInference(nn.Module):
         (which must hold every query of both selections). The model passes output-resolution
         masks, the ones the real competition uses, so that this first competition keeps
         exactly the segments the real one would keep without the cap (coarser masks drop
-        small segments that survive at full resolution).
+        small segments that survive at full resolution). ``onehot``: see
+        :func:`~.segment_cap.compete` (the exported post-processing).
         """
-        return self.cap_extra_with_competition(mask_pred, extra, known, mask_index)[0]
+        return self.cap_extra_with_competition(mask_pred, extra, known, mask_index, onehot)[0]
 
     def cap_extra_with_competition(
         self, mask_pred: Tensor, extra: QuerySelection, known: QuerySelection, mask_index: Tensor | None = None,
+        onehot: bool = False,
     ) -> tuple[QuerySelection, tuple[Tensor, Tensor, Tensor] | None]:
         """:meth:`cap_extra`, and its first competition's result when that competition is the
         real one: ``mask_index`` holds exactly the kept known and extra queries and every
@@ -255,7 +291,7 @@ class PanopticInference(nn.Module):
         # query's score * mask prob is >= 0) and are never valid.
         comp = torch.where(keep, scores, -1.0)
         if mask_index is None:
-            _, _, valid = self._compete(mask_pred, comp)
+            _, _, valid = self._compete(mask_pred, comp, onehot=onehot)
             return self._survivors(valid, extra), None
         _check_mask_index(keep, mask_index)
         first = self._compete(mask_pred, comp[mask_index])

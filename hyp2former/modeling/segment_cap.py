@@ -44,7 +44,7 @@ REL_MARGIN = 1e-6  # |tile upsampling - full upsampling| <= a few ulps << this x
 
 
 def compete(logits: Tensor, scores: Tensor, overlap_threshold: float,
-            overwrite: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+            overwrite: bool = False, keep: Tensor | None = None, onehot: bool = False) -> tuple[Tensor, Tensor, Tensor]:
     """The mask competition of ``N`` queries on full-resolution masks.
 
     Args:
@@ -52,6 +52,13 @@ def compete(logits: Tensor, scores: Tensor, overlap_threshold: float,
         scores: ``[N]`` competition scores.
         overlap_threshold: min won area / own mask area of a segment.
         overwrite: ``logits`` is a float32 copy the caller no longer needs (saves a buffer).
+        keep: ``[N]`` bool, the rows that compete (``None``: all). The others get the value
+            -1 on every pixel, below any competing value (those are ``>= 0``), so the result
+            is the competition of the kept rows alone, at fixed shapes (the exported
+            post-processing runs it on every query); ``valid`` is ``False`` for them.
+        onehot: count areas by comparing ``winner`` with every row (``N × H × W``) instead of
+            a scatter-add: the same counts, as an exported graph must compute them (ONNX
+            Runtime's multi-threaded ``ScatterElements`` add loses updates to races).
 
     Returns:
         ``winner`` ``[H, W]`` (index of the largest ``score * mask prob``, first on ties),
@@ -66,16 +73,23 @@ def compete(logits: Tensor, scores: Tensor, overlap_threshold: float,
     else:
         weighted = logits.float().sigmoid()
     weighted = weighted.mul_(scores.to(weighted)[:, None, None])
+    if keep is not None:
+        weighted = torch.where(keep[:, None, None], weighted, -1.0)
     winner = weighted.max(0).indices
     won_fg = torch.gather(fg, 0, winner[None])[0]
-    flat = winner.flatten()
-    won_area = torch.zeros(n, dtype=torch.int32, device=flat.device).index_add_(
-        0, flat, torch.ones((), dtype=torch.int32, device=flat.device).expand(flat.numel()))
-    final_area = torch.zeros_like(won_area).index_add_(0, flat, won_fg.flatten().to(torch.int32))
+    if onehot:
+        won = winner[None] == torch.arange(n, device=winner.device)[:, None, None]  # [N, H, W]
+        won_area = won.flatten(1).sum(1, dtype=torch.int32)
+        final_area = (won & won_fg[None]).flatten(1).sum(1, dtype=torch.int32)
+    else:
+        flat = winner.flatten()
+        won_area = torch.zeros(n, dtype=torch.int32, device=flat.device).index_add_(
+            0, flat, torch.ones((), dtype=torch.int32, device=flat.device).expand(flat.numel()))
+        final_area = torch.zeros_like(won_area).index_add_(0, flat, won_fg.flatten().to(torch.int32))
     orig_area = fg.flatten(1).sum(1, dtype=torch.int32)  # no int64 copy of the masks
     # final > 0 implies won > 0 and orig > 0.
     valid = (final_area > 0) & (won_area >= orig_area * overlap_threshold)
-    return winner, won_fg, valid
+    return winner, won_fg, valid if keep is None else valid & keep
 
 
 def applies(low_hw: tuple[int, int], padded_hw: tuple[int, int], image_hw: tuple[int, int],

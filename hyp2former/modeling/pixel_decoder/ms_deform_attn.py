@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from typing import Callable
 
 import torch
@@ -33,9 +34,18 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 
+def level_shapes(spatial_shapes: Tensor | Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+    """``(H_l, W_l)`` per level as Python sizes: from an ``[L, 2]`` long tensor, or the sizes
+    themselves (a list of pairs; under an exporter these stay symbolic, where ``.tolist()`` of a
+    tensor would be data-dependent)."""
+    if isinstance(spatial_shapes, Tensor):
+        return [(int(h), int(w)) for h, w in spatial_shapes.tolist()]
+    return [(h, w) for h, w in spatial_shapes]
+
+
 def ms_deform_attn_pytorch(
     value: Tensor,
-    spatial_shapes: Tensor,
+    spatial_shapes: Tensor | Sequence[tuple[int, int]],
     sampling_locations: Tensor,
     attention_weights: Tensor,
 ) -> Tensor:
@@ -44,7 +54,8 @@ def ms_deform_attn_pytorch(
     Args:
         value: ``[B, S, H, Dh]`` values of all levels, flattened level by level
             (``S = sum_l H_l * W_l``).
-        spatial_shapes: ``[L, 2]`` (long) ``(H_l, W_l)`` of each level.
+        spatial_shapes: ``[L, 2]`` (long) ``(H_l, W_l)`` of each level, or those sizes as a
+            list of pairs (:func:`level_shapes`).
         sampling_locations: ``[B, Lq, H, L, P, 2]`` in ``[0, 1]`` (x, y) per level.
         attention_weights: ``[B, Lq, H, L, P]``, softmax-normalised over ``L * P``.
 
@@ -53,7 +64,7 @@ def ms_deform_attn_pytorch(
     """
     b, s, n_heads, dh = value.shape
     _, lq, _, n_levels, n_points, _ = sampling_locations.shape
-    shape_list = [(int(h), int(w)) for h, w in spatial_shapes.tolist()]
+    shape_list = level_shapes(spatial_shapes)
     if sum(h * w for h, w in shape_list) != s:
         raise ValueError(f"value has {s} tokens but spatial_shapes {shape_list} sum differs")
     # grid_sample's [-1, 1] frame (align_corners=False), with the points before the queries so
@@ -168,14 +179,14 @@ class MSDeformAttn(nn.Module):
         query: Tensor,
         reference_points: Tensor,
         value_input: Tensor,
-        spatial_shapes: Tensor,
+        spatial_shapes: Tensor | Sequence[tuple[int, int]],
     ) -> Tensor:
         """
         Args:
             query: ``[B, Lq, C]``.
             reference_points: ``[B, Lq, L, 2]`` in ``[0, 1]`` (x, y).
             value_input: ``[B, S, C]``, levels flattened in order.
-            spatial_shapes: ``[L, 2]`` ``(H_l, W_l)``.
+            spatial_shapes: ``[L, 2]`` ``(H_l, W_l)``, or those sizes as a list of pairs.
 
         Returns:
             ``[B, Lq, C]``.
@@ -187,7 +198,11 @@ class MSDeformAttn(nn.Module):
         offsets = self.sampling_offsets(query).view(b, lq, h, lv, p, 2)
         weights = self.attention_weights(query).view(b, lq, h, lv * p).softmax(-1)
         weights = weights.view(b, lq, h, lv, p)
-        normalizer = torch.stack([spatial_shapes[:, 1], spatial_shapes[:, 0]], -1).to(query)
+        if isinstance(spatial_shapes, Tensor):
+            normalizer = torch.stack([spatial_shapes[:, 1], spatial_shapes[:, 0]], -1).to(query)
+        else:  # Python (or an exporter's symbolic) sizes
+            normalizer = torch.stack([torch.stack([query.new_full((), w), query.new_full((), h)])
+                                      for h, w in spatial_shapes])
         locations = (
             reference_points[:, :, None, :, None, :]
             + offsets / normalizer[None, None, None, :, None, :]

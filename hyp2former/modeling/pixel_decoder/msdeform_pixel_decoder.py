@@ -51,7 +51,7 @@ class _EncoderLayer(nn.Module):
         self.norm2 = nn.LayerNorm(d_model)
         self.dropout = nn.Dropout(dropout)
 
-    def forward(self, src: Tensor, pos: Tensor, ref: Tensor, shapes: Tensor) -> Tensor:
+    def forward(self, src: Tensor, pos: Tensor, ref: Tensor, shapes: list[tuple[int, int]]) -> Tensor:
         src = self.norm1(src + self.dropout(self.self_attn(src + pos, ref, src, shapes)))
         ffn = self.linear2(self.dropout(F.relu(self.linear1(src))))
         return self.norm2(src + self.dropout(ffn))
@@ -197,11 +197,10 @@ class H2FMSDeformAttnPixelDecoder(nn.Module):
             poss.append(pos.flatten(2).transpose(1, 2).to(x.dtype))
         src = torch.cat(srcs, 1)  # [B, S, C]
         pos = torch.cat(poss, 1)
-        spatial = torch.as_tensor(shapes, dtype=torch.long, device=src.device)
         ref = _encoder_reference_points(shapes, self.n_levels, src.device)
         ref = ref.expand(src.shape[0], -1, -1, -1).to(src.dtype)
         for layer in self.layers:
-            src = layer(src, pos, ref, spatial)
+            src = layer(src, pos, ref, shapes)  # Python sizes (symbolic under an exporter)
 
         b, _, c = src.shape
         # Contiguous NCHW: the transposed view has channels-last strides, on which bilinear

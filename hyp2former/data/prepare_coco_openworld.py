@@ -1,0 +1,124 @@
+"""Build the open-world COCO panoptic split (Hyp2Former paper, Table 3) from the official data.
+
+    python datasets/prepare_coco_openworld.py [--coco-root $DETECTRON2_DATASETS/coco]
+        [--unknown-list FILE] [--output DIR]
+
+Reads ``annotations/panoptic_{train,val}2017.json`` under ``--coco-root`` (only those present:
+a root with only val, like the sample in ``shared/data``, gives the val outputs alone) and
+writes into ``--output`` (default: ``<coco-root>/annotations``):
+
+* ``panoptic_train2017_openworld.json``: train without every image that holds any segment of
+  an unknown class (crowd segments included); the 117 known categories.
+* ``panoptic_val2017_openworld_open.json``: val images with >= 1 unknown segment; each unknown
+  segment relabelled to the single ``unknown`` thing category (id 201, not VOID: panopticapi
+  ignores predictions that overlap VOID by more than half) with its class kept in
+  ``original_category_id``.
+* ``panoptic_val2017_openworld_closed.json``: the other val images; known categories only.
+
+Segment ids are unchanged, so the official PNG folders serve all three JSONs; the originals
+are never written. Output is deterministic (images sorted by id, keys sorted). On the full
+official data (118,287 train / 5,000 val images) the counts 98,112 train and 827 open-world
+val images are asserted; on other inputs the counts are printed and the check is skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from .coco_openworld import UNKNOWN_CATEGORY, coco_openworld_unknown
+
+FULL = {"train": 118287, "val": 5000}
+EXPECTED = {"train": 98112, "val_open": 827}
+
+
+def split_annotations(data: dict, unknown_ids: set[int], split: str) -> dict[str, dict]:
+    """Open-world JSONs of one official split (``train`` or ``val``)."""
+    images = {img["id"]: img for img in data["images"]}
+    known_cats = sorted((c for c in data["categories"] if c["id"] not in unknown_ids), key=lambda c: c["id"])
+    has_unknown = {a["image_id"] for a in data["annotations"]
+                   if any(s["category_id"] in unknown_ids for s in a["segments_info"])}
+    anns = sorted(data["annotations"], key=lambda a: a["image_id"])
+
+    def pack(selected: list[dict], cats: list[dict], what: str) -> dict:
+        ids = [a["image_id"] for a in selected]
+        return {
+            "info": {"description": f"COCO 2017 panoptic, open-world {what} (Hyp2Former split)"},
+            "licenses": data.get("licenses", []),
+            "images": [images[i] for i in ids],
+            "annotations": selected,
+            "categories": cats,
+        }
+
+    if split == "train":
+        return {"train": pack([a for a in anns if a["image_id"] not in has_unknown], known_cats, "train")}
+    open_anns = []
+    for a in anns:
+        if a["image_id"] not in has_unknown:
+            continue
+        segs = []
+        for s in a["segments_info"]:
+            if s["category_id"] in unknown_ids:
+                s = {**s, "original_category_id": s["category_id"], "category_id": UNKNOWN_CATEGORY["id"]}
+            segs.append(s)
+        open_anns.append({**a, "segments_info": segs})
+    closed = [a for a in anns if a["image_id"] not in has_unknown]
+    return {
+        "val_open": pack(open_anns, known_cats + [UNKNOWN_CATEGORY], "val (images with unknowns)"),
+        "val_closed": pack(closed, known_cats, "val (known classes only)"),
+    }
+
+
+OUT_NAMES = {"train": "panoptic_train2017_openworld.json", "val_open": "panoptic_val2017_openworld_open.json",
+             "val_closed": "panoptic_val2017_openworld_closed.json"}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    default_root = Path(os.environ.get("DETECTRON2_DATASETS", "datasets")) / "coco"
+    ap.add_argument("--coco-root", default=str(default_root))
+    ap.add_argument("--unknown-list", default=None, help="one COCO class name per line (default: the paper's 16)")
+    ap.add_argument("--output", default=None, help="default: <coco-root>/annotations")
+    args = ap.parse_args(argv)
+    root = Path(args.coco_root)
+    out = Path(args.output) if args.output else root / "annotations"
+    unknown = coco_openworld_unknown(args.unknown_list)
+    found = {s: root / "annotations" / f"panoptic_{s}2017.json" for s in ("train", "val")}
+    found = {s: p for s, p in found.items() if p.is_file()}
+    if not found:
+        print(f"error: neither {root}/annotations/panoptic_train2017.json nor panoptic_val2017.json exists. "
+              "Expected the official COCO panoptic annotations under $DETECTRON2_DATASETS/coco "
+              "(annotations/panoptic_{train,val}2017.json, panoptic_{train,val}2017/).", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    counts, problems = {}, []
+    for split, path in found.items():
+        data = json.loads(path.read_text())
+        by_name = {c["name"]: c["id"] for c in data["categories"]}
+        missing = [u for u in unknown if u not in by_name]
+        if missing:
+            print(f"error: {path}: unknown classes {missing} are not categories of this file", file=sys.stderr)
+            return 2
+        unknown_ids = {by_name[u] for u in unknown}
+        n_in = len(data["images"])
+        for name, js in split_annotations(data, unknown_ids, split).items():
+            (out / OUT_NAMES[name]).write_text(json.dumps(js, sort_keys=True))
+            counts[name] = len(js["images"])
+            print(f"{name}: {counts[name]} images -> {out / OUT_NAMES[name]}")
+        if n_in == FULL[split] and args.unknown_list is None:
+            for name in (("train",) if split == "train" else ("val_open",)):
+                if counts[name] != EXPECTED[name]:
+                    problems.append(f"{name}: {counts[name]} images, the protocol says {EXPECTED[name]}")
+        else:
+            print(f"note: {path.name} has {n_in} images (official {FULL[split]}) or a custom unknown list: "
+                  "counts are not checked against the paper's")
+    if "train" not in found or "val" not in found:
+        print(f"note: partial input: only {sorted(found)} found under {root}/annotations")
+    if problems:
+        print("error: counts differ from the protocol: " + "; ".join(problems), file=sys.stderr)
+        return 1
+    (out / "openworld_counts.json").write_text(json.dumps(counts, sort_keys=True, indent=1) + "\n")
+    return 0

@@ -1,0 +1,319 @@
+"""The paper-tables plan runner behind ``tools/paper_tables.py`` (``make paper-tables``): the
+plan file, training every run (resumable, snapshots to commit), the tuning on ``val_open_tune``,
+evaluation and the tables. The tool's docstring describes the steps. Runs in a checkout (it
+starts ``tools/train_net.py`` and writes under ``docs/``)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from .. import jsonio
+from . import protocol as owp
+from . import tuning
+from .tables import markdown_tables
+
+REPO = Path(__file__).resolve().parents[2]  # the checkout (tools/, docs/, output/)
+
+
+@dataclass(frozen=True)
+class Run:
+    recipe: str
+    seed: int
+    config: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.recipe}_s{self.seed}"
+
+
+def load_plan(path: Path) -> tuple[list[Run], dict]:
+    """Runs in training order and the table specs of a plan file; checks that they agree."""
+    plan = yaml.safe_load(path.read_text())
+    runs = {f"{r}_s{s}": Run(r, int(s), spec["config"])
+            for r, spec in plan["recipes"].items() for s in spec["seeds"]}
+    order = plan.get("order") or list(runs)
+    unknown = [n for n in order if n not in runs]
+    if unknown:
+        raise SystemExit(f"{path}: order names runs that no recipe defines: {unknown}")
+    order += [n for n in runs if n not in order]
+    for t, spec in plan["tables"].items():
+        for row in spec["rows"]:
+            if row["recipe"] not in plan["recipes"]:
+                raise SystemExit(f"{path}: table {t} row {row['label']!r} names unknown recipe {row['recipe']!r}")
+    return [runs[n] for n in order], plan["tables"]
+
+
+def run_state(work: Path) -> str:
+    """``done``, ``partial`` (a checkpoint to resume) or ``new``."""
+    if (work / "model_final.pth").is_file() and (work / "train_done.json").is_file():
+        return "done"
+    if (work / "last_checkpoint").is_file():
+        return "partial"
+    return "new"
+
+
+def recorded(run: Run, docs: Path) -> dict | None:
+    """The committed metrics of a run finished earlier, on this machine or another one.
+
+    ``docs/paper_tables/runs/<run>/`` holds them with the run's config, log and train_info once
+    the run is trained and evaluated. The weights stay in ``output/`` (not committed), so on a
+    fresh clone such a run is not trained again: its record is the result. Delete the folder
+    to train and evaluate it again.
+    """
+    d = docs / "runs" / run.name
+    if not all((d / f).is_file() for f in ("metrics.json", "train_info.json", "log.txt", "config.yaml")):
+        return None
+
+    rec = json.loads((d / "metrics.json").read_text())
+    for r in rec.get("rows", {}).values():  # strict JSON writes NaN (no AUROC without a branch) as null
+        r.update(jsonio.nan_for_null({k: v for k, v in r.items() if k != "unknown_recall"}))
+    return rec
+
+
+def train_command(run: Run, work: Path, resume: bool) -> list[str]:
+    cmd = [sys.executable, "-W", "ignore", str(REPO / "tools" / "train_net.py"), "--config-file",
+           str(REPO / run.config)]
+    if resume:
+        cmd.append("--resume")
+    return cmd + ["SEED", str(run.seed), "OUTPUT_DIR", str(work)]
+
+
+def _git_commit() -> str:
+    """The code's commit (with ``+dirty`` when the working tree has changes), or ``unknown``."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return head + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def publish_run(run: Run, work: Path, docs: Path) -> None:
+    """Copy a run's config, log and train_info beside its metrics in ``docs``; its resume
+    snapshot (if any) is no longer needed."""
+    dst = docs / "runs" / run.name
+    dst.mkdir(parents=True, exist_ok=True)
+    for f in ("config.yaml", "log.txt", "train_info.json"):
+        if (work / f).is_file():
+            shutil.copyfile(work / f, dst / f)
+    shutil.rmtree(docs / "resume" / run.name, ignore_errors=True)
+
+
+SNAPSHOT_FILES = ("last_checkpoint", "config.yaml", "log.txt", "metrics.json", "started.json")
+
+
+def snapshot_partial(run: Run, work: Path, docs: Path) -> Path | None:
+    """Copy an interrupted run's last checkpoint, with its log, config, metrics and the command
+    that continues it, to ``docs/resume/<run>/`` (to commit, so that another machine resumes
+    it); ``None`` if the run has no checkpoint."""
+    if run_state(work) != "partial":
+        return None
+    ckpt = work / (work / "last_checkpoint").read_text().strip()
+    dst = docs / "resume" / run.name
+    shutil.rmtree(dst, ignore_errors=True)
+    dst.mkdir(parents=True)
+    shutil.copyfile(ckpt, dst / ckpt.name)
+    for f in SNAPSHOT_FILES:
+        if (work / f).is_file():
+            shutil.copyfile(work / f, dst / f)
+    cmd = train_command(run, work, resume=True)
+    started = json.loads((work / "started.json").read_text()) if (work / "started.json").is_file() else {}
+    (dst / "command.json").write_text(json.dumps({
+        "command": " ".join(["python"] + cmd[3:]).replace(str(REPO) + "/", ""),
+        "checkpoint": ckpt.name, "git_commit_at_start": started.get("git_commit", "unknown"),
+        "git_commit_at_snapshot": _git_commit()}, indent=2) + "\n")
+    return dst
+
+
+def restore_snapshot(run: Run, work: Path, docs: Path) -> bool:
+    """Put a committed resume snapshot of ``run`` into its empty work folder; True if done."""
+    src = docs / "resume" / run.name
+    if run_state(work) != "new" or not (src / "last_checkpoint").is_file():
+        return False
+    work.mkdir(parents=True, exist_ok=True)
+    for f in src.iterdir():
+        if f.name != "command.json":
+            shutil.copyfile(f, work / f.name)
+    print(f"[paper-tables] {run.name}: restored its checkpoint from {src}", flush=True)
+    return True
+
+
+def train_all(runs: list[Run], work_root: Path, docs: Path, jobs: int, threads: int) -> None:
+    """Train the runs that are not done, ``jobs`` at a time (subprocesses)."""
+    # Interrupted runs first (plan order among them): their checkpoints are progress that a new
+    # machine would lose, and finishing them first keeps at most `jobs` partial runs on disk.
+    resume, start = [], []
+    for r in runs:
+        restore_snapshot(r, work_root / r.name, docs)
+        state = run_state(work_root / r.name)
+        if state == "done":
+            publish_run(r, work_root / r.name, docs)
+        elif state == "partial":
+            resume.append(r)
+        elif recorded(r, docs) is not None:
+            print(f"[paper-tables] {r.name}: trained earlier, recorded in {docs / 'runs' / r.name} "
+                  "(delete that folder to train it again)", flush=True)
+        else:
+            start.append(r)
+    todo = resume + start
+    active: list[tuple[Run, subprocess.Popen, float, list[str], str]] = []
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    while todo or active:
+        while todo and len(active) < jobs:
+            run = todo.pop(0)
+            work = work_root / run.name
+            work.mkdir(parents=True, exist_ok=True)
+            state = run_state(work)
+            cmd = train_command(run, work, resume=state == "partial")
+            print(f"[paper-tables] train {run.name} ({'resume' if state == 'partial' else 'start'}): "
+                  f"{' '.join(cmd[3:])}", flush=True)
+            if not (work / "started.json").is_file():  # the code the run starts with, kept with its snapshots
+                (work / "started.json").write_text(json.dumps({"git_commit": _git_commit(),
+                                                               "command": " ".join(cmd[3:])}, indent=2))
+            out = open(work / "stdout.txt", "a")
+            active.append((run, subprocess.Popen(cmd, cwd=REPO, env=env, stdout=out, stderr=subprocess.STDOUT),
+                           time.time(), cmd, _git_commit()))  # the code the run starts with
+        time.sleep(5)
+        for item in list(active):
+            run, proc, start, cmd, commit = item
+            if proc.poll() is None:
+                continue
+            active.remove(item)
+            work = work_root / run.name
+            if proc.returncode != 0:
+                print(f"[paper-tables] {run.name} failed (exit {proc.returncode}); see {work / 'stdout.txt'}",
+                      flush=True)
+                continue
+            info = {"command": " ".join(["OMP_NUM_THREADS=" + str(threads), "python"] + cmd[3:]).replace(
+                        str(REPO) + "/", ""),
+                    "seed": run.seed, "config": run.config,
+                    "wall_s_last_segment": round(time.time() - start, 1),
+                    "segments": (work / "log.txt").read_text().count("Starting training from iteration")
+                    if (work / "log.txt").is_file() else 1,
+                    "threads": threads, "concurrent_jobs": jobs, "git_commit_at_start": commit}
+            (work / "train_done.json").write_text(json.dumps(info, indent=2))
+            (work / "train_info.json").write_text(json.dumps(info, indent=2))
+            publish_run(run, work, docs)
+            print(f"[paper-tables] {run.name} finished in {info['wall_s_last_segment']:.0f} s", flush=True)
+
+
+CLOSED, OPEN, TUNE = "shapes_ow_val_closed", "shapes_ow_val_open", "shapes_ow_val_open_tune"
+# The ``hierarchy_tuned`` mining mode: hierarchy mining with the K of the tuning grid that gives
+# the highest unknown PQ on val_open_tune, chosen per run; every run's object-mask threshold is
+# chosen on val_open_tune too (hyp2former.experiments.tuning); val_open is only read with them.
+TUNED = "hierarchy_tuned"
+
+
+def tune_object_threshold(work: Path, cache: Path) -> dict:
+    """Choose the run's object-mask threshold on val_open_tune; returns the trials and the choice."""
+
+    rec = tuning.tune_object_threshold(str(work), TUNE, cache=cache, log=lambda *a: None)
+    return {"split": TUNE, "mode": "closed", "grid": rec["grid"], "rule": rec["rule"], "trials": rec["trials"],
+            "chosen_object_mask_threshold": rec["chosen"]["object_mask_threshold"]}
+
+
+def tune_top_k(work: Path, cache: Path, object_threshold: float | None = None) -> dict:
+    """Choose K for ``hierarchy_tuned`` on val_open_tune; returns the trials and the choice."""
+
+    rec = tuning.tune_top_k(str(work), TUNE, object_threshold=object_threshold, cache=cache, log=lambda *a: None)
+    return {"split": TUNE, "grid": rec["grid"], "rule": rec["rule"], "trials": rec["trials"],
+            "chosen_top_k": rec["chosen"]["top_k"]}
+
+
+def _modes(tables: dict, recipe: str) -> list[str]:
+    return sorted({r["mining"] for t in tables.values() for r in t["rows"] if r["recipe"] == recipe})
+
+
+def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
+    """Every pass the tables need for one finished run (cached); writes its metrics.json."""
+
+    cache = work / "eval"
+    threshold = tune_object_threshold(work, cache)
+    t = threshold["chosen_object_mask_threshold"]
+    passes = {"closed__val_closed": owp.evaluate(str(work), "closed", CLOSED, cache, object_threshold=t)}
+    tuning = None
+    for mode in _modes(tables, run.recipe):
+        if mode == TUNED:
+            tuning = tune_top_k(work, cache, t)
+            k = tuning["chosen_top_k"]
+            passes[f"{mode}__val_closed"] = owp.evaluate(str(work), "hierarchy", CLOSED, cache, top_k=k,
+                                                          object_threshold=t)
+            passes[f"{mode}__val_open"] = owp.evaluate(str(work), "hierarchy", OPEN, cache, top_k=k,
+                                                        diagnostics=True, object_threshold=t)
+            continue
+        passes[f"{mode}__val_closed"] = owp.evaluate(str(work), mode, CLOSED, cache, object_threshold=t)
+        passes[f"{mode}__val_open"] = owp.evaluate(str(work), mode, OPEN, cache, diagnostics=True,
+                                                    object_threshold=t)
+    rows = {mode: owp.row(passes["closed__val_closed"], passes[f"{mode}__val_closed"], passes[f"{mode}__val_open"])
+            for mode in _modes(tables, run.recipe)}
+    out = {"run": run.name, "recipe": run.recipe, "seed": run.seed, "config": run.config,
+           "passes": {k: {"metrics": v["metrics"], "s_per_image": v["s_per_image"],
+                          "forward_reused": v.get("forward_reused", False)} for k, v in passes.items()},
+           "rows": rows}
+    out["object_threshold_tuning"] = threshold
+    if tuning is not None:
+        out["tuning"] = tuning
+    dst = docs / "runs" / run.name
+    dst.mkdir(parents=True, exist_ok=True)
+
+    (dst / "metrics.json").write_text(jsonio.dumps(out, indent=2, sort_keys=True))
+    return out
+
+
+def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: Path, plan: Path) -> dict:
+    """Evaluate the finished runs and write ``tables.md`` / ``tables.json`` in ``docs``."""
+
+    per_run = {}
+    for run in runs:
+        work = work_root / run.name
+        if run_state(work) == "done":
+            print(f"[paper-tables] evaluate {run.name}", flush=True)
+            per_run[run.name] = evaluate_run(run, tables, work, docs)
+        elif (rec := recorded(run, docs)) is not None:
+            print(f"[paper-tables] {run.name}: weights not here, metrics from its record", flush=True)
+            missing = [m for m in _modes(tables, run.recipe) if m not in rec["rows"]]
+            if missing:
+                print(f"[paper-tables] {run.name}: its record has no {missing} rows (evaluated by older "
+                      "code); those rows leave it out", flush=True)
+            per_run[run.name] = rec
+        else:
+            print(f"[paper-tables] {run.name}: not finished, left out of the tables", flush=True)
+    planned = {}
+    for r in runs:
+        planned.setdefault(r.recipe, []).append(r.seed)
+    result = {"plan": str(plan.relative_to(REPO)) if plan.is_relative_to(REPO) else str(plan), "tables": {}}
+    for tname, t in tables.items():
+        rows = []
+        for spec in t["rows"]:
+            seeds = planned.get(spec["recipe"], [])
+            got = {m["seed"]: m["rows"][spec["mining"]] for m in per_run.values()
+                   if m["recipe"] == spec["recipe"] and spec["mining"] in m["rows"]}
+            row = {**spec, "planned_seeds": len(seeds), "summary": owp.seed_summary(got),
+                   "object_threshold": {m["seed"]: m["object_threshold_tuning"]["chosen_object_mask_threshold"]
+                                        for m in per_run.values()
+                                        if m["recipe"] == spec["recipe"] and "object_threshold_tuning" in m}}
+            if spec["mining"] == TUNED:
+                row["chosen_top_k"] = {m["seed"]: m["tuning"]["chosen_top_k"] for m in per_run.values()
+                                       if m["recipe"] == spec["recipe"] and "tuning" in m}
+            rows.append(row)
+        result["tables"][tname] = {"title": t["title"], "rows": rows}
+    docs.mkdir(parents=True, exist_ok=True)
+
+    (docs / "tables.json").write_text(jsonio.dumps(result, indent=2, sort_keys=True, default=str))
+
+    (docs / "tables.md").write_text(markdown_tables(result, "python tools/paper_tables.py"))
+    print(f"[paper-tables] wrote {docs / 'tables.md'} and {docs / 'tables.json'}", flush=True)
+    return result
+
+

@@ -1,0 +1,70 @@
+"""Choose mining settings on ``val_open_tune`` (never on ``val_open``), writing what was tried.
+
+    python tools/tune_mining.py --model RUN_DIR_OR_ZOO_NAME [--top-k 1,2,3,4,6] [--beta 1]
+        [--object-threshold T] [--dataset shapes_ow_val_open_tune] [--output docs/paper_tables/tuning/NAME.json]
+
+Evaluates hierarchy mining for every (K, β) of the grid on the tuning split and picks the
+setting with the highest unknown PQ there (ties: the smaller K, then the β closest to the
+paper's rule, 1 on small class sets).
+
+    python tools/tune_mining.py --model RUN --object-thresholds 0.8,0.6,0.4,0.25 [--output ...]
+
+instead sweeps ``MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD`` (the known queries' score
+threshold) in closed mode and picks the highest known PQ there (ties: the higher threshold).
+Every trial, the choice and the rule go to the output JSON
+(:mod:`hyp2former.experiments.tuning`, which ``tools/paper_tables.py`` uses too); a report split
+is refused.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .. import jsonio
+from ..evaluation.progress import show_inference_progress
+from . import tuning
+
+__all__ = ["main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line of ``tools/tune_mining.py`` (this module's docstring)."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", required=True, help="training output folder or zoo name")
+    ap.add_argument("--dataset", default=tuning.TUNING_SPLIT)
+    ap.add_argument("--top-k", default=",".join(map(str, tuning.TOP_K_GRID)), help="comma-separated K values")
+    ap.add_argument("--beta", default="", help="comma-separated β values (default: the config's)")
+    ap.add_argument("--object-threshold", type=float, default=None,
+                    help="the object-mask threshold of the K / β sweep (default: the config's)")
+    ap.add_argument("--object-thresholds", default="",
+                    help="comma-separated object-mask thresholds: sweep those in closed mode instead")
+    ap.add_argument("--output", default="")
+    args = ap.parse_args(argv)
+    try:
+        tuning.check_split(args.dataset)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
+    show_inference_progress()
+    out, path, what = _sweep(args, Path(args.model).name.replace("/", "__"))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(jsonio.dumps(out, indent=2))
+    print(f"[tune] chose {what}; wrote {path}")
+    return 0
+
+
+def _sweep(args: argparse.Namespace, stem: str) -> tuple[dict, Path, str]:
+    """The record, its path and the choice in words, of the sweep ``args`` ask for."""
+    if args.object_thresholds:
+        out = tuning.tune_object_threshold(args.model, args.dataset,
+                                           tuple(float(t) for t in args.object_thresholds.split(",")))
+        path = Path(args.output or f"output/tuning/{stem}_threshold.json")
+        what = f"object threshold {out['chosen']['object_mask_threshold']:g}"
+    else:
+        betas = tuple(float(b) for b in args.beta.split(",")) if args.beta else (None,)
+        out = tuning.tune_top_k(args.model, args.dataset, tuple(int(k) for k in args.top_k.split(",")), betas,
+                                args.object_threshold)
+        path = Path(args.output or f"output/tuning/{stem}.json")
+        beta = out["chosen"]["beta"]
+        what = f"K = {out['chosen']['top_k']}" + ("" if beta is None else f", β = {beta:g}")
+    return out, path, what

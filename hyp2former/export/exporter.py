@@ -1,0 +1,178 @@
+"""Export a built ``Hyp2Former`` model: two graphs (network, post-processing) and ``runtime.json``.
+
+* ``onnx``: the exporter of ``torch.onnx`` built on ``torch.export`` (opset 18), with dynamic
+  height and width (any multiple of the size divisibility), checked by ``onnx.checker``.
+* ``torchscript``: ``torch.jit.trace``. Every size in both graphs is read from tensor shapes
+  (the post-processing takes its two sizes as empty ``[H, W, 0]`` tensors), so the traced
+  graphs follow the input size too.
+
+After writing, every graph is run at every requested size beside the eager model and the
+largest absolute difference of each output is recorded in ``runtime.json`` (``checked``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from ..jsonio import dumps
+from .modules import ExportableNetwork, ExportablePostprocess, size_carrier
+from .spec import runtime_spec
+
+__all__ = ["FORMATS", "export_model", "example_inputs"]
+
+logger = logging.getLogger(__name__)
+
+FORMATS = ("onnx", "torchscript")
+OPSET = 18
+MAX_SIDE = 4096  # the largest padded side the dynamic ONNX graphs accept
+
+
+def _require(module: str, extra: str = "deploy"):
+    try:
+        return __import__(module)
+    except ImportError as e:
+        raise ImportError(f"exporting needs {module!r}: pip install 'hyp2former[{extra}]' "
+                          f"(or pip install onnx onnxscript onnxruntime)") from e
+
+
+def example_inputs(net: ExportableNetwork, padded_hw: tuple[int, int], seed: int = 0) -> torch.Tensor:
+    """A reproducible normalised input ``[1, 3, H, W]`` for tracing and checking."""
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn((1, 3, *padded_hw), generator=g)
+
+
+def _post_args(outs: tuple[torch.Tensor, ...], image_hw: tuple[int, int], out_hw: tuple[int, int]) -> tuple:
+    hyp = outs[2:]
+    return (outs[0], outs[1], torch.tensor(image_hw), torch.tensor(out_hw), *hyp)
+
+
+def _check_sizes(sizes: list[tuple[int, int]], div: int) -> None:
+    if not sizes:
+        raise ValueError("give at least one padded input size (HxW)")
+    for h, w in sizes:
+        if h < div or w < div or h % div or w % div or max(h, w) > MAX_SIDE:
+            raise ValueError(f"size {h}x{w}: height and width must be multiples of the size divisibility {div}, "
+                             f"between {div} and {MAX_SIDE}")
+
+
+def _onnx(net: ExportableNetwork, post: ExportablePostprocess, out: Path, sizes, div: int) -> dict[str, str]:
+    _require("onnx")
+    _require("onnxscript")
+    import onnx
+
+    for name in ("onnxscript", "onnx_ir"):  # their graph-optimisation notes, one per folded node
+        logging.getLogger(name).setLevel(logging.ERROR)
+    x = example_inputs(net, sizes[0])
+    with torch.no_grad():
+        outs = net(x)
+    hd = torch.export.Dim("h_blocks", min=1, max=MAX_SIDE // div)
+    wd = torch.export.Dim("w_blocks", min=1, max=MAX_SIDE // div)
+    files = {"network": "network.onnx", "postprocess": "postprocess.onnx"}
+    logger.info("exporting the network to %s", out / files["network"])
+    torch.onnx.export(net, (x,), str(out / files["network"]), dynamo=True, opset_version=OPSET,
+                      input_names=["image"], output_names=list(net.output_names),
+                      dynamic_shapes={"image": {2: div * hd, 3: div * wd}}, external_data=False,
+                      verbose=False)
+    mh = torch.export.Dim("mask_h", min=1, max=MAX_SIDE)
+    mw = torch.export.Dim("mask_w", min=1, max=MAX_SIDE)
+    args = _post_args(outs, tuple(sizes[0]), tuple(sizes[0]))
+    dyn = {"pred_logits": None, "pred_masks": {2: mh, 3: mw}, "image_hw": None, "out_hw": None}
+    if len(args) == 6:
+        dyn.update(hyp_embed=None, hyp_proxies=None)
+    logger.info("exporting the post-processing to %s", out / files["postprocess"])
+    torch.onnx.export(post, args, str(out / files["postprocess"]), dynamo=True, opset_version=OPSET,
+                      input_names=list(post.input_names), output_names=["panoptic", "first", "category", "isthing",
+                                                                        "score", "area"],
+                      dynamic_shapes=dyn, external_data=False, verbose=False)
+    for f in files.values():
+        onnx.checker.check_model(str(out / f), full_check=True)
+    return files
+
+
+def _torchscript(net: ExportableNetwork, post: ExportablePostprocess, out: Path, sizes) -> dict[str, str]:
+    x = example_inputs(net, sizes[0])
+    with torch.no_grad():
+        traced = torch.jit.trace(net, (x,), check_trace=False)
+        outs = net(x)
+        carriers = _post_args(outs, tuple(sizes[0]), tuple(sizes[0]))
+        carriers = (*carriers[:2], size_carrier(sizes[0]), size_carrier(sizes[0]), *carriers[4:])
+        post_traced = torch.jit.trace(post, carriers, check_trace=False)
+    files = {"network": "network.pt", "postprocess": "postprocess.pt"}
+    traced.save(str(out / files["network"]))
+    post_traced.save(str(out / files["postprocess"]))
+    return files
+
+
+def export_model(model: nn.Module, cfg, meta, output_dir: str | Path, fmt: str = "onnx",
+                 sizes: list[tuple[int, int]] | None = None) -> dict:
+    """Export ``model`` (built from ``cfg``, weights loaded) to ``output_dir``.
+
+    Args:
+        model: a ``Hyp2Former`` model.
+        cfg: its config.
+        meta: the metadata that names its classes.
+        output_dir: created if needed; gets the graphs and ``runtime.json``.
+        fmt: ``onnx`` or ``torchscript``.
+        sizes: padded input sizes ``(H, W)`` (multiples of the size divisibility): the first is
+            traced, all are checked; default: the test size, padded.
+
+    Returns:
+        The ``runtime.json`` content.
+    """
+    if fmt not in FORMATS:
+        raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")
+    model = model.eval()
+    div = int(model.size_divisibility)
+    if sizes is None:
+        side = -(-int(cfg.INPUT.MIN_SIZE_TEST) // div) * div
+        sizes = [(side, side)]
+    sizes = [tuple(int(v) for v in s) for s in sizes]
+    _check_sizes(sizes, div)
+    out = Path(output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    net = ExportableNetwork(model).eval()
+    with torch.no_grad():
+        probe = net(example_inputs(net, sizes[0]))
+    stride = sizes[0][0] // probe[1].shape[-2]
+    if stride * probe[1].shape[-2] != sizes[0][0] or stride * probe[1].shape[-1] != sizes[0][1]:
+        raise ValueError(f"masks {tuple(probe[1].shape[-2:])} are not an integer stride of the input {sizes[0]}")
+    post = ExportablePostprocess(model, stride).eval()
+    files = _onnx(net, post, out, sizes, div) if fmt == "onnx" else _torchscript(net, post, out, sizes)
+    spec = runtime_spec(cfg, model, meta, files, fmt, sizes, mask_stride=stride)
+    spec["checked"] = check_export(out, spec, net, post, sizes)
+    (out / "runtime.json").write_text(dumps(spec, indent=1) + "\n")
+    return spec
+
+
+def check_export(out: Path, spec: dict, net: ExportableNetwork, post: ExportablePostprocess,
+                 sizes: list[tuple[int, int]]) -> list[dict]:
+    """Run the exported graphs at each padded size beside the eager modules (the post-processing
+    on the eager network's outputs, for an image smaller than the padding shown at a third
+    size): per size, the largest absolute difference of each output."""
+    from hyp2former_runtime.backends import load_backend
+
+    backend = load_backend(out, spec)
+    report = []
+    div = int(spec["input"]["size_divisibility"])
+    for h, w in sizes:
+        x = example_inputs(net, (h, w), seed=1)
+        # An image inside the padding, shown at another size: both resizes of the masks run.
+        image_hw = (h - div // 2, w - div // 2) if div > 1 else (h, w)
+        out_hw = (image_hw[0] * 3 // 2, image_hw[1] * 5 // 4)
+        with torch.no_grad():
+            eager = net(x)
+            eager_post = post(*_post_args(eager, image_hw, out_hw))
+        got = backend.network(x.numpy(), (h, w))
+        got_post = backend.postprocess([t.numpy() for t in eager], image_hw, out_hw, (h, w))
+        diffs = {n: float(abs(torch.as_tensor(g).double() - e.double()).max())
+                 for n, g, e in zip(spec["network_outputs"], got, eager)}
+        post_diffs = {n: float(abs(torch.as_tensor(g).double() - e.double()).max())
+                      for n, g, e in zip(spec["postprocess_outputs"], got_post, eager_post)}
+        report.append({"size": [h, w], "network_max_abs_diff": diffs, "postprocess_max_abs_diff": post_diffs})
+        logger.info("checked %dx%d: %s", h, w, json.dumps(diffs))
+    return report

@@ -1,0 +1,130 @@
+"""The two exported graphs of a ``Hyp2Former`` model: the network and its post-processing.
+
+Both are thin ``nn.Module`` views of a built model that reuse its parts; nothing of the model's
+inference is written a second time here:
+
+* :class:`ExportableNetwork`: the normalised, padded image ``[1, 3, H, W]`` -> the per-query
+  outputs (class logits, mask logits and, with the hyperbolic branch, the query embeddings and
+  the node proxies, which do not depend on the image and are stored as a constant).
+* :class:`ExportablePostprocess`: those outputs -> the panoptic map and per-query segment
+  arrays, through the model's own :class:`~hyp2former.modeling.PanopticInference` (its
+  fixed-shape :meth:`~hyp2former.modeling.PanopticInference.dense` merge) and its registered
+  inference hook (the unknown mining), on masks resized by the one resize rule of inference
+  (:func:`~hyp2former.modeling.mask_resize.masks_at_output`).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from ..modeling.mask_resize import masks_at_output
+
+__all__ = ["ExportableNetwork", "ExportablePostprocess", "NETWORK_OUTPUTS", "POSTPROCESS_OUTPUTS",
+           "postprocess_inputs", "size_carrier"]
+
+NETWORK_OUTPUTS = ("pred_logits", "pred_masks", "hyp_embed", "hyp_proxies")
+POSTPROCESS_OUTPUTS = ("panoptic", "first", "category", "isthing", "score", "area")
+
+
+def postprocess_inputs(hyperbolic: bool) -> tuple[str, ...]:
+    """Names of the post-processing graph's inputs, in order."""
+    return ("pred_logits", "pred_masks", "image_hw", "out_hw") + (("hyp_embed", "hyp_proxies") if hyperbolic else ())
+
+
+def _size(hw: Tensor) -> tuple:
+    """``(H, W)`` from a ``[2]`` long tensor (ONNX: read as values), or from the shape of an empty
+    ``[H, W, 0]`` tensor (TorchScript: a traced graph keeps values read from tensors as
+    constants, but follows sizes read from shapes)."""
+    if hw.dim() == 3:
+        return hw.shape[0], hw.shape[1]
+    ih, iw = hw.tolist()
+    return ih, iw
+
+
+def size_carrier(hw: tuple[int, int]) -> Tensor:
+    """The empty ``[H, W, 0]`` tensor that gives a traced post-processing graph a size."""
+    return torch.empty((int(hw[0]), int(hw[1]), 0), dtype=torch.uint8)
+
+
+class ExportableNetwork(nn.Module):
+    """The network of a ``Hyp2Former`` model, image to per-query outputs.
+
+    ``forward(image)``: ``image`` ``[1, 3, H, W]`` float32, normalised (``(x - mean) / std`` in
+    the model's input format) and zero-padded to a multiple of the size divisibility. Returns
+    ``pred_logits [1, Q, K+1]``, ``pred_masks [1, Q, H/4, W/4]`` and, with the hyperbolic branch,
+    ``hyp_embed [1, Q, D]`` (Lorentz space components) and ``hyp_proxies [P, D]``.
+    """
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.backbone = model.backbone
+        self.sem_seg_head = model.sem_seg_head
+        self.hyperbolic = model.hyperbolic
+        if self.hyperbolic is not None:
+            with torch.no_grad():
+                proxies = self.hyperbolic.proxies(self.hyperbolic.curvature()).detach().clone()
+            self.register_buffer("proxies", proxies, persistent=False)
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return NETWORK_OUTPUTS if self.hyperbolic is not None else NETWORK_OUTPUTS[:2]
+
+    def forward(self, image: Tensor) -> tuple[Tensor, ...]:
+        outputs = self.sem_seg_head(self.backbone(image))
+        if self.hyperbolic is None:
+            return outputs["pred_logits"], outputs["pred_masks"]
+        emb = self.hyperbolic.embed_head(outputs["query_embed"], self.hyperbolic.curvature())
+        return outputs["pred_logits"], outputs["pred_masks"], emb, self.proxies
+
+
+class ExportablePostprocess(nn.Module):
+    """The panoptic inference of a ``Hyp2Former`` model, with its unknown mining.
+
+    Args:
+        model: a built ``Hyp2Former`` (its ``panoptic_inference``, ``inference_hook`` and
+            ``hyperbolic`` branch are used as they are).
+        mask_stride: padded input size / mask size (4).
+
+    ``forward(pred_logits [1, Q, K+1], pred_masks [1, Q, h, w], image_hw [2] long, out_hw [2] long,
+    hyp_embed [1, Q, D], hyp_proxies [P, D])`` (the last two with the hyperbolic branch only):
+    ``image_hw`` is the resized image inside the padded input, ``out_hw`` the size to return
+    (the original image's); for tracing, each may instead be an empty ``[H, W, 0]`` tensor
+    (:func:`size_carrier`). Returns ``panoptic [H_out, W_out]`` int32 and per query ``[Q]``:
+    ``first`` int32, ``category`` long, ``isthing`` bool, ``score`` float32, ``area`` long (see
+    :meth:`~hyp2former.modeling.PanopticInference.dense`).
+    """
+
+    def __init__(self, model: nn.Module, mask_stride: int = 4) -> None:
+        super().__init__()
+        self.panoptic_inference = model.panoptic_inference
+        self.inference_hook = model.inference_hook
+        self.hyperbolic = model.hyperbolic
+        self.mask_stride = mask_stride
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return postprocess_inputs(self.hyperbolic is not None)
+
+    def forward(self, pred_logits: Tensor, pred_masks: Tensor, image_hw: Tensor, out_hw: Tensor,
+                hyp_embed: Tensor | None = None, hyp_proxies: Tensor | None = None) -> tuple[Tensor, ...]:
+        h, w = pred_masks.shape[-2:]
+        ih, iw = _size(image_hw)
+        oh, ow = _size(out_hw)
+        if not torch.jit.is_tracing():  # (the exporter's bounds for its symbolic sizes)
+            for size, bound in ((ih, self.mask_stride * h), (iw, self.mask_stride * w)):
+                torch._check(size >= 1)
+                torch._check(size <= bound)
+            torch._check(oh >= 1)
+            torch._check(ow >= 1)
+        masks = masks_at_output(pred_masks[0], (self.mask_stride * h, self.mask_stride * w), (ih, iw), (oh, ow),
+                                always_resize=True)
+        known = self.panoptic_inference.select_known(pred_logits)  # [1, Q]
+        extra = None
+        if self.inference_hook is not None:
+            distances = None
+            if self.hyperbolic is not None and hyp_embed is not None and hyp_proxies is not None:
+                distances = self.hyperbolic.distances(hyp_embed, hyp_proxies, dense=True)  # [1, Q, P]
+            extra = self.inference_hook(pred_logits, known.keep, distances)
+        return self.panoptic_inference.dense(pred_logits[0], masks, None if extra is None else extra.image(0),
+                                             known.image(0))

@@ -1,0 +1,92 @@
+"""``python -m hyp2former_runtime MODEL_DIR IMAGE... --output DIR``: run an exported model on
+image files; writes COCO panoptic PNGs (``panoptic/``), ``predictions.json`` (dataset category
+ids, the input of ``python -m hyp2former.evaluate``) and, with ``--draw``, overlays
+(``drawn/``). Needs NumPy, OpenCV and the export's engine only."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .panoptic_codec import id2rgb
+from .runtime import PanopticRuntime
+
+UNKNOWN_OUTLINE = (0, 0, 255)  # BGR red
+
+
+def draw(image_bgr: np.ndarray, result: dict, colors: dict[int, tuple[int, int, int]]) -> np.ndarray:
+    """The image with each segment blended in its class colour; unknowns outlined in red."""
+    import cv2
+
+    pan = result["panoptic_seg"]
+    overlay = image_bgr.copy()
+    for s in result["segments_info"]:
+        mask = pan == s["id"]
+        rgb = colors.get(s["category_id"], (128, 128, 128))
+        overlay[mask] = np.asarray(rgb[::-1], dtype=np.uint8)
+    out = cv2.addWeighted(image_bgr, 0.5, overlay, 0.5, 0.0)
+    for s in result["segments_info"]:
+        if s["unknown"]:
+            contours, _ = cv2.findContours((pan == s["id"]).astype(np.uint8), cv2.RETR_EXTERNAL,
+                                           cv2.CHAIN_APPROX_NONE)
+            cv2.drawContours(out, contours, -1, UNKNOWN_OUTLINE, 1)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hyp2former_runtime", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("model", help="export folder (graphs + runtime.json)")
+    ap.add_argument("images", nargs="+", help="image files (or one folder of images)")
+    ap.add_argument("--output", required=True, help="output folder")
+    ap.add_argument("--draw", action="store_true", help="also write overlays to OUTPUT/drawn/")
+    ap.add_argument("--threads", type=int, default=None, help="intra-op threads (default: the engine's)")
+    ap.add_argument("--providers", nargs="*", default=None,
+                    help="ONNX Runtime execution providers, in order (default: CPUExecutionProvider)")
+    args = ap.parse_args(argv)
+    import cv2
+
+    files = [Path(p) for p in args.images]
+    if len(files) == 1 and files[0].is_dir():
+        files = sorted(p for p in files[0].iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg"))
+    missing = [str(p) for p in files if not p.is_file()]
+    if missing:
+        print(f"error: no such image file(s): {missing}", file=sys.stderr)
+        return 2
+    runtime = PanopticRuntime(args.model, providers=args.providers, threads=args.threads)
+    to_dataset = runtime.dataset_ids()
+    out = Path(args.output)
+    (out / "panoptic").mkdir(parents=True, exist_ok=True)
+    if args.draw:
+        (out / "drawn").mkdir(parents=True, exist_ok=True)
+    annotations, start, last = [], time.perf_counter(), 0.0
+    for i, path in enumerate(files, 1):
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is None:
+            print(f"error: {path} is not an image OpenCV can read", file=sys.stderr)
+            return 2
+        result = runtime(image)
+        cv2.imwrite(str(out / "panoptic" / f"{path.stem}.png"), id2rgb(result["panoptic_seg"])[..., ::-1])
+        annotations.append({"image_id": path.stem, "file_name": f"{path.stem}.png", "segments_info": [
+            {"id": s["id"], "category_id": to_dataset[s["category_id"]], "score": round(float(s["score"]), 4)}
+            for s in result["segments_info"]]})
+        if args.draw:
+            cv2.imwrite(str(out / "drawn" / f"{path.stem}.png"), draw(image, result, runtime.colors()))
+        now = time.perf_counter() - start
+        if now - last >= 5.0 or i == len(files):
+            rate = i / now
+            print(f"[runtime] {i}/{len(files)} images, {rate:.2f} img/s, ETA {(len(files) - i) / rate:.0f} s",
+                  flush=True)
+            last = now
+    (out / "predictions.json").write_text(json.dumps({"annotations": annotations}, sort_keys=True))
+    print(f"[runtime] wrote {out / 'predictions.json'} and {out / 'panoptic'}/ ({len(files)} images)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,312 @@
+"""Export for deployment: exported graphs against the eager model, the runtime's panoptic result
+against ``DefaultPredictor``'s, exported PQ against eager PQ, the runtime without detectron2 or
+torch, and the NumPy resize against Pillow's. Each comparison has a negative control."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import onnx
+import pytest
+import torch
+from detectron2.data import DatasetCatalog, MetadataCatalog
+from detectron2.data import transforms as T
+from detectron2.engine import DefaultPredictor
+from detectron2.modeling import build_model
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from PIL import Image
+
+from conftest import REPO, TEST_DATA, tiny_cfg
+from hyp2former import model_zoo
+from hyp2former.export import export_model
+from hyp2former.export.exporter import OPSET
+from hyp2former.export.modules import ExportableNetwork
+from hyp2former.model_zoo.regression import open_world_gt, subset_dataset
+from hyp2former_runtime import PanopticRuntime, resize_bilinear, shortest_edge_size
+from hyp2former_runtime.backends import load_backend
+
+MODELS = model_zoo.list_models()
+TOL = 1e-4  # fp32 exported vs eager network outputs
+PIXEL_TOL = 1e-4  # share of pixels where exported and eager panoptic maps may differ (near ties)
+COCO_PHOTOS = sorted((TEST_DATA / "coco_panoptic_sample" / "val2017").glob("*.jpg"))
+SEGMENT_KEYS = ("id", "category_id", "isthing", "query")
+ZOO_SIZES = ("128x128", "96x160")
+
+
+# ---------------------------------------------------------------- preprocessing (no model)
+
+@settings(max_examples=60, deadline=None)
+@given(h=st.integers(1, 40), w=st.integers(1, 40), nh=st.integers(1, 60), nw=st.integers(1, 60),
+       seed=st.integers(0, 2**16))
+def test_resize_is_pillows_bilinear_bit_for_bit(h, w, nh, nw, seed):
+    img = np.random.default_rng(seed).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    want = np.asarray(Image.fromarray(img).resize((nw, nh), Image.BILINEAR))
+    assert np.array_equal(resize_bilinear(img, nh, nw), want)
+
+
+def test_resize_negative_control_opencv_is_not_pillow():
+    """The bit-exact check can fail: OpenCV's bilinear (no antialiasing) differs from Pillow's."""
+    img = np.random.default_rng(0).integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    want = np.asarray(Image.fromarray(img).resize((21, 16), Image.BILINEAR))
+    assert not np.array_equal(cv2.resize(img, (21, 16), interpolation=cv2.INTER_LINEAR), want)
+    assert np.array_equal(resize_bilinear(img, 16, 21), want)
+
+
+@settings(max_examples=80, deadline=None)
+@given(h=st.integers(8, 3000), w=st.integers(8, 3000), short=st.integers(16, 1024), longest=st.integers(64, 2048))
+def test_shortest_edge_size_is_detectron2s(h, w, short, longest):
+    assert shortest_edge_size(h, w, short, longest) == T.ResizeShortestEdge.get_output_shape(h, w, short, longest)
+
+
+# ---------------------------------------------------------------- tiny models, both formats
+
+def _tiny_model(base: str, seed: int = 0):
+    torch.manual_seed(seed)
+    cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "hierarchy" if "hyp2former" in base else "all_remaining",
+                    "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.3"], base=base)
+    model = build_model(cfg).eval()
+    return cfg, model
+
+
+@pytest.fixture(scope="module", params=["mask2former_mnv2", "hyp2former_mnv2"])
+def tiny_torchscript(request, tmp_path_factory, tiny_root):
+    cfg, model = _tiny_model(f"configs/shapes_ow/{request.param}.yaml")
+    folder = tmp_path_factory.mktemp(f"{request.param}_ts")
+    spec = export_model(model, cfg, MetadataCatalog.get(cfg.DATASETS.TEST[0]), folder, "torchscript",
+                        sizes=[(64, 64), (96, 64)])
+    return request.param, model, folder, spec
+
+
+def _network_diff(backend, net: ExportableNetwork, hw: tuple[int, int]) -> float:
+    x = torch.randn((1, 3, *hw), generator=torch.Generator().manual_seed(5))
+    with torch.no_grad():
+        eager = net(x)
+    got = backend.network(x.numpy(), hw)
+    assert len(got) == len(eager)
+    return max(float((torch.as_tensor(g) - e).abs().max()) for g, e in zip(got, eager))
+
+
+def _check_network(folder: Path, spec: dict, model, perturbed, sizes, unseen) -> None:
+    """The export's own check rows at ``sizes``, a size it never saw, and a perturbed model."""
+    assert [r["size"] for r in spec["checked"]] == [list(s) for s in sizes]
+    for row in spec["checked"]:
+        assert max(row["network_max_abs_diff"].values()) < TOL, row
+        assert row["postprocess_max_abs_diff"]["panoptic"] == 0, row
+    backend = load_backend(folder, spec)
+    net = ExportableNetwork(model).eval()
+    assert len(spec["network_outputs"]) == (4 if model.hyperbolic is not None else 2)
+    for hw in (*sizes, unseen):
+        assert _network_diff(backend, net, hw) < TOL, hw
+    # Negative control: a perturbed weight in the eager model is seen. (The bias: the decoder's
+    # output is layer-normed, so a uniform shift of a weight row would not be.)
+    with torch.no_grad():
+        perturbed.sem_seg_head.predictor.class_embed.bias[0].add_(0.01)
+    assert _network_diff(backend, ExportableNetwork(perturbed).eval(), sizes[0]) > TOL
+
+
+def test_torchscript_network_equals_eager_at_two_sizes(tiny_torchscript):
+    name, model, folder, spec = tiny_torchscript
+    perturbed = _tiny_model(f"configs/shapes_ow/{name}.yaml")[1]
+    _check_network(folder, spec, model, perturbed, [(64, 64), (96, 64)], (64, 128))
+
+
+def test_export_rejects_sizes_that_are_not_multiples(tiny_root, tmp_path):
+    cfg, model = _tiny_model("configs/shapes_ow/mask2former_mnv2.yaml")
+    with pytest.raises(ValueError, match="multiples of the size divisibility 32"):
+        export_model(model, cfg, MetadataCatalog.get(cfg.DATASETS.TEST[0]), tmp_path, "onnx", sizes=[(70, 64)])
+    r = subprocess.run([sys.executable, "tools/export_model.py", "--config-file", "zoo://shapes_ow/mask2former_mnv2",
+                        "--output", str(tmp_path / "x"), "--sizes", "70x64"], cwd=REPO, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 2 and "multiples of the size divisibility" in r.stderr, r.stderr[-2000:]
+
+
+# ---------------------------------------------------------------- the zoo models, end to end
+
+@pytest.fixture(scope="module")
+def zoo_exports(tmp_path_factory):
+    """Both zoo models exported once to ONNX with the documented command."""
+    out = {}
+    for name in MODELS:
+        folder = tmp_path_factory.mktemp(name.replace("/", "_"))
+        r = subprocess.run([sys.executable, "-W", "ignore", "tools/export_model.py", "--config-file", f"zoo://{name}",
+                            "--format", "onnx", "--output", str(folder), "--sizes", *ZOO_SIZES], cwd=REPO,
+                           capture_output=True, text=True, timeout=900)
+        assert r.returncode == 0, r.stderr[-3000:]
+        out[name] = folder
+    return out
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_onnx_network_equals_eager_at_two_sizes(zoo_exports, name):
+    folder = zoo_exports[name]
+    spec = json.loads((folder / "runtime.json").read_text())
+    _check_network(folder, spec, model_zoo.get(name), model_zoo.get(name), [(128, 128), (96, 160)], (160, 224))
+    for f in spec["files"].values():
+        m = onnx.load(str(folder / f))
+        onnx.checker.check_model(m, full_check=True)
+        assert max(o.version for o in m.opset_import if o.domain in ("", "ai.onnx")) >= 17
+    assert OPSET >= 17
+
+
+def _images(n: int = 32) -> list[Path]:
+    recs = DatasetCatalog.get(subset_dataset("val_open"))[:n]
+    return [Path(r["file_name"]) for r in recs] + COCO_PHOTOS
+
+
+def _compare(predictor, runtime, files) -> list[str]:
+    """Differences between the runtime's and the predictor's panoptic results, one line each."""
+    problems = []
+    for f in files:
+        img = cv2.imread(str(f))
+        pan, infos = predictor(img)["panoptic_seg"]
+        got = runtime(img)
+        a = [tuple(s[k] for k in SEGMENT_KEYS) for s in infos]
+        b = [tuple(s[k] for k in SEGMENT_KEYS) for s in got["segments_info"]]
+        if a != b:
+            problems.append(f"{f.name}: segments {a} vs {b}")
+            continue
+        unknown_id = runtime.unknown_id
+        if [s["category_id"] == unknown_id for s in infos] != [s["unknown"] for s in got["segments_info"]]:
+            problems.append(f"{f.name}: unknown flags differ")
+        if any(abs(s["score"] - t["score"]) > 1e-4 for s, t in zip(infos, got["segments_info"])):
+            problems.append(f"{f.name}: scores differ")
+        share = float((pan.numpy() != got["panoptic_seg"]).mean())
+        if share > PIXEL_TOL:
+            problems.append(f"{f.name}: {share:.2e} of the pixels differ")
+    return problems
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_runtime_equals_default_predictor(zoo_exports, name):
+    """32 shapes_ow val_open images (unknowns included) and the two real COCO photos (resized by
+    the runtime's own NumPy resize)."""
+    files = _images()
+    runtime = PanopticRuntime(zoo_exports[name])
+    cfg = model_zoo.get_config(name)
+    predictor = DefaultPredictor(cfg)
+    assert _compare(predictor, runtime, files) == []
+    assert any(s["unknown"] for f in files[:32] for s in runtime(cv2.imread(str(f)))["segments_info"])
+    # Negative control: perturb one weight of the eager model.
+    with torch.no_grad():
+        predictor.model.sem_seg_head.predictor.class_embed.bias[0].add_(3.0)
+    assert _compare(predictor, runtime, files) != []
+
+
+def _score(pred_dir: Path, meta, split: str, work: Path, open_world: bool) -> dict:
+    from hyp2former.evaluation.panoptic_files import evaluate_files
+
+    gt = open_world_gt(meta, work / "gt.json") if open_world else meta.panoptic_json
+    return evaluate_files(gt, meta.panoptic_root, pred_dir / "predictions.json", pred_dir / "panoptic",
+                          unknown="unknown" if open_world else None, workers=0, subset=False)["percent"]
+
+
+def _runtime_predictions(folder: Path, ds: str, out: Path) -> Path:
+    from hyp2former_runtime.__main__ import main
+
+    files = [r["file_name"] for r in DatasetCatalog.get(ds)]
+    assert main([str(folder), *files, "--output", str(out)]) == 0
+    # The runtime names images by file stem; the GT by image id.
+    preds = json.loads((out / "predictions.json").read_text())
+    ids = {Path(r["file_name"]).stem: r["image_id"] for r in DatasetCatalog.get(ds)}
+    for a in preds["annotations"]:
+        a["image_id"] = ids[a["image_id"]]
+    (out / "predictions.json").write_text(json.dumps(preds))
+    return out
+
+
+def _perturbed_copy(folder: Path, out: Path) -> Path:
+    """The export with one weight of the ONNX network changed."""
+    out.mkdir()
+    m = onnx.load(str(folder / "network.onnx"))
+    named = [t for t in m.graph.initializer if "class_embed" in t.name and "bias" in t.name]
+    assert len(named) == 1, [t.name for t in m.graph.initializer if "class" in t.name]
+    init = named[0]
+    arr = onnx.numpy_helper.to_array(init).copy()
+    arr[0] += 3.0  # the first known class
+    init.CopyFrom(onnx.numpy_helper.from_array(arr, init.name))
+    onnx.save(m, str(out / "network.onnx"))
+    for f in ("postprocess.onnx", "runtime.json"):
+        (out / f).write_bytes((folder / f).read_bytes())
+    return out
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_exported_pq_equals_eager_pq(zoo_exports, tmp_path, name):
+    """Through the evaluator, on the first 32 images of val_closed and val_open (the regression
+    gate's subsets; docs/DEPLOY.md records the full splits)."""
+    from test_zoo_user_paths import _score_predictor
+
+    cfg = model_zoo.get_config(name)
+    predictor = DefaultPredictor(cfg)
+    open_world = cfg.MODEL.HYP2FORMER.MINING.MODE != "closed"
+    for split in ("val_closed", "val_open"):
+        ds = subset_dataset(split)
+        meta = MetadataCatalog.get(ds)
+        eager = _score_predictor(predictor, ds, tmp_path / f"eager_{split}", open_world)
+        exported = _score(_runtime_predictions(zoo_exports[name], ds, tmp_path / f"rt_{split}"), meta, split,
+                          tmp_path, open_world)
+        keys = [k for k in ("PQ", "PQ_known", "PQ_known_th", "PQ_known_st", "PQ_unk", "PQ_all") if k in eager]
+        assert "PQ_known" in keys and (split == "val_closed" or not open_world or "PQ_unk" in keys), keys
+        for key in keys:
+            assert exported[key] == pytest.approx(eager[key], abs=1e-6), (split, key)
+    # Negative control: the same run on an export with one perturbed weight.
+    bad = _perturbed_copy(zoo_exports[name], tmp_path / "perturbed")
+    ds = subset_dataset("val_open")
+    worse = _score(_runtime_predictions(bad, ds, tmp_path / "rt_bad"), MetadataCatalog.get(ds), "val_open", tmp_path,
+                   open_world)
+    assert any(abs(worse[k] - exported[k]) > 1e-3 for k in keys)
+
+
+BLOCKER = """
+import sys
+class _Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in {"detectron2", "torch", "torchvision", "hyp2former", "fvcore", "PIL"}:
+            raise ImportError(f"{name} is blocked in this test")
+        return None
+sys.meta_path.insert(0, _Block())
+"""
+
+
+def test_runtime_runs_without_detectron2_torch_or_the_training_code(zoo_exports, tmp_path):
+    name = "shapes_ow/hyp2former_mnv2"
+    files = [str(p) for p in _images(3)[:3]] + [str(COCO_PHOTOS[0])]
+    script = BLOCKER + f"""
+try:
+    import detectron2
+except ImportError:
+    pass
+else:
+    raise SystemExit("detectron2 imported")
+from hyp2former_runtime.__main__ import main
+raise SystemExit(main({[str(zoo_exports[name]), *files, "--output", str(tmp_path / "rt"), "--draw"]!r}))
+"""
+    r = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                       env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    preds = json.loads((tmp_path / "rt" / "predictions.json").read_text())["annotations"]
+    assert len(preds) == 4 and len(list((tmp_path / "rt" / "drawn").glob("*.png"))) == 4
+    # The same answers as in this process (where torch is loaded).
+    runtime = PanopticRuntime(zoo_exports[name])
+    to_dataset = runtime.dataset_ids()
+    for f, a in zip(files, preds):
+        want = runtime(cv2.imread(f))
+        assert [s["id"] for s in a["segments_info"]] == [s["id"] for s in want["segments_info"]]
+        assert [s["category_id"] for s in a["segments_info"]] == [to_dataset[s["category_id"]]
+                                                                  for s in want["segments_info"]]
+        png = cv2.imread(str(tmp_path / "rt" / "panoptic" / f"{Path(f).stem}.png"))[..., ::-1].astype(np.int64)
+        assert np.array_equal(png[..., 0] + 256 * png[..., 1] + 65536 * png[..., 2], want["panoptic_seg"])
+    # Negative control: with onnxruntime blocked too, it fails and says what to install.
+    blocked = BLOCKER.replace('"PIL"}', '"PIL", "onnxruntime"}') + f"""
+from hyp2former_runtime import PanopticRuntime
+PanopticRuntime({str(zoo_exports[name])!r})
+"""
+    r = subprocess.run([sys.executable, "-c", blocked], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                       env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+    assert r.returncode != 0 and "pip install onnxruntime" in r.stderr
