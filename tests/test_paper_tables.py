@@ -238,6 +238,12 @@ def test_one_mining_choice_rule_for_both_tools():
               {"top_k": 2, "beta": 1.0, "PQ_unk": 30.0}, {"top_k": 6, "beta": 1.0, "PQ_unk": 29.0}]
     assert owp.choose_mining(trials) == trials[2]  # tie to 1e-6: smaller K, then β nearest 1
     assert owp.choose_mining([{"top_k": 3, "PQ_unk": 1.0}, {"top_k": 1, "PQ_unk": 2.0}])["top_k"] == 1
+    # The open-world threshold protocol: the mean of known and unknown PQ, ties to the higher threshold;
+    # the closed protocol would choose otherwise on the same trials.
+    ow = [{"object_mask_threshold": 0.8, "PQ_known": 40.0, "PQ_unk": 10.0},
+          {"object_mask_threshold": 0.5, "PQ_known": 38.0, "PQ_unk": 14.0},
+          {"object_mask_threshold": 0.3, "PQ_known": 36.0, "PQ_unk": 16.0}]
+    assert owp.choose_open_world_threshold(ow) == 0.5 and owp.choose_object_threshold(ow) == 0.8
     # One sweep: both tools call hyp2former.experiments.tuning, which applies the rule.
     assert "protocol.choose_mining(trials)" in (REPO / "hyp2former" / "experiments" / "tuning.py").read_text()
     # The tools are thin command lines over library modules that call the one sweep.

@@ -219,6 +219,18 @@ def test_tune_mining_writes_every_trial_and_refuses_the_report_split(tiny_root, 
     top = max(t["PQ_known"] for t in data["trials"])
     assert max((t for t in data["trials"] if t["PQ_known"] == top), key=lambda t: t["object_mask_threshold"])[
         "object_mask_threshold"] == data["chosen"]["object_mask_threshold"]
+    # The second protocol: the mean of known and unknown PQ of the row's own mining mode.
+    ow = tmp_path / "ow.json"
+    monkeypatch.setattr(sys, "argv", ["tune_mining.py", "--model", str(run), "--dataset",
+                                      f"{TINY_PREFIX}_val_open_tune", "--object-thresholds", "0.8,0.3",
+                                      "--open-world", "hierarchy", "--output", str(ow)])
+    assert tm.main() == 0
+    data = json.loads(ow.read_text())
+    assert data["protocol"] == "open_world" and data["mode"] == "hierarchy"
+    assert all(t["mean_PQ"] == pytest.approx((t["PQ_known"] + t["PQ_unk"]) / 2) for t in data["trials"])
+    top = max(round(t["mean_PQ"], 6) for t in data["trials"])
+    assert max((t for t in data["trials"] if round(t["mean_PQ"], 6) == top), key=lambda t: t["object_mask_threshold"])[
+        "object_mask_threshold"] == data["chosen"]["object_mask_threshold"]
     monkeypatch.setattr(sys, "argv", ["tune_mining.py", "--model", str(run), "--dataset", "shapes_ow_val_open"])
     with pytest.raises(SystemExit, match="report split"):
         tm.main()

@@ -154,6 +154,14 @@ def choose_object_threshold(trials: list[dict]) -> float:
     return best["object_mask_threshold"]
 
 
+def choose_open_world_threshold(trials: list[dict]) -> float:
+    """The object-mask threshold of the open-world protocol: the trial (``object_mask_threshold``,
+    ``PQ_known``, ``PQ_unk``, of the row's own mining mode) with the highest mean of known and
+    unknown PQ; ties (to 1e-6): the higher threshold."""
+    best = max(trials, key=lambda t: (round((t["PQ_known"] + t["PQ_unk"]) / 2, 6), t["object_mask_threshold"]))
+    return best["object_mask_threshold"]
+
+
 def choose_mining(trials: list[dict]) -> dict:
     """The mining setting of a tuning sweep: the trial (``top_k``, optional ``beta``, ``PQ_unk``)
     with the highest unknown PQ; ties (to 1e-6): the smaller K, then the β nearest the paper's

@@ -13,7 +13,8 @@ from pathlib import Path
 
 from . import protocol
 
-__all__ = ["REPORT_SPLITS", "check_split", "THRESHOLD_GRID", "TOP_K_GRID", "tune_object_threshold", "tune_top_k"]
+__all__ = ["REPORT_SPLITS", "check_split", "THRESHOLD_GRID", "TOP_K_GRID", "tune_object_threshold",
+           "tune_object_threshold_open_world", "tune_top_k"]
 
 REPORT_SPLITS = ("shapes_ow_val_open", "shapes_ow_val_closed")
 TUNING_SPLIT = "shapes_ow_val_open_tune"
@@ -45,8 +46,33 @@ def tune_object_threshold(model: str, dataset: str = TUNING_SPLIT, grid=THRESHOL
                        "PQ_known_st": m["PQ_st"], "seconds": round(time.perf_counter() - start, 1)})
         log(f"[tune] object threshold {t:g}: known PQ {m['PQ']:.2f} (things {m['PQ_th']:.2f}) on {dataset}")
     return {"model": model, "dataset": dataset, "images": images, "mode": "closed", "grid": list(grid),
+            "protocol": "closed_known",
             "rule": "highest known PQ on the tuning split in closed mode; ties: the higher threshold",
             "trials": trials, "chosen": {"object_mask_threshold": protocol.choose_object_threshold(trials)}}
+
+
+def tune_object_threshold_open_world(model: str, mode: str, dataset: str = TUNING_SPLIT, grid=THRESHOLD_GRID,
+                                     top_k: int | None = None, cache: Path | None = None, log=print) -> dict:
+    """The second protocol: the object-mask threshold with the highest mean of known PQ and
+    unknown PQ of mining ``mode`` itself on the tuning split (an open split; ties: the higher),
+    at the config's K unless ``top_k``. Returns the record (``protocol: open_world``)."""
+    check_split(dataset)
+    if mode == "closed":
+        raise ValueError("the open-world protocol scores a mining mode that finds unknowns, not 'closed'")
+    trials, images = [], None
+    for t in grid:
+        start = time.perf_counter()
+        r = protocol.evaluate(model, mode, dataset, cache, top_k=top_k, object_threshold=t)
+        m, images = r["metrics"], r.get("images", images)
+        unk = m.get("PQ_unk", 0.0)
+        trials.append({"object_mask_threshold": t, "PQ_known": m["PQ"], "PQ_unk": unk, "mean_PQ": (m["PQ"] + unk) / 2,
+                       "seconds": round(time.perf_counter() - start, 1)})
+        log(f"[tune] object threshold {t:g} ({mode}): known PQ {m['PQ']:.2f}, unknown PQ {unk:.2f} on {dataset}")
+    return {"model": model, "dataset": dataset, "images": images, "mode": mode, "top_k": top_k, "grid": list(grid),
+            "protocol": "open_world",
+            "rule": "highest mean of known PQ and unknown PQ of the mining mode on the tuning split; ties: the "
+                    "higher threshold",
+            "trials": trials, "chosen": {"object_mask_threshold": protocol.choose_open_world_threshold(trials)}}
 
 
 def tune_top_k(model: str, dataset: str = TUNING_SPLIT, grid=TOP_K_GRID, betas=(None,),

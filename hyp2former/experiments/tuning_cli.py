@@ -10,7 +10,9 @@ paper's rule, 1 on small class sets).
     python tools/tune_mining.py --model RUN --object-thresholds 0.8,0.6,0.4,0.25 [--output ...]
 
 instead sweeps ``MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD`` (the known queries' score
-threshold) in closed mode and picks the highest known PQ there (ties: the higher threshold).
+threshold) in closed mode and picks the highest known PQ there (ties: the higher threshold);
+with ``--open-world MODE`` (the second protocol) it sweeps it in mining mode ``MODE`` and picks
+the highest mean of known and unknown PQ there.
 Every trial, the choice and the rule go to the output JSON
 (:mod:`hyp2former.experiments.tuning`, which ``tools/paper_tables.py`` uses too); a report split
 is refused.
@@ -39,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="the object-mask threshold of the K / β sweep (default: the config's)")
     ap.add_argument("--object-thresholds", default="",
                     help="comma-separated object-mask thresholds: sweep those in closed mode instead")
+    ap.add_argument("--open-world", default="", metavar="MODE",
+                    help="with --object-thresholds: the second protocol, the threshold with the highest mean of "
+                         "known and unknown PQ of mining MODE (e.g. hierarchy) instead of closed-mode known PQ")
     ap.add_argument("--output", default="")
     args = ap.parse_args(argv)
     try:
@@ -55,7 +60,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def _sweep(args: argparse.Namespace, stem: str) -> tuple[dict, Path, str]:
     """The record, its path and the choice in words, of the sweep ``args`` ask for."""
-    if args.object_thresholds:
+    if args.object_thresholds and args.open_world:
+        out = tuning.tune_object_threshold_open_world(args.model, args.open_world, args.dataset,
+                                                      tuple(float(t) for t in args.object_thresholds.split(",")))
+        path = Path(args.output or f"output/tuning/{stem}_threshold_open_world.json")
+        what = f"object threshold {out['chosen']['object_mask_threshold']:g} (open-world protocol)"
+    elif args.object_thresholds:
         out = tuning.tune_object_threshold(args.model, args.dataset,
                                            tuple(float(t) for t in args.object_thresholds.split(",")))
         path = Path(args.output or f"output/tuning/{stem}_threshold.json")
