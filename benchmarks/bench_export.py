@@ -97,8 +97,8 @@ def run_case(case: str, reps: int, threads: int | None) -> list[dict]:
         with torch.inference_mode():
             engines = {
                 "eager": lambda: net(x),
-                "torchscript": lambda: backends["torchscript"].network(xn, hw),
-                "onnxruntime": lambda: backends["onnx"].network(xn, hw),
+                "torchscript": lambda: backends["torchscript"].network(xn),
+                "onnxruntime": lambda: backends["onnx"].network(xn),
             }
             times = abba(engines, reps, BLOCK[case])
         rows.append(_row(case, "network", hw, times))

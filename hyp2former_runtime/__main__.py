@@ -6,14 +6,13 @@ ids, the input of ``python -m hyp2former.evaluate``) and, with ``--draw``, overl
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .panoptic_codec import id2rgb
+from .predictions import PredictionWriter
 from .runtime import PanopticRuntime
 
 UNKNOWN_OUTLINE = (0, 0, 255)  # BGR red
@@ -59,22 +58,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no such image file(s): {missing}", file=sys.stderr)
         return 2
     runtime = PanopticRuntime(args.model, providers=args.providers, threads=args.threads)
-    to_dataset = runtime.dataset_ids()
     out = Path(args.output)
-    (out / "panoptic").mkdir(parents=True, exist_ok=True)
+    writer = PredictionWriter(out, runtime.dataset_ids())
     if args.draw:
         (out / "drawn").mkdir(parents=True, exist_ok=True)
-    annotations, start, last = [], time.perf_counter(), 0.0
+    start, last = time.perf_counter(), 0.0
     for i, path in enumerate(files, 1):
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if image is None:
             print(f"error: {path} is not an image OpenCV can read", file=sys.stderr)
             return 2
         result = runtime(image)
-        cv2.imwrite(str(out / "panoptic" / f"{path.stem}.png"), id2rgb(result["panoptic_seg"])[..., ::-1])
-        annotations.append({"image_id": path.stem, "file_name": f"{path.stem}.png", "segments_info": [
-            {"id": s["id"], "category_id": to_dataset[s["category_id"]], "score": round(float(s["score"]), 4)}
-            for s in result["segments_info"]]})
+        writer.add(path.stem, str(path), result["panoptic_seg"], result["segments_info"])
         if args.draw:
             cv2.imwrite(str(out / "drawn" / f"{path.stem}.png"), draw(image, result, runtime.colors()))
         now = time.perf_counter() - start
@@ -83,8 +78,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[runtime] {i}/{len(files)} images, {rate:.2f} img/s, ETA {(len(files) - i) / rate:.0f} s",
                   flush=True)
             last = now
-    (out / "predictions.json").write_text(json.dumps({"annotations": annotations}, sort_keys=True))
-    print(f"[runtime] wrote {out / 'predictions.json'} and {out / 'panoptic'}/ ({len(files)} images)")
+    print(f"[runtime] wrote {writer.write()} and {writer.png_dir}/ ({len(files)} images)")
     return 0
 
 

@@ -1,9 +1,9 @@
 """The engines that run an exported model's two graphs: ONNX Runtime, or TorchScript.
 
 A backend is loaded from the export folder and its ``runtime.json`` (:func:`load_backend`) and
-offers ``network(image, padded_hw)`` and ``postprocess(outputs, image_hw, out_hw, padded_hw)``,
-NumPy in and out. Each engine is imported only when chosen, with an error that says what to
-install when it is missing.
+offers ``network(image)`` and ``postprocess(outputs, image_hw, out_hw)``, NumPy in and out.
+Each engine is imported only when chosen, with an error that says what to install when it is
+missing.
 """
 
 from __future__ import annotations
@@ -13,17 +13,26 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["OnnxBackend", "TorchScriptBackend", "load_backend"]
+__all__ = ["OnnxBackend", "TorchScriptBackend", "load_backend", "size_carrier"]
+
+
+def size_carrier(hw: Sequence[int]):
+    """The empty ``[H, W, 0]`` torch tensor that gives a traced (TorchScript) post-processing
+    graph a size: a traced graph keeps values read from tensors as constants, but follows sizes
+    read from shapes."""
+    import torch
+
+    return torch.empty((int(hw[0]), int(hw[1]), 0), dtype=torch.uint8)
 
 
 class OnnxBackend:
-    """Both graphs in ONNX Runtime sessions.
+    """Both graphs run by ONNX Runtime.
 
     Args:
         folder: the export folder.
         spec: its ``runtime.json``.
         providers: ONNX Runtime execution providers (default: CPU).
-        threads: intra-op threads of each session (``None``: ONNX Runtime's default).
+        threads: intra-op threads of each graph (``None``: ONNX Runtime's default).
     """
 
     def __init__(self, folder: Path, spec: dict, providers: Sequence[str] | None = None,
@@ -43,10 +52,10 @@ class OnnxBackend:
         self.providers = self.net.get_providers()
         self.post_inputs = [i.name for i in self.post.get_inputs()]
 
-    def network(self, image: np.ndarray, padded_hw: tuple[int, int]) -> list[np.ndarray]:
+    def network(self, image: np.ndarray) -> list[np.ndarray]:
         return self.net.run(None, {self.net.get_inputs()[0].name: image})
 
-    def postprocess(self, outputs: Sequence[np.ndarray], image_hw, out_hw, padded_hw) -> list[np.ndarray]:
+    def postprocess(self, outputs: Sequence[np.ndarray], image_hw, out_hw) -> list[np.ndarray]:
         feeds = dict(zip(["pred_logits", "pred_masks"], outputs[:2]))
         feeds["image_hw"] = np.asarray(image_hw, dtype=np.int64)
         feeds["out_hw"] = np.asarray(out_hw, dtype=np.int64)
@@ -69,16 +78,15 @@ class TorchScriptBackend:
         self.net = torch.jit.load(str(folder / files["network"]), map_location="cpu").eval()
         self.post = torch.jit.load(str(folder / files["postprocess"]), map_location="cpu").eval()
 
-    def network(self, image: np.ndarray, padded_hw: tuple[int, int]) -> list[np.ndarray]:
+    def network(self, image: np.ndarray) -> list[np.ndarray]:
         with self.torch.inference_mode():
             outs = self.net(self.torch.from_numpy(image))
         return [o.numpy() for o in outs]
 
-    def postprocess(self, outputs: Sequence[np.ndarray], image_hw, out_hw, padded_hw) -> list[np.ndarray]:
+    def postprocess(self, outputs: Sequence[np.ndarray], image_hw, out_hw) -> list[np.ndarray]:
         t = self.torch
-        # The traced graph reads both sizes from the shapes of empty [H, W, 0] tensors.
-        sizes = [t.empty((int(hw[0]), int(hw[1]), 0), dtype=t.uint8) for hw in (image_hw, out_hw)]
-        args = [t.from_numpy(np.ascontiguousarray(o)) for o in outputs[:2]] + sizes
+        args = [t.from_numpy(np.ascontiguousarray(o)) for o in outputs[:2]] + [size_carrier(image_hw),
+                                                                               size_carrier(out_hw)]
         args += [t.from_numpy(np.ascontiguousarray(o)) for o in outputs[2:]]
         with t.inference_mode():
             outs = self.post(*args)

@@ -90,10 +90,6 @@ class Prepared:
     image_hw: tuple[int, int]
     out_hw: tuple[int, int]
 
-    @property
-    def padded_hw(self) -> tuple[int, int]:
-        return int(self.image.shape[2]), int(self.image.shape[3])
-
 
 def prepare(image_bgr: np.ndarray, spec_input: dict) -> Prepared:
     """``DefaultPredictor``'s preparation of a BGR ``[H, W, 3]`` uint8 image (``cv2.imread``'s

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .backends import load_backend
-from .preprocess import prepare
+from .preprocess import Prepared, prepare
 from .segments import segments_info
 
 __all__ = ["PanopticRuntime", "SPEC_VERSION", "load_spec"]
@@ -60,15 +60,14 @@ class PanopticRuntime:
         if unknown is not None:
             self.names[self.unknown_id] = unknown["name"]
 
-    def network(self, image_bgr: np.ndarray) -> tuple[list[np.ndarray], object]:
+    def network(self, image_bgr: np.ndarray) -> tuple[list[np.ndarray], Prepared]:
         """The network's per-query outputs (``spec["network_outputs"]``) and the prepared input."""
         x = prepare(image_bgr, self.spec["input"])
-        return self.backend.network(x.image, x.padded_hw), x
+        return self.backend.network(x.image), x
 
     def __call__(self, image_bgr: np.ndarray) -> dict:
         outs, x = self.network(image_bgr)
-        panoptic, first, category, isthing, score, area = self.backend.postprocess(
-            outs, x.image_hw, x.out_hw, x.padded_hw)
+        panoptic, first, category, isthing, score, area = self.backend.postprocess(outs, x.image_hw, x.out_hw)
         segments = segments_info(first, category, isthing, score, area)
         for s in segments:
             s["unknown"] = s["category_id"] == self.unknown_id

@@ -27,6 +27,7 @@ from hyp2former import model_zoo
 from hyp2former.export import export_model
 from hyp2former.export.exporter import OPSET
 from hyp2former.export.modules import ExportableNetwork
+from hyp2former.export.verify import runtime_predictions
 from hyp2former.model_zoo.regression import open_world_gt, subset_dataset
 from hyp2former_runtime import PanopticRuntime, resize_bilinear, shortest_edge_size
 from hyp2former_runtime.backends import load_backend
@@ -87,7 +88,7 @@ def _network_diff(backend, net: ExportableNetwork, hw: tuple[int, int]) -> float
     x = torch.randn((1, 3, *hw), generator=torch.Generator().manual_seed(5))
     with torch.no_grad():
         eager = net(x)
-    got = backend.network(x.numpy(), hw)
+    got = backend.network(x.numpy())
     assert len(got) == len(eager)
     return max(float((torch.as_tensor(g) - e).abs().max()) for g, e in zip(got, eager))
 
@@ -198,26 +199,13 @@ def test_runtime_equals_default_predictor(zoo_exports, name):
     assert _compare(predictor, runtime, files) != []
 
 
-def _score(pred_dir: Path, meta, split: str, work: Path, open_world: bool) -> dict:
+def _score(preds: tuple[Path, Path], meta, work: Path, open_world: bool) -> dict:
+    """The open-set report (percent) of prediction files (``runtime_predictions``' JSON and PNG folder)."""
     from hyp2former.evaluation.panoptic_files import evaluate_files
 
     gt = open_world_gt(meta, work / "gt.json") if open_world else meta.panoptic_json
-    return evaluate_files(gt, meta.panoptic_root, pred_dir / "predictions.json", pred_dir / "panoptic",
-                          unknown="unknown" if open_world else None, workers=0, subset=False)["percent"]
-
-
-def _runtime_predictions(folder: Path, ds: str, out: Path) -> Path:
-    from hyp2former_runtime.__main__ import main
-
-    files = [r["file_name"] for r in DatasetCatalog.get(ds)]
-    assert main([str(folder), *files, "--output", str(out)]) == 0
-    # The runtime names images by file stem; the GT by image id.
-    preds = json.loads((out / "predictions.json").read_text())
-    ids = {Path(r["file_name"]).stem: r["image_id"] for r in DatasetCatalog.get(ds)}
-    for a in preds["annotations"]:
-        a["image_id"] = ids[a["image_id"]]
-    (out / "predictions.json").write_text(json.dumps(preds))
-    return out
+    return evaluate_files(gt, meta.panoptic_root, *preds, unknown="unknown" if open_world else None, workers=0,
+                          subset=False)["percent"]
 
 
 def _perturbed_copy(folder: Path, out: Path) -> Path:
@@ -249,8 +237,8 @@ def test_exported_pq_equals_eager_pq(zoo_exports, tmp_path, name):
         ds = subset_dataset(split)
         meta = MetadataCatalog.get(ds)
         eager = _score_predictor(predictor, ds, tmp_path / f"eager_{split}", open_world)
-        exported = _score(_runtime_predictions(zoo_exports[name], ds, tmp_path / f"rt_{split}"), meta, split,
-                          tmp_path, open_world)
+        exported = _score(runtime_predictions(zoo_exports[name], ds, tmp_path / f"rt_{split}"), meta, tmp_path,
+                          open_world)
         keys = [k for k in ("PQ", "PQ_known", "PQ_known_th", "PQ_known_st", "PQ_unk", "PQ_all") if k in eager]
         assert "PQ_known" in keys and (split == "val_closed" or not open_world or "PQ_unk" in keys), keys
         for key in keys:
@@ -258,8 +246,7 @@ def test_exported_pq_equals_eager_pq(zoo_exports, tmp_path, name):
     # Negative control: the same run on an export with one perturbed weight.
     bad = _perturbed_copy(zoo_exports[name], tmp_path / "perturbed")
     ds = subset_dataset("val_open")
-    worse = _score(_runtime_predictions(bad, ds, tmp_path / "rt_bad"), MetadataCatalog.get(ds), "val_open", tmp_path,
-                   open_world)
+    worse = _score(runtime_predictions(bad, ds, tmp_path / "rt_bad"), MetadataCatalog.get(ds), tmp_path, open_world)
     assert any(abs(worse[k] - exported[k]) > 1e-3 for k in keys)
 
 

@@ -37,7 +37,7 @@ from tabulate import tabulate
 from .. import jsonio
 from ..data.dataset_mapper import read_panoptic_ids
 from .export import contiguous_to_dataset
-from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc
+from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
 
 __all__ = ["OpenSetPanopticEvaluator", "delta_pq", "spec_from_metadata"]
 
@@ -113,25 +113,16 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         s = cand["s"].cpu().numpy() if cand.get("s") is not None else np.full(masks.shape[0], np.nan)
         consistent = (cand["consistent"].cpu().numpy() if cand.get("consistent") is not None
                       else np.ones(masks.shape[0], bool))
-        flat = masks.reshape(masks.shape[0], -1).astype(np.float32)  # [N, HW]
-        area = flat.sum(1)
-        gt_flat = gt_ids.reshape(-1)
-        # One product gives every (GT segment or VOID, candidate) intersection.
-        seg_ids = np.array([0] + [seg["id"] for seg in gt_segments])
-        onehot = (gt_flat[None] == seg_ids[:, None]).astype(np.float32)  # [S + 1, HW]
-        inter = onehot @ flat.T  # [S + 1, N]
-        gt_area = onehot.sum(1)
-        on_void = inter[0]
+        inter, iou, area = mask_overlaps(masks, gt_ids, gt_segments)  # [S, N]
         true = np.zeros(masks.shape[0], bool)
         kind = [None] * masks.shape[0]
         stuff_px = np.zeros(masks.shape[0], np.float32)
-        for j, seg in enumerate(gt_segments, start=1):
+        for j, seg in enumerate(gt_segments):
             if seg["category_id"] in self.spec.stuff:
                 stuff_px += inter[j]
             if seg["category_id"] != self.spec.unknown or seg.get("iscrowd", 0):
                 continue
-            union = area + gt_area[j] - inter[j] - on_void
-            hit = inter[j] / np.maximum(union, 1) > 0.5
+            hit = iou[j] > 0.5
             for i in np.nonzero(hit & ~true)[0]:
                 kind[i] = seg.get("unknown_kind", self.spec.held_out_kinds.get(seg.get("original_category_id")))
             true |= hit

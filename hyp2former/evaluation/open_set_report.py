@@ -40,7 +40,8 @@ import numpy as np
 
 from .pq import VOID, PQStat, match_image, overlaps
 
-__all__ = ["FLAT_NAMES", "OpenSetAccumulator", "OpenSetSpec", "auroc", "check_gates", "compare_reports"]
+__all__ = ["FLAT_NAMES", "OpenSetAccumulator", "OpenSetSpec", "auroc", "check_gates", "compare_reports",
+           "mask_overlaps"]
 
 TOTALS = {  # report total -> flat suffix
     "known": "known", "known_things": "known_th", "known_stuff": "known_st", "unknown": "unk",
@@ -235,6 +236,29 @@ class OpenSetAccumulator:
             "false_unknowns": dict(self.false_unknowns) if spec.unknown is not None else {},
             "images_with_unknowns_of_kind": dict(self.kind_seen),
         }
+
+
+def mask_overlaps(masks: np.ndarray, gt_ids: np.ndarray, segments: Sequence[dict]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every GT segment against every binary mask, from one matrix product.
+
+    Args:
+        masks: ``[N, H, W]`` bool.
+        gt_ids: ``[H, W]`` GT segment ids (0 = VOID).
+        segments: the GT segments (``id``) to compare with, ``S`` of them.
+
+    Returns:
+        ``inter [S, N]`` (pixels in common), ``iou [S, N]`` (VOID pixels left out of the union,
+        as in PQ) and the masks' areas ``area [N]``; float32.
+    """
+    n = masks.shape[0]
+    flat = masks.reshape(n, gt_ids.size).astype(np.float32)
+    area = flat.sum(1)
+    ids = np.array([0] + [s["id"] for s in segments])
+    onehot = (gt_ids.reshape(-1)[None] == ids[:, None]).astype(np.float32)  # [S + 1, HW]
+    inter = onehot @ flat.T  # [S + 1, N]: VOID first
+    union = area[None] + onehot.sum(1)[1:, None] - inter[1:] - inter[:1]
+    return inter[1:], inter[1:] / np.maximum(union, 1), area
 
 
 def auroc(scores: Sequence[float], labels: Sequence[bool]) -> float:

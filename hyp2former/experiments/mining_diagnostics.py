@@ -39,7 +39,7 @@ from detectron2.data import DatasetCatalog, MetadataCatalog
 from ..data.dataset_mapper import read_panoptic_ids
 from ..evaluation.export import contiguous_to_dataset
 from ..evaluation.open_set_panoptic import spec_from_metadata
-from ..evaluation.open_set_report import OpenSetAccumulator, OpenSetSpec, auroc
+from ..evaluation.open_set_report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
 
 __all__ = ["FEATURES", "KINDS", "classify_candidates", "diagnose", "markdown", "plot"]
 
@@ -47,20 +47,6 @@ KINDS = ("unknown_within", "unknown_outside", "duplicate", "missed_known", "stuf
 FEATURES = ("s", "S_hier", "S_div", "one_minus_max_known", "entropy", "no_object", "mask_quality", "leaf_distance")
 K_GRID = (1, 2, 3, 4, 6, 8, 10)
 RANKINGS = ("s", "random", "perfect")
-
-
-def _iou_table(masks: np.ndarray, gt_ids: np.ndarray, segments: list[dict]) -> tuple[np.ndarray, np.ndarray]:
-    """IoU ``[S, N]`` of every GT segment with every mask (VOID pixels left out of the union, as
-    in PQ) and the masks' areas ``[N]``."""
-    n = masks.shape[0]
-    flat = masks.reshape(n, -1).astype(np.float32)
-    area = flat.sum(1)
-    ids = np.array([0] + [s["id"] for s in segments])
-    onehot = (gt_ids.reshape(-1)[None] == ids[:, None]).astype(np.float32)
-    inter = onehot @ flat.T  # [S + 1, N]
-    gt_area = onehot.sum(1)
-    union = area[None] + gt_area[1:, None] - inter[1:] - inter[:1]
-    return inter[1:] / np.maximum(union, 1), area
 
 
 def classify_candidates(gt_ids: np.ndarray, segments: list[dict], spec: OpenSetSpec, kept: np.ndarray,
@@ -87,23 +73,17 @@ def classify_candidates(gt_ids: np.ndarray, segments: list[dict], spec: OpenSetS
     is_clutter = np.isin(cat, list(spec.clutter))
     kinds_gt = [s.get("unknown_kind", spec.held_out_kinds.get(s.get("original_category_id"))) for s in segs]
     n = candidates.shape[0]
-    empty = np.zeros((0,) + gt_ids.shape, bool)
-    kept_iou, _ = _iou_table(kept if len(kept) else empty, gt_ids, segs)  # [S, M]
-    matched_by_kept = (kept_iou > 0.5).any(1) if kept_iou.size else np.zeros(len(segs), bool)
-    claimed = int(((kept_iou[:, kept_known] > 0.5).any(1) & is_unknown).sum()) if kept_iou.size else 0
+    _, kept_iou, _ = mask_overlaps(kept, gt_ids, segs)  # [S, M]
+    matched_by_kept = (kept_iou > 0.5).any(1)
+    claimed = int(((kept_iou[:, kept_known] > 0.5).any(1) & is_unknown).sum())
     out = {"kinds": [], "best_unknown_iou": [], "true": [], "gt_unknowns": int(is_unknown.sum()), "claimed": claimed}
     if n == 0:
         return out
-    iou, area = _iou_table(candidates, gt_ids, segs)  # [S, N]
+    inter, iou, area = mask_overlaps(candidates, gt_ids, segs)  # [S, N]
     flat_c = candidates.reshape(n, -1).astype(np.float32)
     on_kept = (flat_c @ kept.reshape(len(kept), -1).astype(np.float32).T) if len(kept) else np.zeros((n, 0))
-    stuff_px = np.zeros(n, np.float32)
-    clutter_px = np.zeros(n, np.float32)
-    gt_flat = gt_ids.reshape(-1)
-    for j, s in enumerate(segs):
-        if is_stuff[j]:
-            inside = flat_c @ (gt_flat == s["id"]).astype(np.float32)
-            (clutter_px if is_clutter[j] else stuff_px).__iadd__(inside)
+    stuff_px = inter[is_stuff & ~is_clutter].sum(0)  # [N] pixels on GT stuff, clutter apart
+    clutter_px = inter[is_stuff & is_clutter].sum(0)
     for i in range(n):
         unk = np.where(is_unknown, iou[:, i], 0.0) if len(segs) else np.zeros(0)
         best_unk = float(unk.max()) if unk.size else 0.0
@@ -132,8 +112,9 @@ def classify_candidates(gt_ids: np.ndarray, segments: list[dict], spec: OpenSetS
 
 
 def _features(mask_cls: torch.Tensor, masks: torch.Tensor, scorer, distances: torch.Tensor | None,
-              leaves: torch.Tensor | None) -> dict[str, np.ndarray]:
-    """Every candidate score ``[Q]`` of one image (NaN where the model has no hyperbolic branch)."""
+              leaves: torch.Tensor | None) -> tuple[dict[str, np.ndarray], torch.Tensor | None]:
+    """Every candidate score ``[Q]`` of one image (NaN where the model has no hyperbolic branch),
+    and the scorer's object consistency ``[Q]`` (``None`` without one)."""
     q = mask_cls.shape[0]
     prob = mask_cls.float().softmax(-1)
     nan = np.full(q, np.nan)
@@ -146,11 +127,12 @@ def _features(mask_cls: torch.Tensor, masks: torch.Tensor, scorer, distances: to
         "mask_quality": (mp.flatten(1).sum(1) / binary.flatten(1).sum(1).clamp_min(1)).numpy(),
         "s": nan, "S_hier": nan, "S_div": nan, "leaf_distance": nan,
     }
+    consistent = None
     if scorer is not None and distances is not None:
-        s, _, s_div, s_hier = scorer.scores(distances)
+        s, consistent, s_div, s_hier = scorer.scores(distances)
         out.update(s=s.numpy(), S_div=s_div.numpy(), S_hier=s_hier.float().numpy())
         out["leaf_distance"] = distances[:, leaves].min(-1).values.numpy()
-    return out
+    return out, consistent
 
 
 @torch.no_grad()
@@ -200,9 +182,7 @@ def diagnose(model: torch.nn.Module, cfg, dataset: str, limit: int | None = None
     for i, rec in enumerate(records, 1):
         inp = mapper(rec)
         images = model.preprocess([inp])
-        outputs = model.sem_seg_head(model.backbone(images.tensor))
-        if model.hyperbolic is not None:
-            outputs = model.hyperbolic(outputs)
+        outputs = model.network_outputs(images)
         known, extra, distances = model.select_unknowns(outputs)
         h, w = inp.get("height", images.image_sizes[0][0]), inp.get("width", images.image_sizes[0][1])
         padded = tuple(images.tensor.shape[-2:])
@@ -220,15 +200,13 @@ def diagnose(model: torch.nn.Module, cfg, dataset: str, limit: int | None = None
         gt_unknowns += res["gt_unknowns"]
         claimed += res["claimed"]
         kinds.update(res["kinds"])
-        feats = _features(mask_cls, masks, scorer, None if distances is None else distances[0], leaves)
+        feats, consistent = _features(mask_cls, masks, scorer, None if distances is None else distances[0], leaves)
         for f in FEATURES:
             vals = feats[f][cand.numpy()]
             per_feature[f] += [(float(v), bool(t)) for v, t in zip(vals, res["true"]) if not math.isnan(float(v))]
         # Unknown PQ per K: the pool the hierarchy mining ranks (not kept as known, object-consistent;
         # every candidate without the hyperbolic branch) under each ranking, K counting segments.
-        eligible = ~known_b.keep
-        if scorer is not None and distances is not None:
-            eligible = eligible & scorer.scores(distances[0])[1]
+        eligible = ~known_b.keep if consistent is None else ~known_b.keep & consistent
         iou_full = np.zeros(mask_cls.shape[0])
         iou_full[cand.numpy()] = res["best_unknown_iou"]
         ranks = {"s": torch.as_tensor(feats["s"]) if scorer is not None else 1 - torch.as_tensor(feats["no_object"]),

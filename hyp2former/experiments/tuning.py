@@ -13,8 +13,8 @@ from pathlib import Path
 
 from . import protocol
 
-__all__ = ["REPORT_SPLITS", "check_split", "THRESHOLD_GRID", "TOP_K_GRID", "tune_object_threshold",
-           "tune_object_threshold_open_world", "tune_top_k"]
+__all__ = ["PROTOCOLS", "REPORT_SPLITS", "check_split", "THRESHOLD_GRID", "TOP_K_GRID", "tune_object_threshold",
+           "tune_top_k"]
 
 REPORT_SPLITS = ("shapes_ow_val_open", "shapes_ow_val_closed")
 TUNING_SPLIT = "shapes_ow_val_open_tune"
@@ -30,49 +30,50 @@ def check_split(dataset: str) -> None:
         raise ValueError(f"{dataset} is a report split: settings are chosen on {TUNING_SPLIT} only")
 
 
+PROTOCOLS = {  # protocol -> its rule, in words
+    "closed_known": "highest known PQ on the tuning split in closed mode; ties: the higher threshold",
+    "open_world": "highest mean of known PQ and unknown PQ of the mining mode on the tuning split; ties: the "
+                  "higher threshold",
+}
+
+
 def tune_object_threshold(model: str, dataset: str = TUNING_SPLIT, grid=THRESHOLD_GRID,
-                          cache: Path | None = None, log=print) -> dict:
-    """The object-mask threshold with the highest known PQ in closed mode (ties: the higher).
+                          cache: Path | None = None, log=print, open_world_mode: str | None = None,
+                          top_k: int | None = None) -> dict:
+    """The object-mask threshold chosen on the tuning split, by one of two protocols:
 
-    Returns the record: model, dataset, images, mode, grid, rule, trials and ``chosen``
-    (``{"object_mask_threshold": t}``)."""
+    * ``closed_known`` (default): the highest known PQ in closed mode (ties: the higher);
+    * ``open_world`` (``open_world_mode``: a mining mode that finds unknowns, e.g. ``hierarchy``):
+      the highest mean of known PQ and unknown PQ of that mode itself (ties: the higher), at the
+      config's K unless ``top_k``.
+
+    Returns the record: model, dataset, images, mode, grid, protocol, rule, trials and ``chosen``
+    (``{"object_mask_threshold": t}``); an open-world record also has ``top_k``."""
     check_split(dataset)
-    trials, images = [], None
-    for t in grid:
-        start = time.perf_counter()
-        r = protocol.evaluate(model, "closed", dataset, cache, object_threshold=t)
-        m, images = r["metrics"], r.get("images", images)
-        trials.append({"object_mask_threshold": t, "PQ_known": m["PQ"], "PQ_known_th": m["PQ_th"],
-                       "PQ_known_st": m["PQ_st"], "seconds": round(time.perf_counter() - start, 1)})
-        log(f"[tune] object threshold {t:g}: known PQ {m['PQ']:.2f} (things {m['PQ_th']:.2f}) on {dataset}")
-    return {"model": model, "dataset": dataset, "images": images, "mode": "closed", "grid": list(grid),
-            "protocol": "closed_known",
-            "rule": "highest known PQ on the tuning split in closed mode; ties: the higher threshold",
-            "trials": trials, "chosen": {"object_mask_threshold": protocol.choose_object_threshold(trials)}}
-
-
-def tune_object_threshold_open_world(model: str, mode: str, dataset: str = TUNING_SPLIT, grid=THRESHOLD_GRID,
-                                     top_k: int | None = None, cache: Path | None = None, log=print) -> dict:
-    """The second protocol: the object-mask threshold with the highest mean of known PQ and
-    unknown PQ of mining ``mode`` itself on the tuning split (an open split; ties: the higher),
-    at the config's K unless ``top_k``. Returns the record (``protocol: open_world``)."""
-    check_split(dataset)
-    if mode == "closed":
+    if open_world_mode == "closed":
         raise ValueError("the open-world protocol scores a mining mode that finds unknowns, not 'closed'")
+    mode = open_world_mode or "closed"
     trials, images = [], None
     for t in grid:
         start = time.perf_counter()
         r = protocol.evaluate(model, mode, dataset, cache, top_k=top_k, object_threshold=t)
         m, images = r["metrics"], r.get("images", images)
-        unk = m.get("PQ_unk", 0.0)
-        trials.append({"object_mask_threshold": t, "PQ_known": m["PQ"], "PQ_unk": unk, "mean_PQ": (m["PQ"] + unk) / 2,
-                       "seconds": round(time.perf_counter() - start, 1)})
-        log(f"[tune] object threshold {t:g} ({mode}): known PQ {m['PQ']:.2f}, unknown PQ {unk:.2f} on {dataset}")
-    return {"model": model, "dataset": dataset, "images": images, "mode": mode, "top_k": top_k, "grid": list(grid),
-            "protocol": "open_world",
-            "rule": "highest mean of known PQ and unknown PQ of the mining mode on the tuning split; ties: the "
-                    "higher threshold",
-            "trials": trials, "chosen": {"object_mask_threshold": protocol.choose_open_world_threshold(trials)}}
+        trial = {"object_mask_threshold": t, "PQ_known": m["PQ"], "PQ_known_th": m["PQ_th"], "PQ_known_st": m["PQ_st"]}
+        if open_world_mode:
+            unk = m.get("PQ_unk", 0.0)
+            trial.update(PQ_unk=unk, mean_PQ=(m["PQ"] + unk) / 2)
+            log(f"[tune] object threshold {t:g} ({mode}): known PQ {m['PQ']:.2f}, unknown PQ {unk:.2f} on {dataset}")
+        else:
+            log(f"[tune] object threshold {t:g}: known PQ {m['PQ']:.2f} (things {m['PQ_th']:.2f}) on {dataset}")
+        trials.append({**trial, "seconds": round(time.perf_counter() - start, 1)})
+    name = "open_world" if open_world_mode else "closed_known"
+    choose = protocol.choose_open_world_threshold if open_world_mode else protocol.choose_object_threshold
+    record = {"model": model, "dataset": dataset, "images": images, "mode": mode, "grid": list(grid),
+              "protocol": name, "rule": PROTOCOLS[name], "trials": trials,
+              "chosen": {"object_mask_threshold": choose(trials)}}
+    if open_world_mode:
+        record["top_k"] = top_k
+    return record
 
 
 def tune_top_k(model: str, dataset: str = TUNING_SPLIT, grid=TOP_K_GRID, betas=(None,),

@@ -60,16 +60,14 @@ def main(argv: list[str] | None = None) -> int:
 
 def _sweep(args: argparse.Namespace, stem: str) -> tuple[dict, Path, str]:
     """The record, its path and the choice in words, of the sweep ``args`` ask for."""
-    if args.object_thresholds and args.open_world:
-        out = tuning.tune_object_threshold_open_world(args.model, args.open_world, args.dataset,
-                                                      tuple(float(t) for t in args.object_thresholds.split(",")))
-        path = Path(args.output or f"output/tuning/{stem}_threshold_open_world.json")
-        what = f"object threshold {out['chosen']['object_mask_threshold']:g} (open-world protocol)"
-    elif args.object_thresholds:
+    if args.object_thresholds:
         out = tuning.tune_object_threshold(args.model, args.dataset,
-                                           tuple(float(t) for t in args.object_thresholds.split(",")))
-        path = Path(args.output or f"output/tuning/{stem}_threshold.json")
-        what = f"object threshold {out['chosen']['object_mask_threshold']:g}"
+                                           tuple(float(t) for t in args.object_thresholds.split(",")),
+                                           open_world_mode=args.open_world or None)
+        suffix = "_open_world" if args.open_world else ""
+        path = Path(args.output or f"output/tuning/{stem}_threshold{suffix}.json")
+        what = f"object threshold {out['chosen']['object_mask_threshold']:g}" + (
+            " (open-world protocol)" if args.open_world else "")
     else:
         betas = tuple(float(b) for b in args.beta.split(",")) if args.beta else (None,)
         out = tuning.tune_top_k(args.model, args.dataset, tuple(int(k) for k in args.top_k.split(",")), betas,

@@ -19,8 +19,10 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from hyp2former_runtime.backends import load_backend, size_carrier
+
 from ..jsonio import dumps
-from .modules import ExportableNetwork, ExportablePostprocess, size_carrier
+from .modules import POSTPROCESS_OUTPUTS, ExportableNetwork, ExportablePostprocess
 from .spec import runtime_spec
 
 __all__ = ["FORMATS", "export_model", "example_inputs"]
@@ -40,15 +42,17 @@ def _require(module: str, extra: str = "deploy"):
                           f"(or pip install onnx onnxscript onnxruntime)") from e
 
 
-def example_inputs(net: ExportableNetwork, padded_hw: tuple[int, int], seed: int = 0) -> torch.Tensor:
+def example_inputs(padded_hw: tuple[int, int], seed: int = 0) -> torch.Tensor:
     """A reproducible normalised input ``[1, 3, H, W]`` for tracing and checking."""
     g = torch.Generator().manual_seed(seed)
     return torch.randn((1, 3, *padded_hw), generator=g)
 
 
-def _post_args(outs: tuple[torch.Tensor, ...], image_hw: tuple[int, int], out_hw: tuple[int, int]) -> tuple:
-    hyp = outs[2:]
-    return (outs[0], outs[1], torch.tensor(image_hw), torch.tensor(out_hw), *hyp)
+def _post_args(outs: tuple[torch.Tensor, ...], image_hw: tuple[int, int], out_hw: tuple[int, int],
+               size=torch.tensor) -> tuple:
+    """The post-processing graph's arguments from the network's outputs; ``size`` makes the two
+    size inputs (``[2]`` long tensors, or :func:`~hyp2former_runtime.backends.size_carrier`)."""
+    return (outs[0], outs[1], size(list(image_hw)), size(list(out_hw)), *outs[2:])
 
 
 def _check_sizes(sizes: list[tuple[int, int]], div: int) -> None:
@@ -60,16 +64,15 @@ def _check_sizes(sizes: list[tuple[int, int]], div: int) -> None:
                              f"between {div} and {MAX_SIDE}")
 
 
-def _onnx(net: ExportableNetwork, post: ExportablePostprocess, out: Path, sizes, div: int) -> dict[str, str]:
+def _onnx(net: ExportableNetwork, post: ExportablePostprocess, out: Path, x: torch.Tensor,
+          outs: tuple[torch.Tensor, ...], div: int) -> dict[str, str]:
+    """Both graphs as ONNX, traced on ``x`` (the network's outputs there: ``outs``)."""
     _require("onnx")
     _require("onnxscript")
     import onnx
 
     for name in ("onnxscript", "onnx_ir"):  # their graph-optimisation notes, one per folded node
         logging.getLogger(name).setLevel(logging.ERROR)
-    x = example_inputs(net, sizes[0])
-    with torch.no_grad():
-        outs = net(x)
     hd = torch.export.Dim("h_blocks", min=1, max=MAX_SIDE // div)
     wd = torch.export.Dim("w_blocks", min=1, max=MAX_SIDE // div)
     files = {"network": "network.onnx", "postprocess": "postprocess.onnx"}
@@ -78,30 +81,26 @@ def _onnx(net: ExportableNetwork, post: ExportablePostprocess, out: Path, sizes,
                       input_names=["image"], output_names=list(net.output_names),
                       dynamic_shapes={"image": {2: div * hd, 3: div * wd}}, external_data=False,
                       verbose=False)
-    mh = torch.export.Dim("mask_h", min=1, max=MAX_SIDE)
-    mw = torch.export.Dim("mask_w", min=1, max=MAX_SIDE)
-    args = _post_args(outs, tuple(sizes[0]), tuple(sizes[0]))
-    dyn = {"pred_logits": None, "pred_masks": {2: mh, 3: mw}, "image_hw": None, "out_hw": None}
-    if len(args) == 6:
-        dyn.update(hyp_embed=None, hyp_proxies=None)
+    hw = tuple(x.shape[-2:])
+    dyn = dict.fromkeys(post.input_names)
+    dyn["pred_masks"] = {2: torch.export.Dim("mask_h", min=1, max=MAX_SIDE),
+                         3: torch.export.Dim("mask_w", min=1, max=MAX_SIDE)}
     logger.info("exporting the post-processing to %s", out / files["postprocess"])
-    torch.onnx.export(post, args, str(out / files["postprocess"]), dynamo=True, opset_version=OPSET,
-                      input_names=list(post.input_names), output_names=["panoptic", "first", "category", "isthing",
-                                                                        "score", "area"],
+    torch.onnx.export(post, _post_args(outs, hw, hw), str(out / files["postprocess"]), dynamo=True,
+                      opset_version=OPSET, input_names=list(post.input_names), output_names=list(POSTPROCESS_OUTPUTS),
                       dynamic_shapes=dyn, external_data=False, verbose=False)
     for f in files.values():
         onnx.checker.check_model(str(out / f), full_check=True)
     return files
 
 
-def _torchscript(net: ExportableNetwork, post: ExportablePostprocess, out: Path, sizes) -> dict[str, str]:
-    x = example_inputs(net, sizes[0])
+def _torchscript(net: ExportableNetwork, post: ExportablePostprocess, out: Path, x: torch.Tensor,
+                 outs: tuple[torch.Tensor, ...]) -> dict[str, str]:
+    """Both graphs as TorchScript, traced on ``x`` (the network's outputs there: ``outs``)."""
+    hw = tuple(x.shape[-2:])
     with torch.no_grad():
         traced = torch.jit.trace(net, (x,), check_trace=False)
-        outs = net(x)
-        carriers = _post_args(outs, tuple(sizes[0]), tuple(sizes[0]))
-        carriers = (*carriers[:2], size_carrier(sizes[0]), size_carrier(sizes[0]), *carriers[4:])
-        post_traced = torch.jit.trace(post, carriers, check_trace=False)
+        post_traced = torch.jit.trace(post, _post_args(outs, hw, hw, size=size_carrier), check_trace=False)
     files = {"network": "network.pt", "postprocess": "postprocess.pt"}
     traced.save(str(out / files["network"]))
     post_traced.save(str(out / files["postprocess"]))
@@ -136,14 +135,15 @@ def export_model(model: nn.Module, cfg, meta, output_dir: str | Path, fmt: str =
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     net = ExportableNetwork(model).eval()
+    x = example_inputs(sizes[0])
     with torch.no_grad():
-        probe = net(example_inputs(net, sizes[0]))
-    stride = sizes[0][0] // probe[1].shape[-2]
-    if stride * probe[1].shape[-2] != sizes[0][0] or stride * probe[1].shape[-1] != sizes[0][1]:
-        raise ValueError(f"masks {tuple(probe[1].shape[-2:])} are not an integer stride of the input {sizes[0]}")
+        outs = net(x)
+    stride = sizes[0][0] // outs[1].shape[-2]
+    if stride * outs[1].shape[-2] != sizes[0][0] or stride * outs[1].shape[-1] != sizes[0][1]:
+        raise ValueError(f"masks {tuple(outs[1].shape[-2:])} are not an integer stride of the input {sizes[0]}")
     post = ExportablePostprocess(model, stride).eval()
-    files = _onnx(net, post, out, sizes, div) if fmt == "onnx" else _torchscript(net, post, out, sizes)
-    spec = runtime_spec(cfg, model, meta, files, fmt, sizes, mask_stride=stride)
+    files = _onnx(net, post, out, x, outs, div) if fmt == "onnx" else _torchscript(net, post, out, x, outs)
+    spec = runtime_spec(cfg, model, meta, files, fmt, mask_stride=stride)
     spec["checked"] = check_export(out, spec, net, post, sizes)
     (out / "runtime.json").write_text(dumps(spec, indent=1) + "\n")
     return spec
@@ -154,21 +154,19 @@ def check_export(out: Path, spec: dict, net: ExportableNetwork, post: Exportable
     """Run the exported graphs at each padded size beside the eager modules (the post-processing
     on the eager network's outputs, for an image smaller than the padding shown at a third
     size): per size, the largest absolute difference of each output."""
-    from hyp2former_runtime.backends import load_backend
-
     backend = load_backend(out, spec)
     report = []
     div = int(spec["input"]["size_divisibility"])
     for h, w in sizes:
-        x = example_inputs(net, (h, w), seed=1)
+        x = example_inputs((h, w), seed=1)
         # An image inside the padding, shown at another size: both resizes of the masks run.
         image_hw = (h - div // 2, w - div // 2) if div > 1 else (h, w)
         out_hw = (image_hw[0] * 3 // 2, image_hw[1] * 5 // 4)
         with torch.no_grad():
             eager = net(x)
             eager_post = post(*_post_args(eager, image_hw, out_hw))
-        got = backend.network(x.numpy(), (h, w))
-        got_post = backend.postprocess([t.numpy() for t in eager], image_hw, out_hw, (h, w))
+        got = backend.network(x.numpy())
+        got_post = backend.postprocess([t.numpy() for t in eager], image_hw, out_hw)
         diffs = {n: float(abs(torch.as_tensor(g).double() - e.double()).max())
                  for n, g, e in zip(spec["network_outputs"], got, eager)}
         post_diffs = {n: float(abs(torch.as_tensor(g).double() - e.double()).max())

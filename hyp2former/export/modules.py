@@ -21,7 +21,7 @@ from torch import Tensor, nn
 from ..modeling.mask_resize import masks_at_output
 
 __all__ = ["ExportableNetwork", "ExportablePostprocess", "NETWORK_OUTPUTS", "POSTPROCESS_OUTPUTS",
-           "postprocess_inputs", "size_carrier"]
+           "postprocess_inputs"]
 
 NETWORK_OUTPUTS = ("pred_logits", "pred_masks", "hyp_embed", "hyp_proxies")
 POSTPROCESS_OUTPUTS = ("panoptic", "first", "category", "isthing", "score", "area")
@@ -34,17 +34,11 @@ def postprocess_inputs(hyperbolic: bool) -> tuple[str, ...]:
 
 def _size(hw: Tensor) -> tuple:
     """``(H, W)`` from a ``[2]`` long tensor (ONNX: read as values), or from the shape of an empty
-    ``[H, W, 0]`` tensor (TorchScript: a traced graph keeps values read from tensors as
-    constants, but follows sizes read from shapes)."""
+    ``[H, W, 0]`` tensor (TorchScript, :func:`hyp2former_runtime.backends.size_carrier`)."""
     if hw.dim() == 3:
         return hw.shape[0], hw.shape[1]
     ih, iw = hw.tolist()
     return ih, iw
-
-
-def size_carrier(hw: tuple[int, int]) -> Tensor:
-    """The empty ``[H, W, 0]`` tensor that gives a traced post-processing graph a size."""
-    return torch.empty((int(hw[0]), int(hw[1]), 0), dtype=torch.uint8)
 
 
 class ExportableNetwork(nn.Module):
@@ -90,9 +84,9 @@ class ExportablePostprocess(nn.Module):
     hyp_embed [1, Q, D], hyp_proxies [P, D])`` (the last two with the hyperbolic branch only):
     ``image_hw`` is the resized image inside the padded input, ``out_hw`` the size to return
     (the original image's); for tracing, each may instead be an empty ``[H, W, 0]`` tensor
-    (:func:`size_carrier`). Returns ``panoptic [H_out, W_out]`` int32 and per query ``[Q]``:
-    ``first`` int32, ``category`` long, ``isthing`` bool, ``score`` float32, ``area`` long (see
-    :meth:`~hyp2former.modeling.PanopticInference.dense`).
+    (:func:`hyp2former_runtime.backends.size_carrier`). Returns ``panoptic [H_out, W_out]``
+    int32 and per query ``[Q]``: ``first`` int32, ``category`` long, ``isthing`` bool, ``score``
+    float32, ``area`` long (see :meth:`~hyp2former.modeling.PanopticInference.dense`).
     """
 
     def __init__(self, model: nn.Module, mask_stride: int = 4) -> None:

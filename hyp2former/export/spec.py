@@ -23,8 +23,7 @@ def _mining(cfg, model: nn.Module) -> dict:
     return out
 
 
-def runtime_spec(cfg, model: nn.Module, meta, files: dict[str, str], fmt: str, sizes: list[tuple[int, int]],
-                 mask_stride: int) -> dict:
+def runtime_spec(cfg, model: nn.Module, meta, files: dict[str, str], fmt: str, mask_stride: int) -> dict:
     """The spec of an exported model.
 
     Args:
@@ -33,8 +32,6 @@ def runtime_spec(cfg, model: nn.Module, meta, files: dict[str, str], fmt: str, s
         meta: the dataset metadata that names the classes (``DATASETS.TEST[0]``'s).
         files: graph name (``network``, ``postprocess``) -> file name.
         fmt: ``onnx`` or ``torchscript``.
-        sizes: the padded input sizes checked at export (the graphs take any multiple of the
-            size divisibility).
         mask_stride: padded input size / mask size.
     """
     pi = model.panoptic_inference
@@ -58,7 +55,6 @@ def runtime_spec(cfg, model: nn.Module, meta, files: dict[str, str], fmt: str, s
         "spec_version": SPEC_VERSION,
         "format": fmt,
         "files": files,
-        "sizes_checked": [list(s) for s in sizes],
         "network_outputs": list(NETWORK_OUTPUTS if hierarchy is not None else NETWORK_OUTPUTS[:2]),
         "postprocess_inputs": list(postprocess_inputs(hierarchy is not None)),
         "postprocess_outputs": list(POSTPROCESS_OUTPUTS),

@@ -3,7 +3,6 @@ dataset (``tools/export_model.py --verify-dataset``)."""
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
@@ -14,7 +13,7 @@ from ..evaluation.export import write_predictions
 from ..evaluation.panoptic_files import evaluate_files
 from ..model_zoo.regression import open_world_gt
 
-__all__ = ["KEYS", "compare_pq"]
+__all__ = ["KEYS", "compare_pq", "runtime_predictions"]
 
 logger = logging.getLogger(__name__)
 
@@ -22,27 +21,24 @@ KEYS = ("PQ", "SQ", "RQ", "PQ_th", "PQ_st", "PQ_known", "PQ_known_th", "PQ_known
         "PQ_unk_within", "PQ_unk_outside", "PQ_all")
 
 
-def _runtime_predictions(export_dir: Path, dataset: str, out: Path) -> Path:
+def runtime_predictions(export_dir: str | Path, dataset: str, out: str | Path) -> tuple[Path, Path]:
+    """Run the export in ``export_dir`` over ``dataset`` and write its prediction files to ``out``
+    (as :func:`~hyp2former.evaluation.export.write_predictions` does for the eager model).
+    Returns the JSON path and the PNG folder."""
     import cv2
 
-    from hyp2former_runtime import PanopticRuntime, id2rgb
+    from hyp2former_runtime import PanopticRuntime
+    from hyp2former_runtime.predictions import PredictionWriter
 
     runtime = PanopticRuntime(export_dir)
-    to_dataset = runtime.dataset_ids()
-    (out / "panoptic").mkdir(parents=True, exist_ok=True)
-    annotations = []
+    writer = PredictionWriter(out, runtime.dataset_ids())
     records = DatasetCatalog.get(dataset)
     for i, rec in enumerate(records, 1):
         result = runtime(cv2.imread(rec["file_name"], cv2.IMREAD_COLOR))
-        stem = Path(rec["file_name"]).stem
-        cv2.imwrite(str(out / "panoptic" / f"{stem}.png"), id2rgb(result["panoptic_seg"])[..., ::-1])
-        annotations.append({"image_id": rec["image_id"], "file_name": f"{stem}.png", "segments_info": [
-            {"id": s["id"], "category_id": to_dataset[s["category_id"]], "score": round(float(s["score"]), 4)}
-            for s in result["segments_info"]]})
+        writer.add(rec["image_id"], rec["file_name"], result["panoptic_seg"], result["segments_info"])
         if i % 50 == 0 or i == len(records):
             logger.info("runtime: %d/%d images of %s", i, len(records), dataset)
-    (out / "predictions.json").write_text(json.dumps({"annotations": annotations}))
-    return out
+    return writer.write(), writer.png_dir
 
 
 def compare_pq(model: torch.nn.Module, cfg, export_dir: str | Path, dataset: str, work: str | Path) -> dict:
@@ -57,9 +53,8 @@ def compare_pq(model: torch.nn.Module, cfg, export_dir: str | Path, dataset: str
     reports = {}
     eager_json, eager_png = write_predictions(model, cfg, dataset, work / "eager")
     reports["eager"] = evaluate_files(gt, meta.panoptic_root, eager_json, eager_png, unknown=unknown, workers=0)
-    rt = _runtime_predictions(Path(export_dir), dataset, work / "exported")
-    reports["exported"] = evaluate_files(gt, meta.panoptic_root, rt / "predictions.json", rt / "panoptic",
-                                         unknown=unknown, workers=0)
+    rt_json, rt_png = runtime_predictions(export_dir, dataset, work / "exported")
+    reports["exported"] = evaluate_files(gt, meta.panoptic_root, rt_json, rt_png, unknown=unknown, workers=0)
     pick = {k: {m: v for m, v in r["percent"].items() if m in KEYS} for k, r in reports.items()}
     diff = max(abs(pick["eager"][m] - pick["exported"][m]) for m in pick["eager"] if m in pick["exported"])
     return {"dataset": dataset, "images": len(DatasetCatalog.get(dataset)), "open_world": open_world, **pick,

@@ -231,10 +231,7 @@ class Hyp2Former(nn.Module):
         images = self.preprocess(batched_inputs)
         outputs = None if self.training else outputs_memo.recall(self.head_outputs_memo, batched_inputs, images)
         if outputs is None:
-            features = self.backbone(images.tensor)
-            outputs = self.sem_seg_head(features)
-            if self.hyperbolic is not None:
-                outputs = self.hyperbolic(outputs)
+            outputs = self.network_outputs(images)
             if not self.training:
                 outputs_memo.store(self.head_outputs_memo, batched_inputs, images, outputs)
         if self.training:
@@ -251,6 +248,13 @@ class Hyp2Former(nn.Module):
                 raise KeyError(f"losses without a weight in weight_dict: {unknown}")
             return {k: v * weights[k] for k, v in losses.items()}
         return self.inference(batched_inputs, images, outputs)
+
+    def network_outputs(self, images: ImageList) -> dict:
+        """The decoder's outputs for a preprocessed batch (``pred_logits [B, Q, K+1]``,
+        ``pred_masks [B, Q, h, w]``, ``aux_outputs``, and with the hyperbolic branch ``hyp_embed
+        [B, Q, D]`` and ``hyp_proxies [P, D]``)."""
+        outputs = self.sem_seg_head(self.backbone(images.tensor))
+        return outputs if self.hyperbolic is None else self.hyperbolic(outputs)
 
     def select_unknowns(self, outputs: dict) -> tuple[QuerySelection, QuerySelection | None, Tensor | None]:
         """Known selection and the inference hook on the whole batch.
