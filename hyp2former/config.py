@@ -149,6 +149,14 @@ def add_hyp2former_config(cfg: CN) -> CN:
     # null (None) so that YAML and the command line may give a string or a number (yacs accepts
     # any type in place of None): null / 'objectness' = 1 - p(no-object); a number in [0, 1].
     d(mi, "UNKNOWN_SCORE", None, "competition score of unknowns: 'objectness' (default; null) or a number")
+    # Two opt-in extensions, NOT the paper's method (modeling/mining_extensions.py); off by default.
+    mq = _subnode(mi, "MASK_QUALITY")
+    d(mq, "POWER", 0.0, "extension: unknown competition score = objectness * mask quality^POWER; 0 = off")
+    d(mq, "MIN_SCORE", 0.0, "extension: unknown candidates whose competition score is <= this are dropped; 0 = off")
+    kr = _subnode(mi, "KNOWN_REJECTION")
+    d(kr, "MEASURE", "", "extension: '' (off) | 'entropy' (normalised, in [0, 1]) | 'leaf_distance'; a kept known "
+      "thing query whose measure is above THRESHOLD becomes an unknown candidate")
+    d(kr, "THRESHOLD", 0.0, "extension: the KNOWN_REJECTION.MEASURE value above which a known query is rejected")
     pg = _subnode(h, "PARAM_GROUP")
     d(pg, "LR_MULTIPLIER", 100.0, "lr multiplier of proxies, scale and curvature (Proxy Anchor: 100)")
     d(pg, "WEIGHT_DECAY", 0.0, "weight decay of that group")

@@ -101,6 +101,39 @@ def test_recall_and_false_unknowns_on_a_hand_made_image():
     assert (c["TP"], c["FP"], c["FN"]) == (1, 3, 0)
 
 
+def test_claimed_unknowns_count_gt_unknowns_taken_by_known_segments():
+    spec = OpenSetSpec(frozenset({1, 2}), frozenset({7}), UNKNOWN, {1: "a", 2: "b", 7: "s", UNKNOWN: "unknown"},
+                       {}, {}, frozenset())
+    gt = np.full((10, 10), 1, np.int64)  # stuff
+    gt[0:4, 0:4] = 2  # unknown A (16 px)
+    gt[5:9, 5:9] = 3  # unknown B (16 px)
+    gt[0:2, 6:10] = 4  # unknown C (8 px), crowd: never counted
+    gt_segs = [{"id": 1, "category_id": 7}, {"id": 2, "category_id": UNKNOWN}, {"id": 3, "category_id": UNKNOWN},
+               {"id": 4, "category_id": UNKNOWN, "iscrowd": 1}]
+    pred = np.zeros_like(gt)
+    pred[0:4, 0:3] = 1  # known class 1 on 12 of A's 16 px: IoU 0.75, claimed
+    pred[5:9, 5:7] = 2  # known class 2 on 8 of B's 16 px: IoU 0.5, not above 0.5
+    pred[5:9, 7:9] = 3  # unknown on B's other half
+    pred[0:2, 6:10] = 4  # known on the crowd unknown
+    pred_segs = [{"id": 1, "category_id": 1}, {"id": 2, "category_id": 2}, {"id": 3, "category_id": UNKNOWN},
+                 {"id": 4, "category_id": 2}]
+    acc = OpenSetAccumulator(spec)
+    acc.add(gt, gt_segs, pred, pred_segs)
+    assert acc.report()["claimed_unknowns"] == {"claimed": 1, "total": 2}
+    pred[0:4, 0:4] = 1  # A fully covered; B: its unknown half grows over the known half
+    pred[5:9, 5:9] = 3
+    pred_segs = [s for s in pred_segs if s["id"] != 2]
+    other = OpenSetAccumulator(spec)
+    other.add(gt, gt_segs, pred, pred_segs)
+    assert other.report()["claimed_unknowns"] == {"claimed": 1, "total": 2}
+    acc += other
+    assert acc.report()["claimed_unknowns"] == {"claimed": 2, "total": 4}
+    pred_segs = [{**s, "category_id": UNKNOWN} for s in pred_segs]  # nothing known: nothing claimed
+    none = OpenSetAccumulator(spec)
+    none.add(gt, gt_segs, pred, pred_segs)
+    assert none.report()["claimed_unknowns"] == {"claimed": 0, "total": 2}
+
+
 @pytest.mark.parametrize("seed", range(20))
 def test_auroc_equals_pairwise_count(seed):
     rng = np.random.default_rng(seed)

@@ -251,3 +251,84 @@ def test_one_mining_choice_rule_for_both_tools():
         assert f"hyp2former.experiments.{lib[:-3]} import" in (REPO / "tools" / tool).read_text()
         text = (REPO / "hyp2former" / "experiments" / lib).read_text()
         assert "tuning.tune_top_k(" in text and "choose_mining" not in text
+
+
+def test_open_world_and_extension_rows_choose_on_the_tuning_split_and_report_their_settings(monkeypatch, tmp_path):
+    """A plan row with ``threshold: open_world`` or ``extension`` gets its own threshold / setting,
+    chosen on val_open_tune only, and its report passes run with them; the table shows the claimed
+    unknowns and each row's choice."""
+    from hyp2former.experiments import tuning
+
+    pt = _tool()
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(
+        "recipes:\n  hyp2former: {config: configs/shapes_ow/hyp2former_mnv2.yaml, seeds: [42]}\n"
+        "tables:\n  table5:\n    title: T5\n    rows:\n"
+        "      - {label: paper, recipe: hyp2former, mining: hierarchy}\n"
+        "      - {label: ow, recipe: hyp2former, mining: hierarchy, threshold: open_world}\n"
+        "      - {label: mq, recipe: hyp2former, mining: hierarchy, extension: mask_quality}\n"
+        "      - {label: kr, recipe: hyp2former, mining: hierarchy, extension: known_rejection}\n")
+    runs, tables = pt.load_plan(plan)
+    seen = []
+
+    def fake(model, mode, dataset, cache_dir=None, top_k=None, object_threshold=None, mining_opts=None, **kw):
+        seen.append((mode, dataset, object_threshold, tuple(sorted((mining_opts or {}).items()))))
+        t = object_threshold
+        known = {0.8: 20.0, 0.7: 30.0, 0.6: 34.0, 0.5: 38.0, 0.4: 37.0, 0.3: 36.0}[t]
+        unk = 0.0 if mode == "closed" else {0.8: 5.0, 0.7: 6.0, 0.6: 7.0, 0.5: 8.0, 0.4: 12.0, 0.3: 12.5}[t]
+        opts = dict(mining_opts or {})
+        if opts.get("MASK_QUALITY.MIN_SCORE") == 0.2 and opts.get("MASK_QUALITY.POWER") == 2.0:
+            unk += 5.0
+        if opts.get("KNOWN_REJECTION.MEASURE") == "leaf_distance" and opts.get("KNOWN_REJECTION.THRESHOLD") == 2.5:
+            unk += 3.0
+        m = {"PQ": known, "PQ_th": known, "PQ_st": known, "SQ": 80.0, "RQ": 50.0, "claimed_unknowns": 40 - unk,
+             "claimed_unknowns/total": 100}
+        if mode != "closed":
+            m.update(PQ_unk=unk, SQ_unk=70.0, RQ_unk=unk, PQ_unk_within=unk, PQ_unk_outside=unk)
+        return {"metrics": m, "s_per_image": 0.1}
+
+    monkeypatch.setattr(owp, "evaluate", fake)
+    monkeypatch.setattr(tuning, "leaf_distance_quantiles", lambda *a, **k: [1.5, 2.5])
+    work = tmp_path / "work"
+    out = pt.evaluate_run(runs[0], tables, work, tmp_path / "docs")
+    rows = out["rows"]
+    assert set(rows) == {"hierarchy", "hierarchy__open_world", "hierarchy__mask_quality",
+                         "hierarchy__known_rejection"}
+    # closed-known protocol: 0.5 (known PQ 38); open-world: (37 + 12) / 2 = 24.5 at 0.4 wins
+    assert rows["hierarchy"]["object_threshold"] == 0.5 and rows["hierarchy__open_world"]["object_threshold"] == 0.4
+    assert rows["hierarchy__mask_quality"]["mining_opts"] == {"MASK_QUALITY.POWER": 2.0, "MASK_QUALITY.MIN_SCORE": 0.2}
+    assert rows["hierarchy__known_rejection"]["mining_opts"] == {"KNOWN_REJECTION.MEASURE": "leaf_distance",
+                                                                "KNOWN_REJECTION.THRESHOLD": 2.5}
+    assert rows["hierarchy__mask_quality"]["PQ_unk"] == 13.0 and rows["hierarchy"]["PQ_unk"] == 8.0
+    assert rows["hierarchy__mask_quality"]["claimed_unknowns"] == 27.0
+    ext = out["extension_tuning"]["hierarchy__known_rejection"]
+    assert ext["trials"][0]["setting"] == {} and len(ext["trials"]) == 1 + len(tuning.ENTROPY_GRID) + 2
+    # every choice on val_open_tune; the report splits run only with the chosen settings
+    report = [s for s in seen if s[1] != pt.TUNE]
+    assert {s[1] for s in report} == {pt.OPEN, pt.CLOSED}
+    chosen = {(), (("MASK_QUALITY.MIN_SCORE", 0.2), ("MASK_QUALITY.POWER", 2.0)),
+              (("KNOWN_REJECTION.MEASURE", "leaf_distance"), ("KNOWN_REJECTION.THRESHOLD", 2.5))}
+    assert {s[3] for s in report} == chosen
+    # ΔPQ of the open-world row is taken at its own threshold
+    assert ("closed", pt.CLOSED, 0.4, ()) in seen
+    result = {"tables": {"table5": {"title": "T5", "rows": [
+        {**spec, "planned_seeds": 1, "summary": owp.seed_summary({42: rows[pt.row_key(spec)]}),
+         "object_threshold": {42: rows[pt.row_key(spec)]["object_threshold"]},
+         **({"extension_setting": {42: rows[pt.row_key(spec)]["mining_opts"]}} if spec.get("extension") else {})}
+        for spec in tables["table5"]["rows"]]}}}
+    md = markdown_tables(result, "cmd")
+    assert "| mq | 1 of 1 | 13.0 |" in md and "| 27 |" in md
+    assert "ow: s42: 8.0" not in md and "open-world threshold" in md
+    assert "MASK_QUALITY.POWER 2, MASK_QUALITY.MIN_SCORE 0.2" in md
+
+
+def test_plan_rows_with_a_bad_protocol_or_extension_are_refused(tmp_path):
+    pt = _tool()
+    for row, match in (("threshold: closed", "threshold"), ("extension: magic", "extension"),
+                       ("extension: mask_quality", "not 'closed'")):
+        plan = tmp_path / "plan.yaml"
+        mining = "closed" if "not" in match else "hierarchy"
+        plan.write_text("recipes:\n  h: {config: x.yaml, seeds: [1]}\ntables:\n  t:\n    title: T\n    rows:\n"
+                        f"      - {{label: r, recipe: h, mining: {mining}, {row}}}\n")
+        with pytest.raises(SystemExit, match=match):
+            pt.load_plan(plan)

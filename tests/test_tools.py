@@ -114,6 +114,16 @@ def test_plot_training_reads_metrics_and_writes_a_curve(tmp_path):
     r = _run(["tools/plot_training.py", str(run)], tmp_path)
     assert r.returncode == 0, r.stderr
     assert "40.00" in r.stdout and cv2.imread(str(run / "training_curve.png")) is not None
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "config.yaml").write_text("DATASETS:\n  TEST: [shapes_ow_val_open_tune]\n")
+    lines[-1]["panoptic_seg/PQ"] = 55.5
+    (other / "metrics.json").write_text("\n".join(json.dumps(x) for x in lines) + "\n")
+    both = tmp_path / "both.png"
+    r = _run(["tools/plot_training.py", str(run), str(other), "--out", str(both)], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "40.00" in r.stdout and "55.50" in r.stdout and "evaluations on shapes_ow_val_open_tune" in r.stdout
+    assert cv2.imread(str(both)) is not None
 
 
 def _zoo_eval():
@@ -146,6 +156,17 @@ def test_zoo_eval_takes_a_training_output_folder_and_applies_no_setting_of_its_o
     for source in (REPO / "tools" / "zoo_eval.py", REPO / "hyp2former" / "experiments" / "zoo_report.py"):
         text = source.read_text()
         assert "set_num_threads(os.cpu_count" not in text and "object_threshold=" not in text
+
+
+def test_demo_spends_its_thread_budget_in_at_most_two_processes():
+    rd = _zoo_eval()
+    assert rd.worker_plan(1) == (1, 1)  # OMP_NUM_THREADS=1: one process, one thread
+    assert rd.worker_plan(2) == (2, 1)
+    assert rd.worker_plan(3) == (2, 1) and rd.worker_plan(8) == (2, 4)
+    assert rd.worker_plan(4, tasks=1) == (1, 4)
+    for n in range(1, 17):
+        p, t = rd.worker_plan(n)
+        assert p * t <= n  # never more threads than the budget
 
 
 def test_zoo_eval_seed_table_uses_the_paper_tables_cells():

@@ -89,13 +89,7 @@ def main() -> int:
     log = (run / "log.txt").read_text()
     total = re.findall(r"Total training time: (\S+)", log)
     speed = re.findall(r"Overall training speed: (\d+) iterations in \S+ \(([\d.]+) s / it\)", log)
-    stamps = re.findall(r"^\[(\d\d/\d\d \d\d:\d\d:\d\d)\]", log, flags=re.M)
-    starts = re.findall(r"^\[(\d\d/\d\d \d\d:\d\d:\d\d)\] d2.engine.train_loop INFO: Starting training", log,
-                        flags=re.M)
-    span = None
-    if starts and stamps:
-        fmt = "%m/%d %H:%M:%S"
-        span = str(datetime.strptime(stamps[-1], fmt) - datetime.strptime(starts[0], fmt))
+    span, starts = training_time(log)
     metrics = [json.loads(x) for x in (run / "metrics.json").read_text().splitlines() if x.strip()]
     final_pq = {k.split("/", 1)[1]: v for k, v in metrics[-1].items() if k.startswith("panoptic_seg/")}
     info = {
@@ -118,6 +112,25 @@ def main() -> int:
     print(json.dumps(info, indent=2))
     write_regression(args.name)
     return 0
+
+
+def training_time(log: str) -> tuple[str | None, list[str]]:
+    """The training's wall time in a (possibly resumed) log: the sum over its segments of the
+    time from "Starting training" to the segment's last log line; and the segments' starts."""
+    fmt = "%m/%d %H:%M:%S"
+    stamp = re.compile(r"^\[(\d\d/\d\d \d\d:\d\d:\d\d)\] (.*)$", flags=re.M)
+    starts, total, first, last = [], None, None, None
+    for m in stamp.finditer(log):
+        t = datetime.strptime(m.group(1), fmt)
+        if m.group(2).startswith("d2.engine.train_loop INFO: Starting training"):
+            if first is not None:
+                total = (total or t - t) + (last - first)
+            starts.append(m.group(1))
+            first = t
+        last = t
+    if first is not None:
+        total = (total or last - last) + (last - first)
+    return (None if total is None else str(total)), starts
 
 
 def write_regression(name: str) -> None:

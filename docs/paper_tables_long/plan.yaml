@@ -11,6 +11,21 @@ tables:
     title: "Table 5 on the 20,000-iteration pair: hierarchical regularization and semantic unknown mining"
     rows:
       - {label: "no hierarchy, all remaining", recipe: baseline, mining: all_remaining}
+      - {label: "no hierarchy, all remaining, open-world threshold", recipe: baseline, mining: all_remaining,
+         threshold: open_world}
       - {label: "hierarchy, all remaining", recipe: hyp2former, mining: all_remaining}
       - {label: "hierarchy, hierarchy mining", recipe: hyp2former, mining: hierarchy}
+      - {label: "hierarchy, hierarchy mining, open-world threshold", recipe: hyp2former, mining: hierarchy,
+         threshold: open_world}
       - {label: "hierarchy, hierarchy mining, K tuned", recipe: hyp2former, mining: hierarchy_tuned}
+  extensions:
+    title: "Opt-in extensions (not the paper's method) beside the paper's rows, on the 20,000-iteration pair"
+    rows:
+      - {label: "no hierarchy, all remaining (paper row)", recipe: baseline, mining: all_remaining}
+      - {label: "extension: no hierarchy, all remaining + known-side rejection", recipe: baseline,
+         mining: all_remaining, extension: known_rejection}
+      - {label: "hierarchy, hierarchy mining (paper row)", recipe: hyp2former, mining: hierarchy}
+      - {label: "extension: hierarchy mining + mask-quality term", recipe: hyp2former, mining: hierarchy,
+         extension: mask_quality}
+      - {label: "extension: hierarchy mining + known-side rejection", recipe: hyp2former, mining: hierarchy,
+         extension: known_rejection}

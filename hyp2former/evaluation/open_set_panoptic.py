@@ -10,8 +10,10 @@ without any category of a group reports zeros for it instead of dividing by zero
 Results (percent), in detectron2's ``{"panoptic_seg": {...}}``: ``PQ``/``SQ``/``RQ`` (all known),
 ``*_th`` (known things), ``*_st`` (known stuff), ``*_unk``, ``*_unk_within``,
 ``*_unk_outside``, ``*_all`` and ``*_things`` (panopticapi's All / Things, ``unknown``
-included), ``unknown_recall/<held-out class>``, ``false_unknown/<place>`` (counts) and, when the
-model returns ``mining_candidates`` (``MODEL.HYP2FORMER.MINING.DIAGNOSTICS``):
+included), ``unknown_recall/<held-out class>``, ``false_unknown/<place>`` (counts),
+``claimed_unknowns`` (GT unknowns that a predicted known segment matches at IoU > 0.5: the known
+side took them) out of ``claimed_unknowns/total`` and, when the model returns
+``mining_candidates`` (``MODEL.HYP2FORMER.MINING.DIAGNOSTICS``):
 
 * ``AUROC_s`` (and ``_within`` / ``_outside``): AUROC of the mining score ``s`` for true
   unknowns (a candidate query whose mask has IoU > 0.5 with a GT ``unknown`` segment) against
@@ -173,6 +175,8 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                 res[f"unknown_recall/{name}"] = r["recall_percent"]
             for place, n in report["false_unknowns"].items():
                 res[f"false_unknown/{place}"] = n
+            res["claimed_unknowns"] = report["claimed_unknowns"]["claimed"]
+            res["claimed_unknowns/total"] = report["claimed_unknowns"]["total"]
         diag = self._candidate_results([c for part in cands for c in part])
         res.update(diag)
         report["mining_diagnostics"] = diag

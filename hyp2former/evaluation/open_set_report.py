@@ -27,7 +27,8 @@ Flat metric names (``PQ_known``, ``SQ_unk_within``, ... in :data:`FLAT_NAMES`) a
 ``report["fraction"]`` holds the same values as fractions of 1. Besides PQ: per-class
 PQ/SQ/RQ/TP/FP/FN, recall of each held-out class (GT ``original_category_id``), and the false
 unknowns by what they lie on (stuff, clutter stuff, known things, unknowns matched elsewhere,
-VOID).
+VOID), and the GT unknowns that a predicted *known* segment matches at IoU > 0.5
+(``claimed_unknowns``: the known side took them).
 """
 
 from __future__ import annotations
@@ -117,6 +118,7 @@ class OpenSetAccumulator:
         self.kind_seen = {k: 0 for k in KINDS}
         self.recall: dict[int, list[int]] = {}  # held-out id -> [matched, total]
         self.false_unknowns = dict.fromkeys(FALSE_UNKNOWN_PLACES, 0)
+        self.claimed = [0, 0]  # GT unknowns matched by a predicted known segment, GT unknowns
         self.images = 0
 
     def __iadd__(self, other: OpenSetAccumulator) -> OpenSetAccumulator:
@@ -130,6 +132,7 @@ class OpenSetAccumulator:
             r[1] += n
         for k, v in other.false_unknowns.items():
             self.false_unknowns[k] += v
+        self.claimed = [a + b for a, b in zip(self.claimed, other.claimed)]
         self.images += other.images
         return self
 
@@ -161,6 +164,23 @@ class OpenSetAccumulator:
                 t = self.kind_stat[k].cats[spec.unknown]
                 t.tp, t.fp, t.fn, t.iou = t.tp + c.tp, t.fp + c.fp, t.fn + c.fn, t.iou + c.iou
         self._count_false_unknowns(m, gt_segments, pred_segments)
+        self._count_claimed(ov, gt_unknowns, pred_segments)
+
+    def _count_claimed(self, ov, gt_unknowns: list[dict], pred_segments: list[dict]) -> None:
+        """GT unknowns (not crowd) that a predicted *known* segment matches at IoU > 0.5 (PQ's
+        IoU, VOID pixels of the prediction left out): the known side took them."""
+        known = {s["id"] for s in pred_segments if s["category_id"] in self.spec.known}
+        for g in gt_unknowns:
+            if g.get("iscrowd", 0):
+                continue
+            self.claimed[1] += 1
+            area = g.get("area", ov.gt_png_area.get(g["id"], 0))
+            for (gid, p), n in ov.intersections.items():
+                if gid != g["id"] or p not in known:
+                    continue
+                if n / (ov.pred_area[p] + area - n - ov.intersections.get((VOID, p), 0)) > 0.5:
+                    self.claimed[0] += 1
+                    break
 
     def _count_false_unknowns(self, m, gt_segments: list[dict], pred_segments: list[dict]) -> None:
         spec = self.spec
@@ -234,6 +254,8 @@ class OpenSetAccumulator:
             "per_class_percent": per_class,
             "unknown_recall": recall,
             "false_unknowns": dict(self.false_unknowns) if spec.unknown is not None else {},
+            "claimed_unknowns": ({"claimed": self.claimed[0], "total": self.claimed[1]}
+                                 if spec.unknown is not None else {}),
             "images_with_unknowns_of_kind": dict(self.kind_seen),
         }
 

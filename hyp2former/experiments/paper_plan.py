@@ -47,9 +47,28 @@ def load_plan(path: Path) -> tuple[list[Run], dict]:
     order += [n for n in runs if n not in order]
     for t, spec in plan["tables"].items():
         for row in spec["rows"]:
+            where = f"{path}: table {t} row {row['label']!r}"
             if row["recipe"] not in plan["recipes"]:
-                raise SystemExit(f"{path}: table {t} row {row['label']!r} names unknown recipe {row['recipe']!r}")
+                raise SystemExit(f"{where} names unknown recipe {row['recipe']!r}")
+            if row.get("threshold", "closed_known") not in tuning.PROTOCOLS:
+                raise SystemExit(f"{where}: threshold must be one of {sorted(tuning.PROTOCOLS)}, "
+                                 f"got {row['threshold']!r}")
+            if row.get("extension") and row["extension"] not in tuning.EXTENSIONS:
+                raise SystemExit(f"{where}: extension must be one of {tuning.EXTENSIONS}, got {row['extension']!r}")
+            if (row.get("extension") or row.get("threshold") == "open_world") and row["mining"] == "closed":
+                raise SystemExit(f"{where}: an extension or the open-world threshold needs a mining mode, not 'closed'")
     return [runs[n] for n in order], plan["tables"]
+
+
+def row_key(spec: dict) -> str:
+    """Where a table row's results sit in a run's ``metrics.json`` ``rows``: the mining mode, then
+    ``__open_world`` (the open-world threshold protocol) and ``__<extension>`` where the row sets them."""
+    key = spec["mining"]
+    if spec.get("threshold", "closed_known") == "open_world":
+        key += "__open_world"
+    if spec.get("extension"):
+        key += "__" + spec["extension"]
+    return key
 
 
 def run_state(work: Path) -> str:
@@ -231,39 +250,67 @@ def tune_top_k(work: Path, cache: Path, object_threshold: float | None = None) -
             "chosen_top_k": rec["chosen"]["top_k"]}
 
 
-def _modes(tables: dict, recipe: str) -> list[str]:
-    return sorted({r["mining"] for t in tables.values() for r in t["rows"] if r["recipe"] == recipe})
+def _quiet(*_args) -> None:
+    """The tuning's log, silenced (its records hold every trial)."""
+
+
+def _variants(tables: dict, recipe: str) -> dict[str, dict]:
+    """The distinct rows of ``recipe`` in the tables, by :func:`row_key`."""
+    return {row_key(r): r for t in tables.values() for r in t["rows"] if r["recipe"] == recipe}
 
 
 def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
-    """Every pass the tables need for one finished run (cached); writes its metrics.json."""
+    """Every pass the tables need for one finished run (cached); writes its metrics.json.
+
+    Each row's settings are chosen on val_open_tune: the object threshold by the closed-known
+    protocol (or, in ``threshold: open_world`` rows, by the open-world one for the row's mode),
+    K for ``hierarchy_tuned``, and an extension's setting for ``extension`` rows."""
 
     cache = work / "eval"
     threshold = tune_object_threshold(work, cache)
     t = threshold["chosen_object_mask_threshold"]
     passes = {"closed__val_closed": owp.evaluate(str(work), "closed", CLOSED, cache, object_threshold=t)}
-    tuning = None
-    for mode in _modes(tables, run.recipe):
-        if mode == TUNED:
-            tuning = tune_top_k(work, cache, t)
-            k = tuning["chosen_top_k"]
-            passes[f"{mode}__val_closed"] = owp.evaluate(str(work), "hierarchy", CLOSED, cache, top_k=k,
-                                                          object_threshold=t)
-            passes[f"{mode}__val_open"] = owp.evaluate(str(work), "hierarchy", OPEN, cache, top_k=k,
-                                                        diagnostics=True, object_threshold=t)
-            continue
-        passes[f"{mode}__val_closed"] = owp.evaluate(str(work), mode, CLOSED, cache, object_threshold=t)
-        passes[f"{mode}__val_open"] = owp.evaluate(str(work), mode, OPEN, cache, diagnostics=True,
-                                                    object_threshold=t)
-    rows = {mode: owp.row(passes["closed__val_closed"], passes[f"{mode}__val_closed"], passes[f"{mode}__val_open"])
-            for mode in _modes(tables, run.recipe)}
+    k_tuning, open_world, extensions, rows = None, {}, {}, {}
+    for key, spec in sorted(_variants(tables, run.recipe).items()):
+        mining = spec["mining"]
+        mode = "hierarchy" if mining == TUNED else mining
+        k = None
+        if mining == TUNED:
+            k_tuning = k_tuning or tune_top_k(work, cache, t)
+            k = k_tuning["chosen_top_k"]
+        t_row = t
+        if spec.get("threshold") == "open_world":
+            ow_key = mode if k is None else f"{mode}_k{k}"
+            if ow_key not in open_world:
+                open_world[ow_key] = tuning.tune_object_threshold(str(work), TUNE, cache=cache, log=_quiet,
+                                                                  open_world_mode=mode, top_k=k)
+            t_row = open_world[ow_key]["chosen"]["object_mask_threshold"]
+        opts = None
+        if spec.get("extension"):
+            extensions[key] = tuning.tune_extension(str(work), spec["extension"], mode, TUNE, object_threshold=t_row,
+                                                    top_k=k, cache=cache, log=_quiet)
+            opts = extensions[key]["chosen"] or None
+        closed_pass = passes["closed__val_closed"]
+        if t_row != t:  # ΔPQ at the row's own threshold
+            closed_pass = passes[f"closed_t{t_row:g}__val_closed"] = owp.evaluate(
+                str(work), "closed", CLOSED, cache, object_threshold=t_row)
+        passes[f"{key}__val_closed"] = owp.evaluate(str(work), mode, CLOSED, cache, top_k=k, object_threshold=t_row,
+                                                     mining_opts=opts)
+        passes[f"{key}__val_open"] = owp.evaluate(str(work), mode, OPEN, cache, top_k=k, diagnostics=True,
+                                                   object_threshold=t_row, mining_opts=opts)
+        rows[key] = {**owp.row(closed_pass, passes[f"{key}__val_closed"], passes[f"{key}__val_open"]),
+                     "object_threshold": t_row, "top_k": k, "mining_opts": opts or {}}
     out = {"run": run.name, "recipe": run.recipe, "seed": run.seed, "config": run.config,
            "passes": {k: {"metrics": v["metrics"], "s_per_image": v["s_per_image"],
                           "forward_reused": v.get("forward_reused", False)} for k, v in passes.items()},
            "rows": rows}
     out["object_threshold_tuning"] = threshold
-    if tuning is not None:
-        out["tuning"] = tuning
+    if k_tuning is not None:
+        out["tuning"] = k_tuning
+    if open_world:
+        out["open_world_threshold_tuning"] = open_world
+    if extensions:
+        out["extension_tuning"] = extensions
     dst = docs / "runs" / run.name
     dst.mkdir(parents=True, exist_ok=True)
 
@@ -282,7 +329,7 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
             per_run[run.name] = evaluate_run(run, tables, work, docs)
         elif (rec := recorded(run, docs)) is not None:
             print(f"[paper-tables] {run.name}: weights not here, metrics from its record", flush=True)
-            missing = [m for m in _modes(tables, run.recipe) if m not in rec["rows"]]
+            missing = [m for m in _variants(tables, run.recipe) if m not in rec["rows"]]
             if missing:
                 print(f"[paper-tables] {run.name}: its record has no {missing} rows (evaluated by older "
                       "code); those rows leave it out", flush=True)
@@ -292,17 +339,22 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
     planned = {}
     for r in runs:
         planned.setdefault(r.recipe, []).append(r.seed)
+    per_run_threshold = {(m["recipe"], m["seed"]): m["object_threshold_tuning"]["chosen_object_mask_threshold"]
+                         for m in per_run.values() if "object_threshold_tuning" in m}
     result = {"plan": str(plan.relative_to(REPO)) if plan.is_relative_to(REPO) else str(plan), "tables": {}}
     for tname, t in tables.items():
         rows = []
         for spec in t["rows"]:
             seeds = planned.get(spec["recipe"], [])
-            got = {m["seed"]: m["rows"][spec["mining"]] for m in per_run.values()
-                   if m["recipe"] == spec["recipe"] and spec["mining"] in m["rows"]}
+            key = row_key(spec)
+            got = {m["seed"]: m["rows"][key] for m in per_run.values()
+                   if m["recipe"] == spec["recipe"] and key in m["rows"]}
             row = {**spec, "planned_seeds": len(seeds), "summary": owp.seed_summary(got),
-                   "object_threshold": {m["seed"]: m["object_threshold_tuning"]["chosen_object_mask_threshold"]
-                                        for m in per_run.values()
-                                        if m["recipe"] == spec["recipe"] and "object_threshold_tuning" in m}}
+                   "object_threshold": {seed: r.get("object_threshold", per_run_threshold[spec["recipe"], seed])
+                                        for seed, r in got.items()
+                                        if "object_threshold" in r or (spec["recipe"], seed) in per_run_threshold}}
+            if spec.get("extension"):
+                row["extension_setting"] = {seed: r.get("mining_opts", {}) for seed, r in got.items()}
             if spec["mining"] == TUNED:
                 row["chosen_top_k"] = {m["seed"]: m["tuning"]["chosen_top_k"] for m in per_run.values()
                                        if m["recipe"] == spec["recipe"] and "tuning" in m}

@@ -3,8 +3,8 @@
 One *row* of a table = a model evaluated with one mining mode:
 
 * unknown PQ/SQ/RQ (all, within-taxonomy, out-of-taxonomy), unknown recall per held-out class,
-  false unknowns by place, the known PQ on the open split and AUROC of ``s`` (mining
-  diagnostics), all from one pass over the open split (``val_open``);
+  false unknowns by place, GT unknowns claimed by known segments, the known PQ on the open split
+  and AUROC of ``s`` (mining diagnostics), all from one pass over the open split (``val_open``);
 * known PQ/SQ/RQ on ``val_closed`` with the same mode (the open-world setting) and
   ``ΔPQ = PQ(val_closed, closed) − PQ(val_closed, mode)``.
 
@@ -26,13 +26,14 @@ from ..data import build_mapper
 from ..evaluation import build_evaluator
 
 __all__ = ["ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate", "format_mean_sd",
-           "mean_sd", "model_config", "row", "seed_summary"]
+           "mean_sd", "memo_for", "model_config", "row", "seed_summary"]
 
 # Row fields that are averaged over seeds (percent, or counts for false unknowns).
 ROW_KEYS = (
     "PQ_unk", "SQ_unk", "RQ_unk", "PQ_unk_within", "PQ_unk_outside", "PQ_known", "SQ_known", "RQ_known",
     "PQ_known_th", "PQ_known_st", "PQ_known_open", "delta_PQ", "AUROC_s", "AUROC_s_within", "AUROC_s_outside",
     "false_unknown_stuff", "false_unknown_clutter", "false_unknown_known_thing", "false_unknown_total",
+    "claimed_unknowns",
 )
 
 
@@ -43,7 +44,8 @@ MEMO_MODELS = 2
 _MEMO: dict[tuple, dict] = {}
 
 
-def _memo_for(model: str, weights: str, dataset: str) -> dict:
+def memo_for(model: str, weights: str, dataset: str) -> dict:
+    """The memo of network outputs of ``model`` (its weights file as it is now) on ``dataset``."""
     w = Path(weights)
     state = (w.stat().st_mtime_ns, w.stat().st_size) if w.is_file() else None
     key = (model, weights, state, dataset)
@@ -74,7 +76,7 @@ def model_config(name: str):
 
 
 def _configure(cfg, mode: str, dataset: str, top_k: int | None, scope: str | None, beta: float | None,
-               diagnostics: bool, object_threshold: float | None = None):
+               diagnostics: bool, object_threshold: float | None = None, mining_opts: dict | None = None):
     cfg = cfg.clone()
     cfg.defrost()
     cfg.MODEL.DEVICE = "cpu"
@@ -89,6 +91,14 @@ def _configure(cfg, mode: str, dataset: str, top_k: int | None, scope: str | Non
         mi.BETA = beta
     if object_threshold is not None:
         cfg.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD = object_threshold
+    for key, value in (mining_opts or {}).items():  # e.g. {"MASK_QUALITY.POWER": 1.0}
+        node = mi
+        *parents, leaf = key.split(".")
+        for part in parents:
+            node = node[part]
+        if leaf not in node:
+            raise KeyError(f"MODEL.HYP2FORMER.MINING.{key} is not a config key")
+        node[leaf] = value
     cfg.DATASETS.TEST = (dataset,)
     cfg.freeze()
     return cfg
@@ -96,7 +106,8 @@ def _configure(cfg, mode: str, dataset: str, top_k: int | None, scope: str | Non
 
 def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None, top_k: int | None = None,
              scope: str | None = None, beta: float | None = None, diagnostics: bool = False,
-             object_threshold: float | None = None, reuse_forward: bool = True) -> dict:
+             object_threshold: float | None = None, reuse_forward: bool = True,
+             mining_opts: dict | None = None) -> dict:
     """Metrics (percent; counts for ``false_unknown/*`` and ``candidates/*``) of ``model``
     with mining ``mode`` on ``dataset``, and seconds per image.
 
@@ -107,11 +118,13 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
 
     ``cache_dir``: a JSON per (mode, settings, dataset) there is reused when present;
     ``top_k`` / ``scope`` / ``beta``: override the config's mining settings;
-    ``object_threshold``: overrides ``MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD``; ``diagnostics``:
+    ``object_threshold``: overrides ``MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD``; ``mining_opts``:
+    more ``MODEL.HYP2FORMER.MINING`` keys (``{"KNOWN_REJECTION.MEASURE": "entropy", ...}``); ``diagnostics``:
     also the AUROC of ``s`` and the candidate counts (for a split with unknowns).
     """
     tag = f"{mode}{'' if top_k is None else f'_k{top_k}'}{'' if scope is None else '_' + scope}" \
           f"{'' if beta is None else f'_b{beta:g}'}{'' if object_threshold is None else f'_t{object_threshold:g}'}" \
+          f"{''.join(f'_{k.lower()}-{v}' for k, v in sorted((mining_opts or {}).items()))}" \
           f"{'_diag' if diagnostics else ''}__{dataset}"
     cache = cache_dir / f"{tag}.json" if cache_dir is not None else None
     if cache is not None and cache.is_file():
@@ -123,11 +136,12 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     from detectron2.evaluation import inference_on_dataset
     from detectron2.modeling import build_model
 
-    cfg = _configure(model_config(model), mode, dataset, top_k, scope, beta, diagnostics, object_threshold)
+    cfg = _configure(model_config(model), mode, dataset, top_k, scope, beta, diagnostics, object_threshold,
+                     mining_opts)
     net = build_model(cfg)
     model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
     net.eval()
-    memo = _memo_for(model, cfg.MODEL.WEIGHTS, dataset) if reuse_forward else None
+    memo = memo_for(model, cfg.MODEL.WEIGHTS, dataset) if reuse_forward else None
     before = 0 if memo is None else len(memo)
     net.head_outputs_memo = memo
     loader = build_detection_test_loader(cfg, dataset, mapper=build_mapper(cfg, False))
@@ -138,7 +152,7 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     seconds = (time.perf_counter() - start) / len(DatasetCatalog.get(dataset))
     reused = memo is not None and before > 0 and len(memo) == before  # no image needed the network
     out = {"model": model, "mode": mode, "dataset": dataset, "images": len(DatasetCatalog.get(dataset)),
-           "top_k": top_k, "scope": scope, "beta": beta,
+           "top_k": top_k, "scope": scope, "beta": beta, "mining_opts": dict(mining_opts or {}),
            "metrics": {k: round(float(v), 4) for k, v in res.items()}, "s_per_image": round(seconds, 4),
            "forward_reused": reused}
     if cache is not None:
@@ -184,6 +198,9 @@ def row(closed_known: dict, mode_known: dict, mode_open: dict) -> dict:
         "AUROC_s_outside": o.get("AUROC_s_outside", math.nan),
         "false_unknown_stuff": fu.get("stuff", 0), "false_unknown_clutter": fu.get("clutter", 0),
         "false_unknown_known_thing": fu.get("known_thing", 0), "false_unknown_total": sum(fu.values()),
+        # GT unknowns of the open split matched by a predicted known segment (NaN: not measured).
+        "claimed_unknowns": o.get("claimed_unknowns", math.nan),
+        "unknowns_total": o.get("claimed_unknowns/total", math.nan),
         "unknown_recall": {p.split("/", 1)[1]: v for p, v in o.items() if p.startswith("unknown_recall/")},
         "candidates": {p.split("/", 1)[1]: v for p, v in o.items() if p.startswith("candidates/")},
     }

@@ -22,29 +22,38 @@ def markdown_tables(result: dict, command: str) -> str:
              "and on `val_open` (PQ_known open); ΔPQ = closed-world − open-world known PQ on `val_closed`. "
              "AUROC of s: true unknowns vs the other object-consistent candidates (— without a "
              "hyperbolic branch). FU: false unknowns (unmatched `unknown` segments) lying mostly on "
-             "stuff / on clutter stuff / on known things, summed over `val_open`. Mining settings: the "
+             "stuff / on clutter stuff / on known things, summed over `val_open`. Claimed: ground-truth unknowns "
+             "of `val_open` that a predicted *known* segment matches (IoU > 0.5), i.e. that the known side took "
+             "before the mining could. Mining settings: the "
              "config's (β = 1, a = (2, 4, 2), w = (2, 3, 3, 0.5), K = ceil(Q/10) = 2 counting segments), "
              "except in rows marked *K tuned*: there K is chosen per run from "
              f"{{{', '.join(map(str, TOP_K_GRID))}}} by the highest unknown PQ on `val_open_tune` (ties: the "
              "smaller K; each run's choice and trials are in its `metrics.json`). Object-mask threshold "
              "(the known queries' score threshold; Mask2Former's 0.8): chosen per run from "
              f"{{{', '.join(map(str, THRESHOLD_GRID))}}} by the highest known PQ on `val_open_tune` in closed "
-             "mode (ties: the higher) and used in every row. Nothing was chosen on `val_open` or `val_closed`.", ""]
+             "mode (ties: the higher) and used in every row but those marked *open-world threshold*, where it "
+             "is chosen from the same grid by the highest mean of known PQ and unknown PQ of the row's own mining "
+             "mode on `val_open_tune` (ties: the higher). Rows marked *extension* are not the paper's method: "
+             "an opt-in addition (`MODEL.HYP2FORMER.MINING.MASK_QUALITY` / `KNOWN_REJECTION`, off by default) "
+             "whose setting is chosen on `val_open_tune` by the highest mean of known and unknown PQ, the "
+             "extension off being one of the trials. Nothing was chosen on `val_open` or `val_closed`.", ""]
     for t in result["tables"].values():
         lines += [f"## {t['title']}", "",
                   "| row | seeds | PQ_unk | PQ_unk within | PQ_unk outside | SQ_unk | RQ_unk | PQ_known | "
-                  "PQ_known open | ΔPQ | AUROC s | FU stuff / clutter / things |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "PQ_known open | ΔPQ | AUROC s | FU stuff / clutter / things | claimed |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in t["rows"]:
             s = r["summary"]
             if not s["seeds"]:
-                lines.append(f"| {r['label']} | 0 of {r['planned_seeds']} | " + " | ".join(["not run yet"] * 10) + " |")
+                lines.append(f"| {r['label']} | 0 of {r['planned_seeds']} | " + " | ".join(["not run yet"] * 11) + " |")
                 continue
             fu = " / ".join(f"{s[k]['mean']:.0f}" for k in ("false_unknown_stuff", "false_unknown_clutter",
                                                             "false_unknown_known_thing"))
             cells = [fmt(s[k]) for k in ("PQ_unk", "PQ_unk_within", "PQ_unk_outside", "SQ_unk", "RQ_unk",
                                          "PQ_known", "PQ_known_open")]
-            cells += [fmt(s["delta_PQ"], 2), fmt(s["AUROC_s"]), fu]
+            claimed = s.get("claimed_unknowns", {"mean": None})["mean"]
+            cells += [fmt(s["delta_PQ"], 2), fmt(s["AUROC_s"]), fu,
+                      "—" if claimed is None or claimed != claimed else f"{claimed:.0f}"]
             lines.append(f"| {r['label']} | {len(s['seeds'])} of {r['planned_seeds']} | " + " | ".join(cells) + " |")
         lines += ["", "Per seed (PQ_unk / PQ_known / AUROC s):", ""]
         for r in t["rows"]:
@@ -54,7 +63,13 @@ def markdown_tables(result: dict, command: str) -> str:
                 + ("—" if s["AUROC_s"]["per_seed"][seed] != s["AUROC_s"]["per_seed"][seed]
                    else f"{s['AUROC_s']['per_seed'][seed]:.1f}") for seed in s["seeds"])
             ts = r.get("object_threshold")
-            t_note = f" (object threshold: {', '.join(f's{a}: {b:g}' for a, b in sorted(ts.items()))})" if ts else ""
+            protocol = "open-world threshold" if r.get("threshold") == "open_world" else "object threshold"
+            t_note = f" ({protocol}: {', '.join(f's{a}: {b:g}' for a, b in sorted(ts.items()))})" if ts else ""
+            ext = r.get("extension_setting")
+            if ext:
+                t_note += " (extension setting chosen on val_open_tune: " + ", ".join(
+                    f"s{a}: " + (", ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in b.items())
+                                 or "off") for a, b in sorted(ext.items())) + ")"
             ks = r.get("chosen_top_k")
             k_note = f" (K chosen on val_open_tune: {', '.join(f's{a}: {b}' for a, b in sorted(ks.items()))})" \
                 if ks else ""

@@ -13,7 +13,8 @@ from pathlib import Path
 
 from . import protocol
 
-__all__ = ["PROTOCOLS", "REPORT_SPLITS", "check_split", "THRESHOLD_GRID", "TOP_K_GRID", "tune_object_threshold",
+__all__ = ["EXTENSIONS", "PROTOCOLS", "REPORT_SPLITS", "check_split", "extension_grid", "leaf_distance_quantiles",
+           "THRESHOLD_GRID", "TOP_K_GRID", "tune_extension", "tune_object_threshold",
            "tune_top_k"]
 
 REPORT_SPLITS = ("shapes_ow_val_open", "shapes_ow_val_closed")
@@ -103,3 +104,90 @@ def tune_top_k(model: str, dataset: str = TUNING_SPLIT, grid=TOP_K_GRID, betas=(
             "grid": list(grid), "betas": list(betas), "object_mask_threshold": object_threshold,
             "rule": "highest PQ_unk on the tuning split; ties: smaller K, then β closest to 1",
             "trials": trials, "chosen": {"top_k": best["top_k"], "beta": best.get("beta")}}
+
+
+# The opt-in mining extensions (not the paper's; hyp2former.modeling.mining_extensions). Each
+# sweep starts with the extension off, so that its record shows what the extension adds.
+MASK_QUALITY_GRID = tuple({"MASK_QUALITY.POWER": p, "MASK_QUALITY.MIN_SCORE": t}
+                          for p in (1.0, 2.0) for t in (0.0, 0.1, 0.2, 0.3, 0.4, 0.5))
+ENTROPY_GRID = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)  # normalised entropy, in [0, 1]
+LEAF_QUANTILES = (0.5, 0.75, 0.9, 0.95)  # of the kept known things' leaf distances on the tuning split
+EXTENSIONS = ("mask_quality", "known_rejection")
+
+
+def leaf_distance_quantiles(model: str, dataset: str = TUNING_SPLIT, quantiles=LEAF_QUANTILES,
+                            object_threshold: float | None = None) -> list[float]:
+    """Quantiles of the distance of each kept known *thing* query to its class's leaf proxy on
+    the tuning split: the grid of ``KNOWN_REJECTION.THRESHOLD`` for ``leaf_distance`` (distances
+    have no fixed scale). Empty for a model without the hyperbolic branch."""
+    import torch
+    from detectron2.data import build_detection_test_loader
+    from detectron2.modeling import build_model
+
+    from .. import model_zoo
+    from ..data import build_mapper
+    from ..modeling import outputs_memo
+
+    check_split(dataset)
+    cfg = protocol._configure(protocol.model_config(model), "closed", dataset, None, None, None, False,
+                              object_threshold)
+    net = build_model(cfg)
+    if net.hyperbolic is None:
+        return []
+    model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
+    net.eval()
+    values = []
+    memo = protocol.memo_for(model, cfg.MODEL.WEIGHTS, dataset)  # the sweep's passes reuse these outputs
+    with torch.inference_mode():
+        for batch in build_detection_test_loader(cfg, dataset, mapper=build_mapper(cfg, False)):
+            images = net.preprocess(batch)
+            out = outputs_memo.recall(memo, batch, images)
+            if out is None:
+                out = net.network_outputs(images)
+                outputs_memo.store(memo, batch, images, out)
+            known, _, distances = net.select_unknowns(out)
+            thing = net.panoptic_inference.is_thing[known.labels.clamp_max(net.panoptic_inference.num_classes - 1)]
+            leaf = distances.gather(-1, known.labels.clamp_max(distances.shape[-1] - 1)[..., None]).squeeze(-1)
+            values.append(leaf[known.keep & thing])
+    flat = torch.cat(values).double()
+    return [round(float(flat.quantile(q)), 4) for q in quantiles] if flat.numel() else []
+
+
+def extension_grid(model: str, extension: str, dataset: str = TUNING_SPLIT,
+                   object_threshold: float | None = None) -> list[dict]:
+    """The settings a sweep of ``extension`` tries after ``{}`` (off)."""
+    if extension == "mask_quality":
+        return [dict(g) for g in MASK_QUALITY_GRID]
+    if extension == "known_rejection":
+        grid = [{"KNOWN_REJECTION.MEASURE": "entropy", "KNOWN_REJECTION.THRESHOLD": t} for t in ENTROPY_GRID]
+        return grid + [{"KNOWN_REJECTION.MEASURE": "leaf_distance", "KNOWN_REJECTION.THRESHOLD": t}
+                       for t in leaf_distance_quantiles(model, dataset, object_threshold=object_threshold)]
+    raise ValueError(f"extension must be one of {EXTENSIONS}, got {extension!r}")
+
+
+def tune_extension(model: str, extension: str, mode: str, dataset: str = TUNING_SPLIT,
+                   object_threshold: float | None = None, top_k: int | None = None,
+                   cache: Path | None = None, log=print) -> dict:
+    """The setting of one opt-in extension chosen on the tuning split for mining ``mode``: the
+    highest mean of known PQ and unknown PQ of that mode (ties: the earlier trial, the first
+    being the extension off). Returns the record; ``chosen`` holds the MINING keys (``{}``: off
+    was best)."""
+    check_split(dataset)
+    if mode == "closed":
+        raise ValueError("the extensions act on unknown candidates: tune them with a mining mode, not 'closed'")
+    trials, images = [], None
+    for opts in [{}] + extension_grid(model, extension, dataset, object_threshold):
+        start = time.perf_counter()
+        r = protocol.evaluate(model, mode, dataset, cache, top_k=top_k, object_threshold=object_threshold,
+                              mining_opts=opts or None)
+        m, images = r["metrics"], r.get("images", images)
+        unk = m.get("PQ_unk", 0.0)
+        trials.append({"setting": opts, "PQ_known": m["PQ"], "PQ_unk": unk, "mean_PQ": (m["PQ"] + unk) / 2,
+                       "claimed_unknowns": m.get("claimed_unknowns"),
+                       "seconds": round(time.perf_counter() - start, 1)})
+        log(f"[tune] {extension} {opts or 'off'}: known PQ {m['PQ']:.2f}, unknown PQ {unk:.2f} on {dataset}")
+    best = max(enumerate(trials), key=lambda it: (round(it[1]["mean_PQ"], 6), -it[0]))[1]
+    return {"model": model, "dataset": dataset, "images": images, "mode": mode, "extension": extension,
+            "object_mask_threshold": object_threshold, "top_k": top_k,
+            "rule": "highest mean of known PQ and unknown PQ of the mode on the tuning split; ties: the earlier "
+                    "trial (the first is the extension off)", "trials": trials, "chosen": best["setting"]}

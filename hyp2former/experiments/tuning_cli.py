@@ -13,6 +13,13 @@ instead sweeps ``MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD`` (the known queri
 threshold) in closed mode and picks the highest known PQ there (ties: the higher threshold);
 with ``--open-world MODE`` (the second protocol) it sweeps it in mining mode ``MODE`` and picks
 the highest mean of known and unknown PQ there.
+
+    python tools/tune_mining.py --model RUN --extension mask_quality|known_rejection [--mode hierarchy]
+        [--object-threshold T] [--top-k K]
+
+tunes one of the two opt-in extensions (not the paper's method;
+:mod:`hyp2former.modeling.mining_extensions`) for mining ``--mode`` and picks the highest mean
+of known and unknown PQ (ties: the earlier trial; the first is the extension off).
 Every trial, the choice and the rule go to the output JSON
 (:mod:`hyp2former.experiments.tuning`, which ``tools/paper_tables.py`` uses too); a report split
 is refused.
@@ -44,6 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--open-world", default="", metavar="MODE",
                     help="with --object-thresholds: the second protocol, the threshold with the highest mean of "
                          "known and unknown PQ of mining MODE (e.g. hierarchy) instead of closed-mode known PQ")
+    ap.add_argument("--extension", default="", choices=("", *tuning.EXTENSIONS),
+                    help="tune an opt-in extension (not the paper's) instead")
+    ap.add_argument("--mode", default="hierarchy", help="with --extension: the mining mode it extends")
     ap.add_argument("--output", default="")
     args = ap.parse_args(argv)
     try:
@@ -60,7 +70,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def _sweep(args: argparse.Namespace, stem: str) -> tuple[dict, Path, str]:
     """The record, its path and the choice in words, of the sweep ``args`` ask for."""
-    if args.object_thresholds:
+    if args.extension:
+        k = int(args.top_k) if args.top_k.isdigit() else None
+        out = tuning.tune_extension(args.model, args.extension, args.mode, args.dataset, args.object_threshold, k)
+        path = Path(args.output or f"output/tuning/{stem}_{args.extension}.json")
+        what = f"{args.extension} {out['chosen'] or 'off'}"
+    elif args.object_thresholds:
         out = tuning.tune_object_threshold(args.model, args.dataset,
                                            tuple(float(t) for t in args.object_thresholds.split(",")),
                                            open_world_mode=args.open_world or None)

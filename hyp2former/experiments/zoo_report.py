@@ -5,21 +5,30 @@ stored seed tables and the pictures, as ``summary.json`` / ``summary.md``. Runs 
 
 from __future__ import annotations
 
+import argparse
 import json
+import logging
+import multiprocessing
+import os
 import subprocess
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import cv2
 import numpy as np
+import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
+from detectron2.utils.logger import setup_logger
 
+from .. import jsonio, model_zoo
+from ..evaluation.progress import show_inference_progress
 from ..predictor import Predictor, draw_panoptic
 from . import protocol as owp
 
 __all__ = ["BASELINE", "CLOSED", "HYP2FORMER", "KEYS", "OPEN", "PAPER_K", "Stages", "fmt", "markdown", "pictures",
-           "stored_seed_rows", "table5_rows", "zoo_cfg"]
+           "main", "split_task", "stored_seed_rows", "table5_rows", "worker_plan", "zoo_cfg"]
 
 REPO = Path(__file__).resolve().parents[2]  # the checkout (tools/, docs/)
 BASELINE = "shapes_ow/mask2former_mnv2"
@@ -60,18 +69,60 @@ def zoo_cfg(name: str, mining: str, dataset: str):
 
 
 class Stages:
-    """Prints ``[demo] i/n what (images)`` before a stage and its time after."""
+    """Prints ``[demo] i/n what (images)`` before a stage and its time after (``[demo ROLE]``
+    in a worker)."""
 
-    def __init__(self, total: int) -> None:
+    def __init__(self, total: int, role: str = "") -> None:
         self.total, self.done = total, 0
+        self.tag = f"[demo {role}]" if role else "[demo]"
 
     def run(self, what: str, images: int, fn):
         self.done += 1
-        print(f"[demo] {self.done}/{self.total} {what} ({images} images) ...", flush=True)
+        print(f"{self.tag} {self.done}/{self.total} {what} ({images} images) ...", flush=True)
         start = time.perf_counter()
         out = fn()
-        print(f"[demo] {self.done}/{self.total} done in {time.perf_counter() - start:.1f} s", flush=True)
+        print(f"{self.tag} {self.done}/{self.total} done in {time.perf_counter() - start:.1f} s", flush=True)
         return out
+
+
+def split_task(role: str, name: str, split: str, specs: list[dict], threads: int, pictures_dir: str | None = None,
+               num_vis: int = 0, tagged: bool = False) -> dict:
+    """The demo's passes of one model on one split, in one process (the network runs once per
+    image): on ``val_closed`` closed mode and then each Table 5 row of this model (``specs``);
+    on ``val_open`` each row, then the pictures when ``pictures_dir``. ``threads``: torch threads
+    of this process (0: leave them as they are). Returns ``{"closed": pass or None, "passes":
+    [one per spec], "pictures": dict or None}``."""
+    if threads:
+        torch.set_num_threads(threads)
+    show_inference_progress()
+    n = len(DatasetCatalog.get(split))
+    short = "val_closed" if split == CLOSED else "val_open"
+    stages = Stages(len(specs) + (split == CLOSED) + (1 if pictures_dir else 0),
+                    f"{role} {short}" if tagged else "")
+    out: dict = {"closed": None, "passes": [], "pictures": None}
+    if split == CLOSED:
+        closed = out["closed"] = stages.run(f"{role} ({name}), closed mode, {short}", n,
+                                            lambda: owp.evaluate(name, "closed", CLOSED))
+        print(f"[demo] {name}: val_closed PQ {closed['metrics']['PQ']:.1f}, PQ_th {closed['metrics']['PQ_th']:.1f}, "
+              f"PQ_st {closed['metrics']['PQ_st']:.1f}", flush=True)
+    for spec in specs:
+        k = spec.get("top_k")
+        what = f"{role}, {spec['mining']}{'' if k is None else f' K={k}'}, {short}"
+        out["passes"].append(stages.run(what, n, lambda m=spec["mining"], k=k: owp.evaluate(
+            name, m, split, top_k=k, diagnostics=split == OPEN)))
+    if pictures_dir:
+        out["pictures"] = stages.run(f"pictures ({role}, hierarchy mining, val_open)", num_vis,
+                                     lambda: pictures(Path(pictures_dir), name, num_vis))
+    return out
+
+
+def worker_plan(threads: int, tasks: int = 4) -> tuple[int, int]:
+    """``(processes, threads each)`` that spend a budget of ``threads`` torch threads on
+    ``tasks`` (model, split) tasks: one process per thread, at most 2 (a model this small runs
+    about as fast on one thread as on two, and single-thread processes do not stall on each
+    other's thread barriers when another job shares the machine), the budget split evenly."""
+    processes = max(1, min(2, tasks, threads))
+    return processes, max(1, threads // processes)
 
 
 def pictures(out_dir: Path, model: str, num: int) -> dict:
@@ -170,3 +221,77 @@ def markdown(s: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def main(argv: list[str] | None = None) -> int:
+    """The command line of ``tools/zoo_eval.py`` (its docstring says what it does)."""
+    ap = argparse.ArgumentParser(description="The main job (make demo): evaluate the model zoo on shapes_ow v2 "
+                                             "and draw it.")
+    ap.add_argument("--output", default="output/demo")
+    ap.add_argument("--num-vis", type=int, default=4)
+    ap.add_argument("--baseline", default=BASELINE, help="zoo name or training output folder")
+    ap.add_argument("--hyp2former", default=HYP2FORMER, help="zoo name or training output folder")
+    ap.add_argument("--threads", type=int, default=0,
+                    help="torch threads in all (default: torch's own, which honours OMP_NUM_THREADS)")
+    args = ap.parse_args(argv)
+    roles = {"baseline": args.baseline, "hyp2former": args.hyp2former}
+    setup_logger(name="hyp2former")
+    logging.getLogger("hyp2former").setLevel(logging.WARNING)
+    show_inference_progress()
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    missing = [n for n in roles.values() if not Path(n).is_dir() and n not in model_zoo.list_models()]
+    if missing:
+        raise SystemExit(f"{missing}: neither packaged zoo models ({model_zoo.list_models()}) nor training "
+                         "output folders")
+    os.environ.setdefault("HYP2FORMER_PROGRESS", "1")
+    print("[demo] shapes_ow v2 under $DETECTRON2_DATASETS (generated on first use, ~1 min)", flush=True)
+    for split in (CLOSED, OPEN):
+        DatasetCatalog.get(split)  # generated here, before any worker reads it
+    table5 = table5_rows(args.hyp2former)
+    thresholds = {role: float(owp.model_config(name).MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD)
+                  for role, name in roles.items()}
+    budget = args.threads or torch.get_num_threads()
+    processes, threads = worker_plan(budget)
+    print(f"[demo] {budget} torch thread(s): {processes} processes of {threads} thread(s), one (model, split) each"
+          if processes > 1 else f"[demo] {budget} torch thread(s), one process", flush=True)
+    # Longest first, so that two processes finish together; the network runs once per (model, split).
+    tasks = {(role, split): dict(role=role, name=name, split=split, specs=[s for s in table5 if s["model"] == role],
+                                 threads=threads if (processes > 1 or args.threads) else 0,
+                                 pictures_dir=str(out) if (role, split) == ("hyp2former", OPEN) and args.num_vis > 0
+                                 else None, num_vis=args.num_vis, tagged=processes > 1)
+             for role, split in (("hyp2former", OPEN), ("baseline", OPEN), ("hyp2former", CLOSED),
+                                 ("baseline", CLOSED))
+             for name in [roles[role]]}
+    if processes > 1:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
+            futures = {key: pool.submit(split_task, **t) for key, t in tasks.items()}
+            done = {key: f.result() for key, f in futures.items()}
+    else:
+        done = {key: split_task(**t) for key, t in tasks.items()}
+    summary: dict = {"models": {}, "table5": []}
+    for role, name in roles.items():
+        r = done[role, CLOSED]["closed"]
+        summary["models"][name] = {"val_closed": {k: r["metrics"][k] for k in KEYS},
+                                   "object_mask_threshold": thresholds[role],
+                                   "infer_s_per_image": r["s_per_image"],
+                                   "train_info": None if Path(name).is_dir() else model_zoo.zoo.train_info(name)}
+    passes = {key: iter(v["passes"]) for key, v in done.items()}  # each task's passes, in table5's order
+    for spec in table5:
+        role = spec["model"]
+        known, opened = next(passes[role, CLOSED]), next(passes[role, OPEN])
+        entry = {**spec, "model": roles[role], **owp.row(done[role, CLOSED]["closed"], known, opened)}
+        summary["table5"].append(entry)
+        print(f"[demo] Table 5 row ({spec['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}, "
+              f"AUROC s {fmt(entry['AUROC_s'])}", flush=True)
+    summary["seeds_table5"] = stored_seed_rows()
+    first = summary["models"][args.baseline]
+    summary["val_closed"] = first["val_closed"]
+    summary["infer_s_per_image"] = first["infer_s_per_image"]
+    if done["hyp2former", OPEN]["pictures"] is not None:
+        summary["pictures"] = done["hyp2former", OPEN]["pictures"]
+    (out / "summary.json").write_text(jsonio.dumps(summary, indent=2, default=str))
+    md = markdown(summary)
+    (out / "summary.md").write_text(md)
+    print(md.split("## Pictures")[0])
+    print(f"[demo] wrote {out / 'summary.json'} and {out / 'summary.md'}")
+    return 0

@@ -19,6 +19,7 @@ import torch
 from torch import Tensor, nn
 
 from ..modeling.mask_resize import masks_at_output
+from ..modeling.mining_extensions import select_queries
 
 __all__ = ["ExportableNetwork", "ExportablePostprocess", "NETWORK_OUTPUTS", "POSTPROCESS_OUTPUTS",
            "postprocess_inputs"]
@@ -93,6 +94,8 @@ class ExportablePostprocess(nn.Module):
         super().__init__()
         self.panoptic_inference = model.panoptic_inference
         self.inference_hook = model.inference_hook
+        self.known_rejection = model.known_rejection
+        self.mask_quality = model.mask_quality
         self.hyperbolic = model.hyperbolic
         self.mask_stride = mask_stride
 
@@ -113,12 +116,10 @@ class ExportablePostprocess(nn.Module):
             torch._check(ow >= 1)
         masks = masks_at_output(pred_masks[0], (self.mask_stride * h, self.mask_stride * w), (ih, iw), (oh, ow),
                                 always_resize=True)
-        known = self.panoptic_inference.select_known(pred_logits)  # [1, Q]
-        extra = None
-        if self.inference_hook is not None:
-            distances = None
-            if self.hyperbolic is not None and hyp_embed is not None and hyp_proxies is not None:
-                distances = self.hyperbolic.distances(hyp_embed, hyp_proxies, dense=True)  # [1, Q, P]
-            extra = self.inference_hook(pred_logits, known.keep, distances)
+        distances = None
+        if self.hyperbolic is not None and hyp_embed is not None and hyp_proxies is not None:
+            distances = self.hyperbolic.distances(hyp_embed, hyp_proxies, dense=True)  # [1, Q, P]
+        known, extra = select_queries(self.panoptic_inference, self.inference_hook, self.known_rejection,
+                                      self.mask_quality, pred_logits, pred_masks, distances)  # [1, Q]
         return self.panoptic_inference.dense(pred_logits[0], masks, None if extra is None else extra.image(0),
                                              known.image(0))

@@ -20,6 +20,12 @@ def _mining(cfg, model: nn.Module) -> dict:
     if hasattr(hook, "top_k"):  # hierarchy mining: the settings it was built with
         out.update(top_k=hook.top_k, top_k_scope=hook.top_k_scope, beta=hook.beta,
                    level_scores=[float(v) for v in m.LEVEL_SCORES], div_weights=[float(v) for v in m.DIV_WEIGHTS])
+    # The opt-in extensions (not the paper's), when on.
+    if model.mask_quality is not None:
+        out["mask_quality"] = {"power": model.mask_quality.power, "min_score": model.mask_quality.min_score}
+    if model.known_rejection is not None:
+        out["known_rejection"] = {"measure": model.known_rejection.measure,
+                                  "threshold": model.known_rejection.threshold}
     return out
 
 

@@ -5,6 +5,7 @@ from .criterion import SetCriterion
 from .head import Hyp2FormerHead
 from .matcher import HungarianMatcher
 from .meta_arch import Hyp2Former
+from .mining_extensions import KnownRejection, MaskQualityTerm
 from .panoptic_inference import PanopticInference, QuerySelection
 from .pixel_decoder.ms_deform_attn import MSDeformAttn
 from .pixel_decoder.msdeform_pixel_decoder import (
@@ -30,4 +31,6 @@ __all__ = [
     "build_mobilenet_v2_backbone",
     "PanopticInference",
     "QuerySelection",
+    "KnownRejection",
+    "MaskQualityTerm",
 ]

@@ -22,6 +22,7 @@ from . import outputs_memo, segment_cap
 from .criterion import SetCriterion
 from .mask_resize import masks_at_output
 from .matcher import HungarianMatcher
+from .mining_extensions import KnownRejection, MaskQualityTerm, build_mining_extensions, select_queries
 from .panoptic_inference import PanopticInference, QuerySelection
 from .unknown_mining import HierarchyMining, build_inference_hook
 
@@ -78,6 +79,8 @@ class Hyp2Former(nn.Module):
             diagnostics (any mining mode; ``None``: no score, e.g. the baseline).
         mining_diagnostics: inference also returns ``mining_candidates`` per image (see
             :meth:`inference`), for the open-set evaluator's AUROC of ``s``.
+        known_rejection / mask_quality: the two opt-in extensions of the mining, not the
+            paper's (:mod:`.mining_extensions`; ``None``: off).
         semantic_on, panoptic_on, instance_on: which outputs inference returns.
         test_topk_per_image: instances kept per image by instance inference.
 
@@ -107,6 +110,8 @@ class Hyp2Former(nn.Module):
         inference_hook: nn.Module | None = None,
         mining_scorer: nn.Module | None = None,
         mining_diagnostics: bool = False,
+        known_rejection: KnownRejection | None = None,
+        mask_quality: MaskQualityTerm | None = None,
     ) -> None:
         super().__init__()
         self.backbone = backbone
@@ -124,9 +129,17 @@ class Hyp2Former(nn.Module):
         self.inference_hook = inference_hook
         self.mining_scorer = mining_scorer
         self.mining_diagnostics = mining_diagnostics
+        self.known_rejection = known_rejection
+        self.mask_quality = mask_quality
         self.head_outputs_memo: dict | None = None
         if getattr(inference_hook, "needs_distances", False) and hyperbolic is None:
             raise ValueError("this inference hook needs the hyperbolic branch (MODEL.HYP2FORMER.HYPERBOLIC_ON)")
+        if (known_rejection is not None or mask_quality is not None) and (
+                inference_hook is None or type(inference_hook).__name__ == "ClosedWorld"):
+            raise ValueError("the mining extensions (known rejection, mask-quality term) need an inference hook "
+                             "that finds unknowns")
+        if known_rejection is not None and known_rejection.needs_distances and hyperbolic is None:
+            raise ValueError("known rejection by leaf distance needs the hyperbolic branch")
         self.register_buffer("pixel_mean", torch.tensor(pixel_mean).view(-1, 1, 1), False)
         self.register_buffer("pixel_std", torch.tensor(pixel_std).view(-1, 1, 1), False)
 
@@ -160,6 +173,7 @@ class Hyp2Former(nn.Module):
             if unknown_id is None and cfg.DATASETS.TEST:
                 unknown_id = getattr(MetadataCatalog.get(cfg.DATASETS.TEST[0]), "unknown_contiguous_id", None)
         hook = build_inference_hook(cfg, hyperbolic.hierarchy if hyperbolic is not None else None, unknown_id)
+        rejection, mask_term = build_mining_extensions(cfg, thing_ids, num_classes, hyperbolic is not None)
         scorer = None
         if cfg.MODEL.HYP2FORMER.MINING.DIAGNOSTICS and hyperbolic is not None:
             scorer = hook if isinstance(hook, HierarchyMining) else HierarchyMining.from_config(
@@ -168,6 +182,8 @@ class Hyp2Former(nn.Module):
             "inference_hook": hook,
             "mining_scorer": scorer,
             "mining_diagnostics": bool(cfg.MODEL.HYP2FORMER.MINING.DIAGNOSTICS),
+            "known_rejection": rejection,
+            "mask_quality": mask_term,
             "backbone": backbone,
             "sem_seg_head": head,
             "hyperbolic": hyperbolic,
@@ -265,10 +281,9 @@ class Hyp2Former(nn.Module):
         distances = None
         if self.hyperbolic is not None:
             distances = self.hyperbolic.distances(outputs["hyp_embed"], outputs["hyp_proxies"])
-        known = self.panoptic_inference.select_known(outputs["pred_logits"])
-        if self.inference_hook is None:
-            return known, None, distances
-        return known, self.inference_hook(outputs["pred_logits"], known.keep, distances), distances
+        known, extra = select_queries(self.panoptic_inference, self.inference_hook, self.known_rejection,
+                                      self.mask_quality, outputs["pred_logits"], outputs["pred_masks"], distances)
+        return known, extra, distances
 
     def inference(self, batched_inputs: list[dict], images: ImageList, outputs: dict) -> list[dict]:
         """Per-image outputs from the decoder's ``outputs``. Masks are upsampled to the input
