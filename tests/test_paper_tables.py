@@ -332,3 +332,25 @@ def test_plan_rows_with_a_bad_protocol_or_extension_are_refused(tmp_path):
                         f"      - {{label: r, recipe: h, mining: {mining}, {row}}}\n")
         with pytest.raises(SystemExit, match=match):
             pt.load_plan(plan)
+
+
+def test_a_keep_weights_run_publishes_fp16_weights_and_its_training_metrics(tmp_path):
+    import torch
+
+    pt = _tool()
+    work, docs = tmp_path / "work", tmp_path / "docs"
+    work.mkdir()
+    torch.save({"model": {"w": torch.tensor([1.5, -2.25]), "n": torch.tensor([3])}, "optimizer": {}},
+               work / "model_final.pth")
+    (work / "metrics.json").write_text('{"iteration": 1, "total_loss": 2.0}\n')
+    (work / "config.yaml").write_text("SEED: 42\n")
+    pt.publish_run(pt.Run("hyp2former", 42, "c.yaml"), work, docs)
+    assert not (docs / "runs" / "hyp2former_s42" / "model_final_fp16.pth").exists()  # off by default
+    pt.publish_run(pt.Run("hyp2former", 42, "c.yaml", keep_weights=True), work, docs)
+    rec = docs / "runs" / "hyp2former_s42"
+    state = torch.load(rec / "model_final_fp16.pth", weights_only=False)
+    assert set(state) == {"model"} and state["model"]["w"].dtype == torch.float16
+    assert state["model"]["w"].tolist() == [1.5, -2.25] and state["model"]["n"].dtype == torch.long
+    assert (rec / "train_metrics.json").read_text() == (work / "metrics.json").read_text()
+    runs, _ = pt.load_plan(REPO / "docs" / "paper_tables_long" / "plan.yaml")
+    assert all(r.keep_weights for r in runs)

@@ -75,7 +75,10 @@ def main() -> int:
     run = Path(args.run)
     dest.mkdir(parents=True, exist_ok=True)
 
-    ckpt = torch.load(run / "model_final.pth", map_location="cpu", weights_only=False)
+    # A training output folder, or a published paper-tables record (fp16 weights, train_metrics.json).
+    weights = run / "model_final.pth" if (run / "model_final.pth").is_file() else run / "model_final_fp16.pth"
+    train_metrics = run / "train_metrics.json" if (run / "train_metrics.json").is_file() else run / "metrics.json"
+    ckpt = torch.load(weights, map_location="cpu", weights_only=False)
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in ckpt["model"].items()}
     torch.save({"model": state}, dest / "model_final_fp16.pth")
     # The saved config names the run's output folder; the zoo copy is relocatable.
@@ -84,13 +87,13 @@ def main() -> int:
     cfg.OUTPUT_DIR = f"output/zoo/{dest.name}"
     write_zoo_config(cfg, dest / "config.yaml", args.name, settings)
     shutil.copy(run / "log.txt", dest / "log.txt")
-    shutil.copy(run / "metrics.json", dest / "metrics.json")
+    shutil.copy(train_metrics, dest / "metrics.json")
 
     log = (run / "log.txt").read_text()
     total = re.findall(r"Total training time: (\S+)", log)
     speed = re.findall(r"Overall training speed: (\d+) iterations in \S+ \(([\d.]+) s / it\)", log)
     span, starts = training_time(log)
-    metrics = [json.loads(x) for x in (run / "metrics.json").read_text().splitlines() if x.strip()]
+    metrics = [json.loads(x) for x in train_metrics.read_text().splitlines() if x.strip()]
     final_pq = {k.split("/", 1)[1]: v for k, v in metrics[-1].items() if k.startswith("panoptic_seg/")}
     info = {
         "command": args.command,

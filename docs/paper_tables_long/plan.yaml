@@ -3,12 +3,16 @@
 # The schedule (20,000 iterations) is fixed in the configs before training. Seed 42 is the zoo
 # pair; seeds 43 and 44 follow only if the machines allow (tables.md says how many are in).
 recipes:
-  baseline: {config: configs/shapes_ow/mask2former_mnv2_long.yaml, seeds: [42]}
-  hyp2former: {config: configs/shapes_ow/hyp2former_mnv2_long.yaml, seeds: [42]}
+  # keep_weights: a finished run's record also holds its fp16 weights, from which the zoo is packaged
+  baseline: {config: configs/shapes_ow/mask2former_mnv2_long.yaml, seeds: [42], keep_weights: true}
+  hyp2former: {config: configs/shapes_ow/hyp2former_mnv2_long.yaml, seeds: [42], keep_weights: true}
 order: [baseline_s42, hyp2former_s42]
 tables:
   table5:
     title: "Table 5 on the 20,000-iteration pair: hierarchical regularization and semantic unknown mining"
+    note: "Seed 42 only: a 20,000-iteration run takes about five hours on one core of the 2-core machine, so seeds
+      43 and 44 of this schedule were not trained; the spread over seeds of the 5,000-iteration schedule is in
+      ../paper_tables/tables.md."
     rows:
       - {label: "no hierarchy, all remaining", recipe: baseline, mining: all_remaining}
       - {label: "no hierarchy, all remaining, open-world threshold", recipe: baseline, mining: all_remaining,
@@ -20,6 +24,8 @@ tables:
       - {label: "hierarchy, hierarchy mining, K tuned", recipe: hyp2former, mining: hierarchy_tuned}
   extensions:
     title: "Opt-in extensions (not the paper's method) beside the paper's rows, on the 20,000-iteration pair"
+    note: "Seed 42 only, as above. The extensions are off by default; each row's setting was chosen on
+      val_open_tune (its trials are in runs/<run>/metrics.json, extension_tuning)."
     rows:
       - {label: "no hierarchy, all remaining (paper row)", recipe: baseline, mining: all_remaining}
       - {label: "extension: no hierarchy, all remaining + known-side rejection", recipe: baseline,

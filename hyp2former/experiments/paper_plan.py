@@ -29,6 +29,7 @@ class Run:
     recipe: str
     seed: int
     config: str
+    keep_weights: bool = False  # the recipe's ``keep_weights``: publish fp16 weights with the record
 
     @property
     def name(self) -> str:
@@ -38,7 +39,7 @@ class Run:
 def load_plan(path: Path) -> tuple[list[Run], dict]:
     """Runs in training order and the table specs of a plan file; checks that they agree."""
     plan = yaml.safe_load(path.read_text())
-    runs = {f"{r}_s{s}": Run(r, int(s), spec["config"])
+    runs = {f"{r}_s{s}": Run(r, int(s), spec["config"], bool(spec.get("keep_weights", False)))
             for r, spec in plan["recipes"].items() for s in spec["seeds"]}
     order = plan.get("order") or list(runs)
     unknown = [n for n in order if n not in runs]
@@ -120,12 +121,22 @@ def _git_commit() -> str:
 
 def publish_run(run: Run, work: Path, docs: Path) -> None:
     """Copy a run's config, log and train_info beside its metrics in ``docs``; its resume
-    snapshot (if any) is no longer needed."""
+    snapshot (if any) is no longer needed. A ``keep_weights`` recipe's run also gets its final
+    weights as fp16 (``model_final_fp16.pth``, the model alone, as a zoo entry stores them) and
+    its training metrics (``train_metrics.json``), so that another machine can package it
+    (``tools/package_zoo_model.py --run`` that folder)."""
     dst = docs / "runs" / run.name
     dst.mkdir(parents=True, exist_ok=True)
     for f in ("config.yaml", "log.txt", "train_info.json"):
         if (work / f).is_file():
             shutil.copyfile(work / f, dst / f)
+    if run.keep_weights and (work / "model_final.pth").is_file():
+        import torch
+
+        state = torch.load(work / "model_final.pth", map_location="cpu", weights_only=False)["model"]
+        torch.save({"model": {k: v.half() if v.is_floating_point() else v for k, v in state.items()}},
+                   dst / "model_final_fp16.pth")
+        shutil.copyfile(work / "metrics.json", dst / "train_metrics.json")
     shutil.rmtree(docs / "resume" / run.name, ignore_errors=True)
 
 
@@ -325,6 +336,7 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
     for run in runs:
         work = work_root / run.name
         if run_state(work) == "done":
+            publish_run(run, work, docs)
             print(f"[paper-tables] evaluate {run.name}", flush=True)
             per_run[run.name] = evaluate_run(run, tables, work, docs)
         elif (rec := recorded(run, docs)) is not None:
@@ -359,7 +371,7 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
                 row["chosen_top_k"] = {m["seed"]: m["tuning"]["chosen_top_k"] for m in per_run.values()
                                        if m["recipe"] == spec["recipe"] and "tuning" in m}
             rows.append(row)
-        result["tables"][tname] = {"title": t["title"], "rows": rows}
+        result["tables"][tname] = {"title": t["title"], "rows": rows, **({"note": t["note"]} if t.get("note") else {})}
     docs.mkdir(parents=True, exist_ok=True)
 
     (docs / "tables.json").write_text(jsonio.dumps(result, indent=2, sort_keys=True, default=str))

@@ -38,7 +38,7 @@ def markdown_tables(result: dict, command: str) -> str:
              "whose setting is chosen on `val_open_tune` by the highest mean of known and unknown PQ, the "
              "extension off being one of the trials. Nothing was chosen on `val_open` or `val_closed`.", ""]
     for t in result["tables"].values():
-        lines += [f"## {t['title']}", "",
+        lines += [f"## {t['title']}", ""] + ([t["note"], ""] if t.get("note") else []) + [
                   "| row | seeds | PQ_unk | PQ_unk within | PQ_unk outside | SQ_unk | RQ_unk | PQ_known | "
                   "PQ_known open | ΔPQ | AUROC s | FU stuff / clutter / things | claimed |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
