@@ -102,7 +102,14 @@ def test_prediction_ids_must_match_segments():
         pq_image(np.zeros((2, 2)), [], np.ones((2, 2)), [])
 
 
-def test_evaluator_on_val_open_gt_as_prediction(tiny_root):
+def test_evaluator_on_val_open_gt_as_prediction(tiny_root, caplog, monkeypatch):
+    import logging
+
+    from hyp2former.evaluation import open_set_panoptic
+    from hyp2former.evaluation.progress import INFERENCE_LOGGER
+
+    monkeypatch.setattr(open_set_panoptic, "WARMUP_NOTE", 2)  # the tiny split has 4 images
+
     name = f"{TINY_PREFIX}_val_open"
     recs = DatasetCatalog.get(name)
     meta = MetadataCatalog.get(name)
@@ -110,10 +117,14 @@ def test_evaluator_on_val_open_gt_as_prediction(tiny_root):
     ev.reset()
     from hyp2former.data.dataset_mapper import read_panoptic_ids
 
+    caplog.set_level(logging.INFO, logger=INFERENCE_LOGGER)
     for r in recs:
         ids = torch.from_numpy(read_panoptic_ids(r["pan_seg_file_name"]).astype(np.int32))
         infos = [{"id": s["id"], "category_id": s["category_id"], "isthing": s["isthing"]} for s in r["segments_info"]]
         ev.process([{"image_id": r["image_id"]}], [{"panoptic_seg": (ids, infos)}])
+    # one progress line after the first images, before detectron2's own lines would start
+    warm = [r.getMessage() for r in caplog.records if r.name == INFERENCE_LOGGER]
+    assert len(recs) > 2 and len(warm) == 1 and warm[0].startswith(f"Warm-up: 2 of {len(recs)} images in ")
     res = ev.evaluate()["panoptic_seg"]
     assert res["PQ"] == pytest.approx(100.0) and res["PQ_unk"] == pytest.approx(100.0)
     assert res["PQ_th"] == pytest.approx(100.0) and res["PQ_st"] == pytest.approx(100.0)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import time
 from collections import OrderedDict
 from pathlib import Path
 
@@ -40,10 +41,12 @@ from .. import jsonio
 from ..data.dataset_mapper import read_panoptic_ids
 from .export import contiguous_to_dataset
 from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
+from .progress import INFERENCE_LOGGER
 
 __all__ = ["OpenSetPanopticEvaluator", "delta_pq", "spec_from_metadata"]
 
 logger = logging.getLogger(__name__)
+WARMUP_NOTE = 5  # images after which the evaluator reports once, before detectron2's lines begin
 
 # Flat report name -> detectron2 result key (the keys earlier versions reported keep their names).
 _RESULT_KEYS = {"known": "", "known_th": "_th", "known_st": "_st", "unk": "_unk", "unk_within": "_unk_within",
@@ -88,6 +91,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
 
     def reset(self) -> None:
         self._acc = OpenSetAccumulator(self.spec)
+        self._started = time.perf_counter()
         self._candidates: list[tuple[float, bool, str | None, bool, bool]] = []  # s, true, kind, consistent, on stuff
 
     def process(self, inputs: list[dict], outputs: list[dict]) -> None:
@@ -103,6 +107,12 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
             ann = self._gt[inp["image_id"]]
             gt_ids = read_panoptic_ids(str(self._panoptic_root / ann["file_name"]))
             self._acc.add(gt_ids, ann["segments_info"], pred_ids, pred_segments)
+            if self._acc.images == WARMUP_NOTE:
+                # detectron2's own progress lines start after its warm-up (about 11 images); one
+                # line here keeps a slow machine from going quiet for longer than that.
+                logging.getLogger(INFERENCE_LOGGER).info(
+                    "Warm-up: %d of %d images in %.1f s", WARMUP_NOTE, len(self._gt),
+                    time.perf_counter() - self._started)
             if "mining_candidates" in out:
                 self._process_candidates(gt_ids, ann["segments_info"], out["mining_candidates"])
 

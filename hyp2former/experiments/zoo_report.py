@@ -23,7 +23,7 @@ from detectron2.data import DatasetCatalog, MetadataCatalog
 from detectron2.utils.logger import setup_logger
 
 from .. import jsonio, model_zoo
-from ..evaluation.progress import show_inference_progress
+from ..evaluation.progress import INFERENCE_LOGGER, show_inference_progress
 from ..predictor import Predictor, draw_panoptic
 from . import protocol as owp
 
@@ -85,6 +85,18 @@ class Stages:
         return out
 
 
+class _Tag(logging.Filter):
+    """Prefixes a logger's messages with a worker's tag."""
+
+    def __init__(self, tag: str) -> None:
+        super().__init__()
+        self.tag = tag
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        record.msg = f"{self.tag} {record.msg}"
+        return True
+
+
 def split_task(role: str, name: str, split: str, specs: list[dict], threads: int, pictures_dir: str | None = None,
                num_vis: int = 0, tagged: bool = False) -> dict:
     """The demo's passes of one model on one split, in one process (the network runs once per
@@ -97,6 +109,8 @@ def split_task(role: str, name: str, split: str, specs: list[dict], threads: int
     show_inference_progress()
     n = len(DatasetCatalog.get(split))
     short = "val_closed" if split == CLOSED else "val_open"
+    if tagged:  # detectron2's progress lines say which worker they come from
+        logging.getLogger(INFERENCE_LOGGER).addFilter(_Tag(f"[{role} {short}]"))
     stages = Stages(len(specs) + (split == CLOSED) + (1 if pictures_dir else 0),
                     f"{role} {short}" if tagged else "")
     out: dict = {"closed": None, "passes": [], "pictures": None}
