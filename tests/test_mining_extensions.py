@@ -160,15 +160,17 @@ def test_a_high_min_score_drops_every_unknown_and_zero_changes_nothing(tiny_root
     assert neutral.mask_quality is None and torch.equal(pan, pan_base) and info == info_base
 
 
-def test_torchscript_export_runs_the_extensions_as_the_eager_model(tiny_root, tmp_path):
+@pytest.mark.parametrize("fmt,measure", [("torchscript", "entropy"), ("onnx", "leaf_distance")])
+def test_export_runs_the_extensions_as_the_eager_model(tiny_root, tmp_path, fmt, measure):
+    if fmt == "onnx":
+        pytest.importorskip("onnxruntime")
     from hyp2former.export import export_model
 
     cfg, model = _model(["MODEL.HYP2FORMER.MINING.MASK_QUALITY.POWER", "1.0",
                          "MODEL.HYP2FORMER.MINING.MASK_QUALITY.MIN_SCORE", "0.05",
-                         "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.MEASURE", "entropy",
+                         "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.MEASURE", measure,
                          "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.THRESHOLD", "0.5"], mode="hierarchy")
-    spec = export_model(model, cfg, MetadataCatalog.get(cfg.DATASETS.TEST[0]), tmp_path, "torchscript",
-                        sizes=[(64, 64)])
+    spec = export_model(model, cfg, MetadataCatalog.get(cfg.DATASETS.TEST[0]), tmp_path, fmt, sizes=[(64, 64)])
     assert spec["mining"]["mask_quality"] == {"power": 1.0, "min_score": 0.05}
-    assert spec["mining"]["known_rejection"] == {"measure": "entropy", "threshold": 0.5}
+    assert spec["mining"]["known_rejection"] == {"measure": measure, "threshold": 0.5}
     assert all(row["postprocess_max_abs_diff"]["panoptic"] == 0 for row in spec["checked"])
