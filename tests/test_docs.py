@@ -111,8 +111,9 @@ def _strict_json_errors(path: Path) -> list[str]:
         raise ValueError(f"{const} is not JSON")
 
     text = path.read_text()
-    # detectron2's metrics.json is JSON lines: one object per line.
-    docs = [text] if path.name != "metrics.json" or text.lstrip().startswith("{\n") else text.splitlines()
+    # detectron2's metrics.json (a record's train_metrics.json) is JSON lines: one object per line.
+    lines = path.name in ("metrics.json", "train_metrics.json") and not text.lstrip().startswith("{\n")
+    docs = text.splitlines() if lines else [text]
     errors = []
     for i, doc in enumerate(d for d in docs if d.strip()):
         try:

@@ -376,7 +376,10 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
 
     (docs / "tables.json").write_text(jsonio.dumps(result, indent=2, sort_keys=True, default=str))
 
-    (docs / "tables.md").write_text(markdown_tables(result, "python tools/paper_tables.py"))
+    command = "python tools/paper_tables.py"
+    if result["plan"] != "docs/paper_tables/plan.yaml":  # another plan: the flags that make it
+        command += f" --plan {result['plan']} --work {work_root} --docs {docs}"
+    (docs / "tables.md").write_text(markdown_tables(result, command))
     print(f"[paper-tables] wrote {docs / 'tables.md'} and {docs / 'tables.json'}", flush=True)
     return result
 

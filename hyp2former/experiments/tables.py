@@ -15,7 +15,8 @@ def markdown_tables(result: dict, command: str) -> str:
     fmt = format_mean_sd
 
     lines = ["# The paper's ablations on shapes_ow v2", "",
-             f"Made by `{command}` (`make paper-tables`); every number is mean ± sd over the seeds "
+             f"Made by `{command}`{' (`make paper-tables`)' if command.endswith('paper_tables.py') else ''}; "
+             "every number is mean ± sd over the seeds "
              "listed (sample sd; a row with one seed shows its value alone), per-seed values below each "
              "table. Unknown metrics: "
              "`val_open` (300 images); known PQ: `val_closed` (200 images) with the row's mining mode, "
