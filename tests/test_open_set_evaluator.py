@@ -102,7 +102,7 @@ def test_prediction_ids_must_match_segments():
         pq_image(np.zeros((2, 2)), [], np.ones((2, 2)), [])
 
 
-def test_evaluator_on_val_open_gt_as_prediction(tiny_root, caplog, monkeypatch):
+def test_evaluator_on_val_open_gt_as_prediction(tiny_root, monkeypatch):
     import logging
 
     from hyp2former.evaluation import open_set_panoptic
@@ -117,13 +117,22 @@ def test_evaluator_on_val_open_gt_as_prediction(tiny_root, caplog, monkeypatch):
     ev.reset()
     from hyp2former.data.dataset_mapper import read_panoptic_ids
 
-    caplog.set_level(logging.INFO, logger=INFERENCE_LOGGER)
+    # A handler on the logger itself: detectron2's setup_logger stops propagation to the root.
+    seen: list[str] = []
+    handler = logging.Handler(logging.INFO)
+    handler.emit = lambda record: seen.append(record.getMessage())
+    log = logging.getLogger(INFERENCE_LOGGER)
+    level = log.level
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
     for r in recs:
         ids = torch.from_numpy(read_panoptic_ids(r["pan_seg_file_name"]).astype(np.int32))
         infos = [{"id": s["id"], "category_id": s["category_id"], "isthing": s["isthing"]} for s in r["segments_info"]]
         ev.process([{"image_id": r["image_id"]}], [{"panoptic_seg": (ids, infos)}])
     # one progress line after the first images, before detectron2's own lines would start
-    warm = [r.getMessage() for r in caplog.records if r.name == INFERENCE_LOGGER]
+    log.removeHandler(handler)
+    log.setLevel(level)
+    warm = [m for m in seen if m.startswith("Warm-up")]
     assert len(recs) > 2 and len(warm) == 1 and warm[0].startswith(f"Warm-up: 2 of {len(recs)} images in ")
     res = ev.evaluate()["panoptic_seg"]
     assert res["PQ"] == pytest.approx(100.0) and res["PQ_unk"] == pytest.approx(100.0)
