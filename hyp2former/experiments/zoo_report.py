@@ -109,8 +109,11 @@ def split_task(role: str, name: str, split: str, specs: list[dict], threads: int
     show_inference_progress()
     n = len(DatasetCatalog.get(split))
     short = "val_closed" if split == CLOSED else "val_open"
-    if tagged:  # detectron2's progress lines say which worker they come from
-        logging.getLogger(INFERENCE_LOGGER).addFilter(_Tag(f"[{role} {short}]"))
+    if tagged:  # detectron2's progress lines say which task they come from (a worker runs several)
+        log = logging.getLogger(INFERENCE_LOGGER)
+        for old in [f for f in log.filters if isinstance(f, _Tag)]:
+            log.removeFilter(old)
+        log.addFilter(_Tag(f"[{role} {short}]"))
     stages = Stages(len(specs) + (split == CLOSED) + (1 if pictures_dir else 0),
                     f"{role} {short}" if tagged else "")
     out: dict = {"closed": None, "passes": [], "pictures": None}
