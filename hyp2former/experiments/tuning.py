@@ -126,7 +126,7 @@ def leaf_distance_quantiles(model: str, dataset: str = TUNING_SPLIT, quantiles=L
 
     from .. import model_zoo
     from ..data import build_mapper
-    from ..modeling import outputs_memo
+    from ..modeling import KnownRejection, outputs_memo
 
     check_split(dataset)
     cfg = protocol._configure(protocol.model_config(model), "closed", dataset, None, None, None, False,
@@ -136,6 +136,8 @@ def leaf_distance_quantiles(model: str, dataset: str = TUNING_SPLIT, quantiles=L
         return []
     model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
     net.eval()
+    # the measure of known-side rejection by leaf distance, on the kept known things
+    leaf = KnownRejection("leaf_distance", 0.0, net.panoptic_inference.is_thing[: net.panoptic_inference.num_classes])
     values = []
     memo = protocol.memo_for(model, cfg.MODEL.WEIGHTS, dataset)  # the sweep's passes reuse these outputs
     with torch.inference_mode():
@@ -146,9 +148,8 @@ def leaf_distance_quantiles(model: str, dataset: str = TUNING_SPLIT, quantiles=L
                 out = net.network_outputs(images)
                 outputs_memo.store(memo, batch, images, out)
             known, _, distances = net.select_unknowns(out)
-            thing = net.panoptic_inference.is_thing[known.labels.clamp_max(net.panoptic_inference.num_classes - 1)]
-            leaf = distances.gather(-1, known.labels.clamp_max(distances.shape[-1] - 1)[..., None]).squeeze(-1)
-            values.append(leaf[known.keep & thing])
+            labels = known.labels.clamp_max(leaf.is_thing.numel() - 1)
+            values.append(leaf.uncertainty(out["pred_logits"], labels, distances)[known.keep & leaf.is_thing[labels]])
     flat = torch.cat(values).double()
     return [round(float(flat.quantile(q)), 4) for q in quantiles] if flat.numel() else []
 
