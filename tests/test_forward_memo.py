@@ -50,3 +50,24 @@ def test_memo_is_per_split_and_bounded(tiny_root, fresh_memo, monkeypatch):
     monkeypatch.setattr(owp, "MEMO_MODELS", 1)
     owp.evaluate("shapes_ow/mask2former_mnv2", "closed", f"{TINY_PREFIX}_val_closed")
     assert {k[0] for k in owp._MEMO} == {"shapes_ow/mask2former_mnv2"}  # the older model was dropped
+
+
+def test_loading_in_process_gives_the_same_metrics(tiny_root, fresh_memo, monkeypatch):
+    """``loader_workers=0`` (the demo's passes) loads images in the process; the metrics are the
+    config's worker processes' to the digit."""
+    import detectron2.data
+
+    seen = []
+    real = detectron2.data.build_detection_test_loader
+
+    def spy(*args, **kwargs):
+        loader = real(*args, **kwargs)
+        seen.append(loader.num_workers)
+        return loader
+
+    monkeypatch.setattr(detectron2.data, "build_detection_test_loader", spy)
+    split = f"{TINY_PREFIX}_val_open"
+    workers = owp.evaluate(ZOO, "hierarchy", split, reuse_forward=False, diagnostics=True)
+    here = owp.evaluate(ZOO, "hierarchy", split, reuse_forward=False, diagnostics=True, loader_workers=0)
+    assert seen[0] == owp.model_config(ZOO).DATALOADER.NUM_WORKERS > 0 and seen[1] == 0
+    assert _same(here["metrics"], workers["metrics"])

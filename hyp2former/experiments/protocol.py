@@ -26,7 +26,7 @@ from ..data import build_mapper
 from ..evaluation import build_evaluator
 
 __all__ = ["ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate", "format_mean_sd",
-           "mean_sd", "memo_for", "model_config", "row", "seed_summary"]
+           "mean_sd", "memo_for", "model_config", "row", "run_weights", "seed_summary"]
 
 # Row fields that are averaged over seeds (percent, or counts for false unknowns).
 ROW_KEYS = (
@@ -63,14 +63,22 @@ def clear_memo() -> None:
     _MEMO.clear()
 
 
+def run_weights(run: str | Path) -> Path:
+    """The final weights of a training output folder (``model_final.pth``) or of a published
+    run record, which keeps them as fp16 (``model_final_fp16.pth``)."""
+    run = Path(run)
+    full = run / "model_final.pth"
+    return full if full.is_file() or not (run / "model_final_fp16.pth").is_file() else run / "model_final_fp16.pth"
+
+
 def model_config(name: str):
-    """Config of a zoo model or of a training output folder (its ``config.yaml`` and
-    ``model_final.pth``), weights set."""
+    """Config of a zoo model or of a training output folder or run record (its ``config.yaml``
+    and :func:`run_weights`), weights set."""
     run = Path(name)
     if run.is_dir():
         cfg = model_zoo.load_config(str(run / "config.yaml"))
         cfg.defrost()
-        cfg.MODEL.WEIGHTS = str(run / "model_final.pth")
+        cfg.MODEL.WEIGHTS = str(run_weights(run))
         return cfg
     return model_zoo.get_config(name)
 
@@ -107,7 +115,7 @@ def _configure(cfg, mode: str, dataset: str, top_k: int | None, scope: str | Non
 def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None, top_k: int | None = None,
              scope: str | None = None, beta: float | None = None, diagnostics: bool = False,
              object_threshold: float | None = None, reuse_forward: bool = True,
-             mining_opts: dict | None = None) -> dict:
+             mining_opts: dict | None = None, loader_workers: int | None = None) -> dict:
     """Metrics (percent; counts for ``false_unknown/*`` and ``candidates/*``) of ``model``
     with mining ``mode`` on ``dataset``, and seconds per image.
 
@@ -120,7 +128,9 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     ``top_k`` / ``scope`` / ``beta``: override the config's mining settings;
     ``object_threshold``: overrides ``MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD``; ``mining_opts``:
     more ``MODEL.HYP2FORMER.MINING`` keys (``{"KNOWN_REJECTION.MEASURE": "entropy", ...}``); ``diagnostics``:
-    also the AUROC of ``s`` and the candidate counts (for a split with unknowns).
+    also the AUROC of ``s`` and the candidate counts (for a split with unknowns);
+    ``loader_workers``: data-loader worker processes (default: the config's
+    ``DATALOADER.NUM_WORKERS``; 0 loads in this process, which the metrics do not depend on).
     """
     tag = f"{mode}{'' if top_k is None else f'_k{top_k}'}{'' if scope is None else '_' + scope}" \
           f"{'' if beta is None else f'_b{beta:g}'}{'' if object_threshold is None else f'_t{object_threshold:g}'}" \
@@ -144,7 +154,8 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     memo = memo_for(model, cfg.MODEL.WEIGHTS, dataset) if reuse_forward else None
     before = 0 if memo is None else len(memo)
     net.head_outputs_memo = memo
-    loader = build_detection_test_loader(cfg, dataset, mapper=build_mapper(cfg, False))
+    loader = build_detection_test_loader(cfg, dataset, mapper=build_mapper(cfg, False),
+                                         **({} if loader_workers is None else {"num_workers": loader_workers}))
     evaluator = build_evaluator(cfg, dataset, None if cache_dir is None else str(cache_dir / tag))
     start = time.perf_counter()
     with torch.inference_mode():

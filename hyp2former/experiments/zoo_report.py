@@ -97,6 +97,10 @@ class _Tag(logging.Filter):
         return True
 
 
+# Thread-count variables of the BLAS libraries numpy may be built with.
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def split_task(role: str, name: str, split: str, specs: list[dict], threads: int, pictures_dir: str | None = None,
                num_vis: int = 0, tagged: bool = False) -> dict:
     """The demo's passes of one model on one split, in one process (the network runs once per
@@ -106,6 +110,11 @@ def split_task(role: str, name: str, split: str, specs: list[dict], threads: int
     [one per spec], "pictures": dict or None}``."""
     if threads:
         torch.set_num_threads(threads)
+    # Images load in this process (128 px images: about 2 ms each). A data-loader worker would be
+    # a new process per pass, and in a spawned demo process it is spawned too: it imports torch,
+    # detectron2 and hyp2former again, seconds per pass, most of a pass whose network outputs
+    # are reused.
+    workers = 0
     show_inference_progress()
     n = len(DatasetCatalog.get(split))
     short = "val_closed" if split == CLOSED else "val_open"
@@ -119,14 +128,14 @@ def split_task(role: str, name: str, split: str, specs: list[dict], threads: int
     out: dict = {"closed": None, "passes": [], "pictures": None}
     if split == CLOSED:
         closed = out["closed"] = stages.run(f"{role} ({name}), closed mode, {short}", n,
-                                            lambda: owp.evaluate(name, "closed", CLOSED))
+                                            lambda: owp.evaluate(name, "closed", CLOSED, loader_workers=workers))
         print(f"[demo] {name}: val_closed PQ {closed['metrics']['PQ']:.1f}, PQ_th {closed['metrics']['PQ_th']:.1f}, "
               f"PQ_st {closed['metrics']['PQ_st']:.1f}", flush=True)
     for spec in specs:
         k = spec.get("top_k")
         what = f"{role}, {spec['mining']}{'' if k is None else f' K={k}'}, {short}"
         out["passes"].append(stages.run(what, n, lambda m=spec["mining"], k=k: owp.evaluate(
-            name, m, split, top_k=k, diagnostics=split == OPEN)))
+            name, m, split, top_k=k, diagnostics=split == OPEN, loader_workers=workers)))
     if pictures_dir:
         out["pictures"] = stages.run(f"pictures ({role}, hierarchy mining, val_open)", num_vis,
                                      lambda: pictures(Path(pictures_dir), name, num_vis))
@@ -168,7 +177,7 @@ def pictures(out_dir: Path, model: str, num: int) -> dict:
                config, "--input", tree_input, "--output", str(tree),
                "--opts", "MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.DEVICE", "cpu"]
         if run.is_dir():
-            cmd += ["MODEL.WEIGHTS", str(run / "model_final.pth")]
+            cmd += ["MODEL.WEIGHTS", str(owp.run_weights(run))]
         res = subprocess.run(cmd, check=True, capture_output=True, text=True)
         out["hierarchy_distances"] = {"picture": tree.name, **json.loads(res.stdout.strip().splitlines()[-1])}
     return out
@@ -220,7 +229,8 @@ def markdown(s: dict) -> str:
             lines.append(f"| {r['row']} | " + " | ".join(fmt(rec.get(c, float("nan"))) for c in classes) + " |")
     seeds = s.get("seeds_table5", {})
     if seeds:
-        lines += ["", "## Table 5 over seeds (stored metrics, `docs/paper_tables/tables.json`)", "",
+        lines += ["", "## Table 5 over seeds, 5,000-iteration schedule "
+                  "(stored metrics, `docs/paper_tables/tables.json`)", "",
                   "| row | seeds | PQ_unk | PQ_known | ΔPQ | AUROC s |", "|---|---|---|---|---|---|"]
         for label, sm in seeds.items():
             if not sm["seeds"]:
@@ -280,9 +290,22 @@ def main(argv: list[str] | None = None) -> int:
              for name in [roles[role]]}
     if processes > 1:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
-            futures = {key: pool.submit(split_task, **t) for key, t in tasks.items()}
-            done = {key: f.result() for key, f in futures.items()}
+        # numpy's BLAS (the evaluator's overlap products) would start its own pool of one thread
+        # per core in each worker; a worker's share of the budget is `threads`. Variables the
+        # user set are kept; the workers read them when they start.
+        saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARS}
+        for k in BLAS_THREAD_VARS:
+            os.environ.setdefault(k, str(threads))
+        try:
+            with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
+                futures = {key: pool.submit(split_task, **t) for key, t in tasks.items()}
+                done = {key: f.result() for key, f in futures.items()}
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
     else:
         done = {key: split_task(**t) for key, t in tasks.items()}
     summary: dict = {"models": {}, "table5": []}
