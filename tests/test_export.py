@@ -242,12 +242,15 @@ def test_exported_pq_equals_eager_pq(zoo_exports, tmp_path, name):
         keys = [k for k in ("PQ", "PQ_known", "PQ_known_th", "PQ_known_st", "PQ_unk", "PQ_all") if k in eager]
         assert "PQ_known" in keys and (split == "val_closed" or not open_world or "PQ_unk" in keys), keys
         for key in keys:
-            assert exported[key] == pytest.approx(eager[key], abs=1e-6), (split, key)
+            # PQ points: the exported graph's float round-off (and the eager model's on another
+            # thread count) can flip a pixel whose mask logit sits at the threshold (seen: 2e-5 on
+            # 32 images, 3e-4 on the 200 of val_closed); a wrong graph moves PQ by points.
+            assert exported[key] == pytest.approx(eager[key], abs=1e-3), (split, key)
     # Negative control: the same run on an export with one perturbed weight.
     bad = _perturbed_copy(zoo_exports[name], tmp_path / "perturbed")
     ds = subset_dataset("val_open")
     worse = _score(runtime_predictions(bad, ds, tmp_path / "rt_bad"), MetadataCatalog.get(ds), tmp_path, open_world)
-    assert any(abs(worse[k] - exported[k]) > 1e-3 for k in keys)
+    assert any(abs(worse[k] - exported[k]) > 0.1 for k in keys)
 
 
 BLOCKER = """

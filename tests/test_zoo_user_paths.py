@@ -25,11 +25,17 @@ from hyp2former import add_hyp2former_config, model_zoo
 from hyp2former.data.panoptic_codec import id2rgb
 from hyp2former.evaluation.export import contiguous_to_dataset
 from hyp2former.evaluation.panoptic_files import evaluate_files
-from hyp2former.model_zoo.regression import TOLERANCE, open_world_gt, stored_reports, subset_dataset
+from hyp2former.model_zoo.regression import open_world_gt, stored_reports, subset_dataset
 from hyp2former.model_zoo.zoo import train_info
 
 MODELS = model_zoo.list_models()
 SPLIT = "val_closed"
+# PQ points between a documented path and the stored report. The stored reports come from a
+# process on the machine's default thread count; these tests run on one thread (conftest), and a
+# different thread count sums convolutions in another order, which can flip a pixel whose mask
+# logit sits at the threshold (seen: 1.8e-5 on one model). A wrong setting moves PQ by points
+# (the negative controls below).
+SAME = 1e-3
 
 
 def test_zoo_paths_resolve_through_detectron2s_path_manager(tmp_path):
@@ -102,12 +108,13 @@ def test_default_predictor_gives_the_stored_numbers(tmp_path, name):
     stored = stored_reports(name)["reports"][f"{SPLIT}/{mode}"]["percent"]
     got = _score_predictor(DefaultPredictor(cfg), subset_dataset(SPLIT), tmp_path / "as_shipped", mode != "closed")
     for key in ("PQ_known", "PQ_known_th", "PQ_known_st"):
-        assert got[key] == pytest.approx(stored[key], abs=1e-6), key
-    # Negative control: Mask2Former's default threshold (what the zoo config held before) does not.
+        assert got[key] == pytest.approx(stored[key], abs=SAME), key
+    # Negative control: with Mask2Former's default threshold instead of the shipped one the same
+    # comparison fails (the test sees a config that does not carry its settings).
     cfg.defrost()
     cfg.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD = 0.8
-    low = _score_predictor(DefaultPredictor(cfg), subset_dataset(SPLIT), tmp_path / "at_0.8", mode != "closed")
-    assert low["PQ_known"] < stored["PQ_known"] - TOLERANCE
+    other = _score_predictor(DefaultPredictor(cfg), subset_dataset(SPLIT), tmp_path / "at_0.8", mode != "closed")
+    assert any(abs(other[key] - stored[key]) > 100 * SAME for key in ("PQ_known", "PQ_known_th", "PQ_known_st"))
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -124,8 +131,8 @@ def test_readme_eval_command_gives_the_stored_numbers(tmp_path, name):
     got = json.loads((tmp_path / "eval_metrics.json").read_text())["panoptic_seg"]
     mode = model_zoo.get_config(name).MODEL.HYP2FORMER.MINING.MODE
     stored = stored_reports(name)["reports"][f"{SPLIT}/{mode}"]["percent"]
-    assert got["PQ"] == pytest.approx(stored["PQ_known"], abs=1e-6)
-    assert got["PQ_th"] == pytest.approx(stored["PQ_known_th"], abs=1e-6)
+    assert got["PQ"] == pytest.approx(stored["PQ_known"], abs=SAME)
+    assert got["PQ_th"] == pytest.approx(stored["PQ_known_th"], abs=SAME)
 
 
 def _readme_zoo_rows() -> dict[str, list[str]]:
@@ -183,4 +190,4 @@ def test_tools_demo_gives_the_stored_numbers(tmp_path):
                          out, unknown="unknown", workers=0)["percent"]
     stored = stored_reports(name)["reports"][f"{SPLIT}/{mode}"]["percent"]
     for key in ("PQ_known", "PQ_known_th", "PQ_known_st"):
-        assert got[key] == pytest.approx(stored[key], abs=1e-6), key
+        assert got[key] == pytest.approx(stored[key], abs=SAME), key

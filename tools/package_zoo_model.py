@@ -4,7 +4,8 @@
     python tools/package_zoo_model.py --run output/shapes_ow/mask2former_mnv2 \
         --name shapes_ow/mask2former_mnv2 --command "python tools/train_net.py --config-file ..." \
         --mode all_remaining --threshold-record docs/paper_tables/tuning/zoo_..._object_threshold.json \
-        [--top-k-record docs/paper_tables/tuning/zoo_..._top_k.json] [--threads 1 --concurrent-runs 2]
+        [--top-k-record docs/paper_tables/tuning/zoo_..._top_k.json] [--threads 1 --concurrent-runs 2] \
+        [--test-datasets shapes_ow_val_closed]
     python tools/package_zoo_model.py --name NAME --settings-only --mode ... --threshold-record ...
 
 Writes ``hyp2former/model_zoo/checkpoints/<name with / as __>/`` with ``config.yaml`` (the run's
@@ -54,6 +55,12 @@ def main() -> int:
                     help="the mining mode the model ships with")
     ap.add_argument("--threshold-record", help="tools/tune_mining.py record of the object threshold")
     ap.add_argument("--top-k-record", help="tools/tune_mining.py record of K (hierarchy mode)")
+    ap.add_argument("--hardware", default="",
+                    help="the training machine (default: this machine's cores and CPU model, for packaging "
+                         "on the machine that trained)")
+    ap.add_argument("--test-datasets", default="",
+                    help="comma-separated DATASETS.TEST of the zoo config (default: the run's), the split "
+                         "that --eval-only reports")
     ap.add_argument("--settings-only", action="store_true",
                     help="only rewrite the inference settings (and regression.json) of a packaged model")
     args = ap.parse_args()
@@ -85,6 +92,8 @@ def main() -> int:
     cfg = hyp2former.load_config(str(run / "config.yaml"))
     cfg.defrost()
     cfg.OUTPUT_DIR = f"output/zoo/{dest.name}"
+    if args.test_datasets:
+        cfg.DATASETS.TEST = tuple(args.test_datasets.split(","))
     write_zoo_config(cfg, dest / "config.yaml", args.name, settings)
     shutil.copy(run / "log.txt", dest / "log.txt")
     shutil.copy(train_metrics, dest / "metrics.json")
@@ -95,15 +104,19 @@ def main() -> int:
     span, starts = training_time(log)
     metrics = [json.loads(x) for x in train_metrics.read_text().splitlines() if x.strip()]
     final_pq = {k.split("/", 1)[1]: v for k, v in metrics[-1].items() if k.startswith("panoptic_seg/")}
+    # A full checkpoint knows its iteration; fp16 record weights do not, their training metrics do.
+    iterations = ckpt["iteration"] + 1 if "iteration" in ckpt else max(int(m.get("iteration", 0)) for m in metrics)
     info = {
         "command": args.command,
         "commit": args.commit,
-        "iterations": ckpt.get("iteration", -1) + 1,
+        "dataset": ", ".join(cfg.DATASETS.TRAIN),
+        "seed": cfg.SEED,
+        "iterations": iterations,
         "wall_time": span,
         "wall_time_last_segment": total[-1] if total else None,
         "segments": len(starts),
         "s_per_iter": float(speed[-1][1]) if speed else None,
-        "hardware": f"{os.cpu_count()} CPU cores ({cpu_name()}), no GPU",
+        "hardware": args.hardware or f"{os.cpu_count()} CPU cores ({cpu_name()}), no GPU",
         "threads": args.threads,
         "concurrent_runs": args.concurrent_runs,
         "torch": torch.__version__,

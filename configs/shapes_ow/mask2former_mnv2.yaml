@@ -1,5 +1,6 @@
 # Mask2Former baseline (hyperbolic parts off) on shapes_ow: ImageNet MobileNetV2 backbone.
-# The model zoo's `shapes_ow/mask2former_mnv2` checkpoint was trained with this file.
+# The 5,000-iteration schedule of the paper tables; the model zoo's `shapes_ow/mask2former_mnv2`
+# checkpoint is this recipe on the long schedule of mask2former_mnv2_long.yaml.
 _BASE_: "Base-shapes_ow.yaml"
 MODEL:
   BACKBONE:

@@ -1,7 +1,7 @@
 # Zoo model shapes_ow/mask2former_mnv2: its training config, with the inference settings chosen on
 # val_open_tune (never on val_open or val_closed):
 #   MODEL.HYP2FORMER.MINING.MODE: 'all_remaining' (the model's open-set mode)
-#   MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD: 0.3 (docs/paper_tables/tuning/zoo_mask2former_mnv2_object_threshold.json)
+#   MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD: 0.7 (docs/paper_tables_long/tuning/zoo_mask2former_mnv2_object_threshold.json)
 CUDNN_BENCHMARK: false
 DATALOADER:
   ASPECT_RATIO_GROUPING: true
@@ -97,10 +97,16 @@ MODEL:
       - 3.0
       - 3.0
       - 0.5
+      KNOWN_REJECTION:
+        MEASURE: ''
+        THRESHOLD: 0.0
       LEVEL_SCORES:
       - 2.0
       - 4.0
       - 2.0
+      MASK_QUALITY:
+        MIN_SCORE: 0.0
+        POWER: 0.0
       MODE: all_remaining
       TOP_K: 0
       TOP_K_SCOPE: segments
@@ -131,7 +137,7 @@ MODEL:
     SIZE_DIVISIBILITY: 32
     TEST:
       INSTANCE_ON: false
-      OBJECT_MASK_THRESHOLD: 0.3
+      OBJECT_MASK_THRESHOLD: 0.7
       OVERLAP_THRESHOLD: 0.8
       PANOPTIC_ON: true
       SEMANTIC_ON: false
@@ -369,7 +375,7 @@ SOLVER:
   GAMMA: 0.1
   IMS_PER_BATCH: 8
   LR_SCHEDULER_NAME: WarmupCosineLR
-  MAX_ITER: 5000
+  MAX_ITER: 20000
   MOMENTUM: 0.9
   NESTEROV: false
   OPTIMIZER: ADAMW
@@ -399,7 +405,7 @@ TEST:
     - 1100
     - 1200
   DETECTIONS_PER_IMAGE: 100
-  EVAL_PERIOD: 1000
+  EVAL_PERIOD: 2500
   EXPECTED_RESULTS: []
   KEYPOINT_OKS_SIGMAS: []
   PRECISE_BN:
