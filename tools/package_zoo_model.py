@@ -65,6 +65,7 @@ def main() -> int:
                     help="only rewrite the inference settings (and regression.json) of a packaged model")
     args = ap.parse_args()
     import hyp2former
+    from hyp2former.experiments.protocol import run_weights
     from hyp2former.model_zoo.settings import settings_from_records, write_zoo_config
 
     dest = ZOO / args.name.replace("/", "__")
@@ -83,7 +84,7 @@ def main() -> int:
     dest.mkdir(parents=True, exist_ok=True)
 
     # A training output folder, or a published paper-tables record (fp16 weights, train_metrics.json).
-    weights = run / "model_final.pth" if (run / "model_final.pth").is_file() else run / "model_final_fp16.pth"
+    weights = run_weights(run)
     train_metrics = run / "train_metrics.json" if (run / "train_metrics.json").is_file() else run / "metrics.json"
     ckpt = torch.load(weights, map_location="cpu", weights_only=False)
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in ckpt["model"].items()}

@@ -67,8 +67,8 @@ def run_weights(run: str | Path) -> Path:
     """The final weights of a training output folder (``model_final.pth``) or of a published
     run record, which keeps them as fp16 (``model_final_fp16.pth``)."""
     run = Path(run)
-    full = run / "model_final.pth"
-    return full if full.is_file() or not (run / "model_final_fp16.pth").is_file() else run / "model_final_fp16.pth"
+    full, fp16 = run / "model_final.pth", run / "model_final_fp16.pth"
+    return fp16 if fp16.is_file() and not full.is_file() else full
 
 
 def model_config(name: str):
