@@ -34,6 +34,7 @@ setup(
         "hyp2former": [
             "data/hierarchies/*.yaml",
             "data/splits/*.txt",
+            "data/splits/*.yaml",
             "model_zoo/configs/**/*.yaml",
             "model_zoo/checkpoints/*/*",
         ]

@@ -60,7 +60,9 @@ def _percent(path: str, flag: str) -> dict[str, float]:
 
 def table(report: dict) -> str:
     pct = report["percent"]
-    lines = [f"{'total':30s} {'PQ':>7s} {'SQ':>7s} {'RQ':>7s}"]
+    protocol = report.get("inputs", {}).get("gt_protocol")
+    lines = [f"ground-truth protocol: {protocol}"] if protocol else []
+    lines.append(f"{'total':30s} {'PQ':>7s} {'SQ':>7s} {'RQ':>7s}")
     for label, suffix in TABLE_ROWS:
         if f"PQ_{suffix}" in pct:
             lines.append(f"{label:30s} " + " ".join(f"{pct[f'{m}_{suffix}']:7.2f}" for m in ("PQ", "SQ", "RQ")))

@@ -11,7 +11,7 @@ from detectron2.utils.visualizer import ColorMode, Visualizer
 
 from .model_zoo import load_checkpoint
 
-__all__ = ["Predictor", "draw_panoptic"]
+__all__ = ["Predictor", "class_name", "draw_panoptic"]
 
 
 class Predictor:
@@ -38,6 +38,19 @@ class Predictor:
         resized = self.aug.get_transform(image).apply_image(image)
         tensor = torch.as_tensor(np.ascontiguousarray(resized.transpose(2, 0, 1)))
         return self.model([{"image": tensor, "height": h, "width": w}])[0]
+
+
+def class_name(metadata, category_id: int) -> str:
+    """The name of a predicted contiguous ``category_id``: ``unknown`` for the metadata's
+    ``unknown_contiguous_id``, else its entry of ``stuff_classes`` (detectron2's list of every class
+    by contiguous id)."""
+    if category_id == getattr(metadata, "unknown_contiguous_id", None):
+        return "unknown"
+    names = list(getattr(metadata, "stuff_classes", []) or [])
+    if not 0 <= category_id < len(names):
+        raise KeyError(f"contiguous category {category_id} has no name in the metadata's stuff_classes "
+                       f"({len(names)} names)")
+    return names[category_id]
 
 
 def draw_panoptic(rgb: np.ndarray, panoptic: torch.Tensor, segments: list[dict], metadata,

@@ -119,8 +119,9 @@ def test_lostandfound_conversion_pixel_by_pixel(tmp_path, capsys):
     root = tmp_path / "lostandfound"
     frames = _lf_tree(root)
     assert _script("prepare_lostandfound").main(["--root", str(root)]) == 0
-    assert "1 frames without labels skipped" in capsys.readouterr().out
-    data = json.loads((root / "annotations" / "panoptic_lostandfound_test.json").read_text())
+    assert "2 labelled, 1 without labels skipped" in capsys.readouterr().out
+    data = json.loads((root / "annotations" / "panoptic_lostandfound_test_all_obstacles.json").read_text())
+    assert data["info"]["protocol"] == "all_obstacles"
     assert [i["file_name"] for i in data["images"]] == ["seqA/seqA_000001_000010_leftImg8bit.png",
                                                         "seqB/seqB_000002_000005_leftImg8bit.png"]
     assert len(data["categories"]) == 20
@@ -128,7 +129,7 @@ def test_lostandfound_conversion_pixel_by_pixel(tmp_path, capsys):
         seq = img["file_name"].split("/")[0]
         frame = img["file_name"].split("/")[1][: -len("_leftImg8bit.png")]
         lab, inst = frames[(seq, frame)]
-        ids = read_panoptic_ids(str(root / "panoptic_test" / ann["file_name"]))
+        ids = read_panoptic_ids(str(root / "panoptic_test_all_obstacles" / ann["file_name"]))
         segs = {s["id"]: s for s in ann["segments_info"]}
         lut = np.zeros(ids.max() + 1, np.int64)
         for sid, seg in segs.items():
@@ -145,7 +146,7 @@ def test_lostandfound_conversion_pixel_by_pixel(tmp_path, capsys):
                 vals = np.unique(inst[ids == s["id"]])
                 assert len(vals) == 1
     # Registered in the Cityscapes label space; loads with unknown segments.
-    name = register_lostandfound(root, "test", name="test_lostandfound_fixture")
+    name = register_lostandfound(root, "test", "all_obstacles", name="test_lostandfound_fixture")
     recs = DatasetCatalog.get(name)
     assert len(recs) == 2
     assert any(s["category_id"] == 20 and s["isthing"] for r in recs for s in r["segments_info"])
@@ -154,3 +155,23 @@ def test_lostandfound_conversion_pixel_by_pixel(tmp_path, capsys):
 def test_lostandfound_missing_tree_explains(tmp_path, capsys):
     assert _script("prepare_lostandfound").main(["--root", str(tmp_path / "none")]) == 2
     assert "DETECTRON2_DATASETS" in capsys.readouterr().err
+
+
+def test_lostandfound_obstacles_stored_without_instances_stay_apart():
+    """Two crates of one class, stored with the plain labelId in instanceIds (cityscapesscripts'
+    rule for classes without instances), are two segments; coded instances stay one each."""
+    from hyp2former.data.prepare_lostandfound import convert_frame
+
+    lab = np.ones((20, 30), np.int64)
+    inst = np.ones((20, 30), np.int64)
+    lab[2:6, 2:6] = lab[2:6, 20:26] = 5
+    inst[2:6, 2:6] = inst[2:6, 20:26] = 5          # plain labelId: no instance
+    lab[10:15, 5:25] = 3
+    inst[10:15, 5:15], inst[10:15, 15:25] = 3000, 3001  # two touching coded instances
+    _, segs = convert_frame(lab, inst)
+    unknown = [s for s in segs if s["category_id"] == 201]
+    assert sorted((s["original_category_id"], s["area"]) for s in unknown) == [(3, 50), (3, 50), (5, 16), (5, 24)]
+    # no_known-style voiding: an obstacle id in the void set is VOID, not unknown.
+    pan, segs = convert_frame(lab, inst, frozenset({5}))
+    assert sorted(s["original_category_id"] for s in segs if s["category_id"] == 201) == [3, 3]
+    assert (pan[2:6, 2:6] == 0).all()

@@ -33,7 +33,7 @@ import numpy as np
 import hyp2former
 from hyp2former.data.dataset_mapper import read_image_checked
 from hyp2former.data.panoptic_codec import id2rgb
-from hyp2former.predictor import Predictor, draw_panoptic
+from hyp2former.predictor import Predictor, class_name, draw_panoptic
 
 IMAGE_EXTS = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 
@@ -63,8 +63,7 @@ def predict(predictor: Predictor, image: np.ndarray) -> tuple[np.ndarray, np.nda
     rgb = image[..., ::-1] if cfg.INPUT.FORMAT == "BGR" else image
     scale = max(1.0, 384 / max(rgb.shape[:2]))
     overlay = draw_panoptic(rgb, pan, segments, meta, unknown_id, scale=scale)
-    names = meta.stuff_classes
-    info = [{"id": s["id"], "category_id": s["category_id"], "class": names[s["category_id"]],
+    info = [{"id": s["id"], "category_id": s["category_id"], "class": class_name(meta, s["category_id"]),
              "isthing": s["isthing"], "unknown": s["category_id"] == unknown_id, "score": round(s["score"], 4),
              "area": s["area"], "query": s.get("query")} for s in segments]
     return overlay, pan.cpu().numpy(), info

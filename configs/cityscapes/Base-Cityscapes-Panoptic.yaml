@@ -1,6 +1,6 @@
 # Paper recipe on Cityscapes fine (Tables 1, 2, 5-7): ResNet-50, Q = 100, 512x1024 crops of
 # multi-scale resized images, colour jitter; global batch 96 with lr 6e-4 (linear scaling
-# from 16 / 1e-4). Data: detectron2's own `cityscapes_fine_panoptic_*` registration (prepare
+# from 16 / 1e-4). Data: Hyp2Former's `cityscapes_fine_panoptic_*_ow` and Lost&Found registrations (prepare
 # with cityscapesscripts' createPanopticImgs, see datasets/README.md).
 _BASE_: "../coco/Base-COCO-Panoptic-OW.yaml"
 MODEL:
@@ -14,8 +14,8 @@ MODEL:
     MINING:
       BETA: 1.0              # the paper's beta for Cityscapes
 DATASETS:
-  TRAIN: ("cityscapes_fine_panoptic_train",)
-  TEST: ("cityscapes_fine_panoptic_val", "lostandfound_test_panoptic")
+  TRAIN: ("cityscapes_fine_panoptic_train_ow",)
+  TEST: ("cityscapes_fine_panoptic_val_ow", "lostandfound_test_panoptic_all_obstacles")
 SOLVER:
   IMS_PER_BATCH: 96
   BASE_LR: 0.0006

@@ -1,6 +1,13 @@
 """Datasets and mappers. Importing this module registers the built-in datasets (lazily)."""
 
-from .cityscapes import CITYSCAPES_CLASSES, CITYSCAPES_THINGS, register_cityscapes_extras, register_lostandfound
+from .cityscapes import (
+    CITYSCAPES_CLASSES,
+    CITYSCAPES_THINGS,
+    LOSTANDFOUND_PROTOCOLS,
+    lostandfound_name,
+    register_cityscapes_panoptic,
+    register_lostandfound,
+)
 from .coco_openworld import register_coco_openworld
 from .dataset_mapper import (
     HYP2FORMER_MAPPER_REGISTRY,
@@ -21,12 +28,16 @@ from .shapes_ow.register import register_shapes_ow, register_shapes_ow_first
 register_shapes_ow()
 register_shapes_ow_first()
 register_coco_openworld()
-register_cityscapes_extras()
-register_lostandfound()
+register_cityscapes_panoptic()
+for _protocol in LOSTANDFOUND_PROTOCOLS:
+    register_lostandfound(protocol=_protocol)
 
 __all__ = [
     "CITYSCAPES_CLASSES",
     "CITYSCAPES_THINGS",
+    "LOSTANDFOUND_PROTOCOLS",
+    "lostandfound_name",
+    "register_cityscapes_panoptic",
     "register_coco_openworld",
     "register_lostandfound",
     "HYP2FORMER_MAPPER_REGISTRY",

@@ -19,11 +19,13 @@ __all__ = ["coco_categories", "coco_openworld_unknown", "coco_openworld_metadata
            "UNKNOWN_CATEGORY"]
 
 SPLITS = {
-    # name suffix: (image folder, panoptic PNG folder (the official one: ids are unchanged), json)
-    "train_panoptic_ow": ("train2017", "panoptic_train2017", "panoptic_train2017_openworld.json"),
-    "val_panoptic_ow_open": ("val2017", "panoptic_val2017", "panoptic_val2017_openworld_open.json"),
-    "val_panoptic_ow_closed": ("val2017", "panoptic_val2017", "panoptic_val2017_openworld_closed.json"),
+    # name suffix: (image folder, panoptic PNG folder (the official one: ids are unchanged), json,
+    # images of the split built from the complete release)
+    "train_panoptic_ow": ("train2017", "panoptic_train2017", "panoptic_train2017_openworld.json", 98112),
+    "val_panoptic_ow_open": ("val2017", "panoptic_val2017", "panoptic_val2017_openworld_open.json", 827),
+    "val_panoptic_ow_closed": ("val2017", "panoptic_val2017", "panoptic_val2017_openworld_closed.json", 4173),
 }
+PREPARE = "python datasets/prepare_coco_openworld.py --coco-root $DETECTRON2_DATASETS/coco"
 LAYOUT = """  coco/
     train2017/*.jpg  val2017/*.jpg
     annotations/panoptic_{train,val}2017.json  panoptic_{train,val}2017/*.png   (official)
@@ -66,8 +68,13 @@ def register_coco_openworld(root: str | Path | None = None) -> list[str]:
     base = Path(root) if root else datasets_root() / "coco"
     meta = coco_openworld_metadata()
     names = []
-    for suffix, (img, pan, js) in SPLITS.items():
+    for suffix, (img, pan, js, count) in SPLITS.items():
         name = f"coco_2017_{suffix}"
-        register_panoptic_dataset(name, meta, base / img, base / pan, base / "annotations" / js, layout=LAYOUT)
+        fixes = {"image folder": f"extract {img}.zip into {base}",
+                 "panoptic PNG folder": f"extract annotations/{pan}.zip (inside panoptic_annotations_trainval2017.zip) "
+                                        f"into {base}",
+                 "panoptic JSON": PREPARE}
+        register_panoptic_dataset(name, meta, base / img, base / pan, base / "annotations" / js, layout=LAYOUT,
+                                  fixes=fixes, expected_images=count)
         names.append(name)
     return names

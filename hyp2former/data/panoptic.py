@@ -90,12 +90,18 @@ def panoptic_metadata(categories: list[dict], unknown: dict | None = None) -> di
     return meta
 
 
-def _missing(what: str, path: Path, name: str, layout: str) -> DatasetMissingError:
+def _missing(what: str, path: Path, name: str, layout: str, fix: str = "") -> DatasetMissingError:
+    fix = fix or "prepare the data as datasets/README.md says"
     return DatasetMissingError(
-        f"dataset '{name}': {what} not found at '{path}'. Expected layout under "
-        f"$DETECTRON2_DATASETS (now '{datasets_root()}'):\n{layout}\nSet DETECTRON2_DATASETS to "
-        "the folder that holds it, or prepare the data as the README says."
+        f"dataset '{name}': {what} not found at '{path}'; to make it: {fix}. Expected layout under "
+        f"$DETECTRON2_DATASETS (now '{datasets_root()}'):\n{layout}\nIf the data lies elsewhere, set "
+        "DETECTRON2_DATASETS to the folder that holds it."
     )
+
+
+ImagePath = Callable[[dict], str]
+"""A dataset's rule from a JSON ``images`` entry to the image's path relative to the image root
+(default: its ``file_name``; Cityscapes adds the city folder)."""
 
 
 def load_panoptic_json(
@@ -105,8 +111,14 @@ def load_panoptic_json(
     meta: dict,
     name: str = "",
     layout: str = "",
+    image_path: ImagePath | None = None,
+    fixes: dict[str, str] | None = None,
 ) -> list[dict]:
     """Read a COCO panoptic JSON into detectron2 dataset dicts.
+
+    ``image_path`` maps a JSON ``images`` entry to its path under ``image_root`` (default: its
+    ``file_name``). ``fixes`` holds, per missing part (``"image folder"``, ``"panoptic PNG
+    folder"``, ``"panoptic JSON"``), the command that makes it, for the error.
 
     Each record has ``file_name``, ``image_id``, ``height``, ``width``, ``pan_seg_file_name``
     and ``segments_info`` (``id``, contiguous ``category_id``, ``isthing``, ``iscrowd``, ``area``
@@ -118,13 +130,19 @@ def load_panoptic_json(
         KeyError: a segment's category is neither known nor ``unknown``.
     """
     json_file, image_root, panoptic_root = Path(json_file), Path(image_root), Path(panoptic_root)
-    for what, p in (("image folder", image_root), ("panoptic PNG folder", panoptic_root)):
-        if not p.is_dir():
-            raise _missing(what, p, name, layout)
-    if not json_file.is_file():
-        raise _missing("panoptic JSON", json_file, name, layout)
-    with open(json_file) as f:
-        data = json.load(f)
+    fixes = fixes or {}
+    for what, p, present in (("image folder", image_root, image_root.is_dir()),
+                             ("panoptic JSON", json_file, json_file.is_file()),
+                             ("panoptic PNG folder", panoptic_root, panoptic_root.is_dir())):
+        if not present:
+            raise _missing(what, p, name, layout, fixes.get(what, ""))
+    try:
+        with open(json_file) as f:
+            data = json.load(f)
+    except json.JSONDecodeError as e:
+        raise DatasetMissingError(
+            f"dataset '{name}': {json_file} is not valid JSON ({e}); to make it again: "
+            f"{fixes.get('panoptic JSON') or 'prepare the data as datasets/README.md says'}") from None
     images = {img["id"]: img for img in data["images"]}
     contiguous = {**meta["thing_dataset_id_to_contiguous_id"], **meta["stuff_dataset_id_to_contiguous_id"]}
     things = set(meta["thing_dataset_id_to_contiguous_id"])
@@ -151,7 +169,7 @@ def load_panoptic_json(
             segs.append(seg)
         records.append(
             {
-                "file_name": str(image_root / img["file_name"]),
+                "file_name": str(image_root / (image_path(img) if image_path else img["file_name"])),
                 "image_id": ann["image_id"],
                 "height": img["height"],
                 "width": img["width"],
@@ -172,6 +190,9 @@ def register_panoptic_dataset(
     prepare: Callable[[], None] | None = None,
     layout: str = "",
     evaluator_type: str = "hyp2former_panoptic",
+    image_path: ImagePath | None = None,
+    fixes: dict[str, str] | None = None,
+    expected_images: int | None = None,
 ) -> None:
     """Register ``name`` lazily: nothing is read until the dataset is used.
 
@@ -180,12 +201,15 @@ def register_panoptic_dataset(
         prepare: called before loading (e.g. generating ``shapes_ow`` on first use).
         layout: text of the expected folder layout, for the missing-data error.
         evaluator_type: key in ``HYP2FORMER_EVALUATOR_REGISTRY`` chosen by the trainer.
+        image_path, fixes: as in :func:`load_panoptic_json`.
+        expected_images: the image count of the complete release (``python -m hyp2former.data.check``
+            compares against it).
     """
 
     def load() -> list[dict]:
         if prepare is not None:
             prepare()
-        return load_panoptic_json(json_file, image_root, panoptic_root, meta, name, layout)
+        return load_panoptic_json(json_file, image_root, panoptic_root, meta, name, layout, image_path, fixes)
 
     DatasetCatalog.register(name, load)
     MetadataCatalog.get(name).set(
@@ -193,5 +217,7 @@ def register_panoptic_dataset(
         panoptic_root=str(panoptic_root),
         panoptic_json=str(json_file),
         evaluator_type=evaluator_type,
+        prepare_fixes=dict(fixes or {}),
+        expected_images=expected_images,
         **meta,
     )

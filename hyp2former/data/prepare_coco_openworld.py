@@ -29,10 +29,10 @@ import os
 import sys
 from pathlib import Path
 
-from .coco_openworld import UNKNOWN_CATEGORY, coco_openworld_unknown
+from .coco_openworld import SPLITS, UNKNOWN_CATEGORY, coco_openworld_unknown
 
 FULL = {"train": 118287, "val": 5000}
-EXPECTED = {"train": 98112, "val_open": 827}
+EXPECTED = {"train": SPLITS["train_panoptic_ow"][3], "val_open": SPLITS["val_panoptic_ow_open"][3]}
 
 
 def split_annotations(data: dict, unknown_ids: set[int], split: str) -> dict[str, dict]:

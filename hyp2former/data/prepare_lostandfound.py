@@ -1,29 +1,36 @@
 """Convert Lost&Found ``gtCoarse`` annotations to COCO panoptic format in the Cityscapes label space.
 
     python datasets/prepare_lostandfound.py [--root $DETECTRON2_DATASETS/lostandfound] [--split test]
+        [--protocol all_obstacles [no_known smiyc_no_known ...]]
 
-Input layout (the official release)::
+Input layout (the official release; one folder per recording location, ``NN_<street>``)::
 
-    lostandfound/leftImg8bit/<split>/<sequence>/<frame>_leftImg8bit.png
-    lostandfound/gtCoarse/<split>/<sequence>/<frame>_gtCoarse_labelIds.png
-    lostandfound/gtCoarse/<split>/<sequence>/<frame>_gtCoarse_instanceIds.png
+    lostandfound/leftImg8bit/<split>/<NN_location>/<frame>_leftImg8bit.png
+    lostandfound/gtCoarse/<split>/<NN_location>/<frame>_gtCoarse_labelIds.png
+    lostandfound/gtCoarse/<split>/<NN_location>/<frame>_gtCoarse_instanceIds.png   (16-bit)
 
-Output: ``lostandfound/panoptic_<split>/<frame>_panoptic.png`` and
-``lostandfound/annotations/panoptic_lostandfound_<split>.json``.
+Output, per protocol P: ``lostandfound/panoptic_<split>_<P>/<frame>_panoptic.png`` and
+``lostandfound/annotations/panoptic_lostandfound_<split>_<P>.json`` (``info.protocol`` = P),
+registered as ``lostandfound_<split>_panoptic_<P>``.
 
-Protocol choices (DESIGN §7; also in the README):
+Rules shared by every protocol:
 
 * ``labelIds`` 1 (free space) -> one segment of Cityscapes ``road`` (stuff, dataset id 7);
-* ``labelIds`` >= 2 (obstacles) -> one ``unknown`` thing segment per distinct ``instanceIds``
-  value on obstacle pixels (the release's instance annotation), ``original_category_id`` = the
-  obstacle's labelId; without an ``instanceIds`` file, one segment per 8-connected component of
-  each obstacle labelId;
-* ``labelIds`` 0 (unlabelled) and everything else -> VOID (id 0): predictions there are
-  neither rewarded nor (beyond panopticapi's half-VOID rule) punished;
-* frames whose ``labelIds`` is entirely 0 carry no annotation and are left out (the paper's
-  test set: 1,203 frames, 1,186 with labels); the count of skipped frames is printed;
-* categories: the 19 Cityscapes train classes (ids = Cityscapes labelIds) plus ``unknown``
-  (id 201), so a Cityscapes-trained model is evaluated directly.
+* ``labelIds`` >= 2 (obstacles) -> ``unknown`` thing segments (id 201, ``original_category_id`` =
+  the labelId). Instances follow cityscapesscripts' encoding of ``instanceIds``: a value
+  ``labelId * 1000 + k`` (or any value other than the pixel's labelId) is one instance; a value
+  equal to the plain labelId (a class stored without instances), 0, or a missing ``instanceIds``
+  file gives one instance per 8-connected component of that labelId, so two crates of one class
+  never merge;
+* ``labelIds`` 0 (unlabelled) and everything else -> VOID (id 0);
+* frames whose ``labelIds`` is entirely 0 carry no annotation and are left out.
+
+Protocols (``hyp2former/data/splits/lostandfound_protocols.yaml``): ``all_obstacles`` (every obstacle
+unknown; 1,186 of the test split's 1,203 frames), ``no_known`` (obstacles of known Cityscapes
+classes, ids 23, 26, 40-43, and the non-hazards 31, 33, 34, 36-39 are VOID; 1,186 frames) and
+``smiyc_no_known`` (SegmentMeIfYouCan's ``LostAndFound-testNoKnown``: location
+``15_Rechbergstr_Deckenpfronn`` left out; 1,043 frames). On a complete split the frame counts are
+asserted (exit 1 with the numbers otherwise); every count is printed.
 """
 
 from __future__ import annotations
@@ -38,16 +45,36 @@ import cv2
 import numpy as np
 from PIL import Image
 
-from .cityscapes import cityscapes_categories
+from .cityscapes import LOSTANDFOUND_DEFAULT_PROTOCOL, cityscapes_categories, lostandfound_files, lostandfound_protocols
 from .panoptic import UNKNOWN_CATEGORY as UNKNOWN
 from .panoptic_codec import id2rgb
 
 ROAD_ID = 7  # Cityscapes labelId of `road`
 FREE_SPACE, FIRST_OBSTACLE = 1, 2
+# Label files of the complete release per split (SegmentMeIfYouCan, cvlab-epfl's loader).
+FULL_FRAMES = {"test": 1203, "train": 1036}
 
 
-def convert_frame(label_ids: np.ndarray, instance_ids: np.ndarray | None) -> tuple[np.ndarray, list[dict]]:
-    """One frame: ``[H, W]`` labelIds (+ instanceIds) -> panoptic ids ``[H, W]`` and segments."""
+def obstacle_instances(label_ids: np.ndarray, instance_ids: np.ndarray | None,
+                       obstacle: np.ndarray) -> list[np.ndarray]:
+    """Instance masks ``[H, W]`` of the obstacle pixels ``obstacle``, by the rules of the module
+    docstring (instance values, else 8-connected components per labelId)."""
+    masks: list[np.ndarray] = []
+    plain = obstacle.copy() if instance_ids is None else obstacle & ((instance_ids == label_ids) | (instance_ids == 0))
+    if instance_ids is not None:
+        coded = obstacle & ~plain
+        for inst in np.unique(instance_ids[coded]):
+            masks.append(coded & (instance_ids == inst))
+    for lab in np.unique(label_ids[plain]):
+        n, comp = cv2.connectedComponents((plain & (label_ids == lab)).astype(np.uint8), connectivity=8)
+        masks += [comp == k for k in range(1, n)]
+    return masks
+
+
+def convert_frame(label_ids: np.ndarray, instance_ids: np.ndarray | None,
+                  void_label_ids: frozenset[int] = frozenset()) -> tuple[np.ndarray, list[dict]]:
+    """One frame: ``[H, W]`` labelIds (+ instanceIds) -> panoptic ids ``[H, W]`` and segments.
+    Obstacles whose labelId is in ``void_label_ids`` become VOID."""
     pan = np.zeros(label_ids.shape, np.int64)
     segs: list[dict] = []
 
@@ -65,63 +92,121 @@ def convert_frame(label_ids: np.ndarray, instance_ids: np.ndarray | None) -> tup
 
     add(label_ids == FREE_SPACE, ROAD_ID)
     obstacle = label_ids >= FIRST_OBSTACLE
-    if instance_ids is not None:
-        for inst in np.unique(instance_ids[obstacle]):
-            m = obstacle & (instance_ids == inst)
-            add(m, UNKNOWN["id"], int(np.bincount(label_ids[m]).argmax()))
-    else:
-        for lab in np.unique(label_ids[obstacle]):
-            n, comp = cv2.connectedComponents((label_ids == lab).astype(np.uint8), connectivity=8)
-            for k in range(1, n):
-                add(comp == k, UNKNOWN["id"], int(lab))
+    if void_label_ids:
+        obstacle &= ~np.isin(label_ids, sorted(void_label_ids))
+    for m in obstacle_instances(label_ids, instance_ids, obstacle):
+        add(m, UNKNOWN["id"], int(np.bincount(label_ids[m]).argmax()))
     return pan, segs
+
+
+def iter_label_files(root: Path, split: str):
+    """Every label file of a split, in order, as (location, frame, labelIds path, image present)."""
+    img_dir = root / "leftImg8bit" / split
+    for lab_path in sorted((root / "gtCoarse" / split).glob("*/*_gtCoarse_labelIds.png")):
+        frame = lab_path.name[: -len("_gtCoarse_labelIds.png")]
+        loc = lab_path.parent.name
+        yield loc, frame, lab_path, (img_dir / loc / f"{frame}_leftImg8bit.png").is_file()
+
+
+def read_frame(lab_path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """``[H, W]`` labelIds and instanceIds (``None`` when the file is absent) of one frame."""
+    labels = np.asarray(Image.open(lab_path), dtype=np.int64)
+    inst_path = lab_path.with_name(lab_path.name.replace("_labelIds.png", "_instanceIds.png"))
+    if not inst_path.is_file():
+        return labels, None
+    inst = np.asarray(Image.open(inst_path), dtype=np.int64)
+    if inst.shape != labels.shape:
+        raise ValueError(f"{inst_path}: size {inst.shape[::-1]} differs from its labelIds' {labels.shape[::-1]}")
+    return labels, inst
+
+
+class ProtocolWriter:
+    """One protocol's output: PNGs as frames arrive, the JSON and the counts at the end."""
+
+    def __init__(self, root: Path, split: str, protocol: str) -> None:
+        self.split, self.protocol = split, protocol
+        self.spec = lostandfound_protocols()[protocol]
+        self.void = frozenset(int(i) for i in self.spec["void_label_ids"])
+        self.excluded = set(self.spec["exclude_locations"])
+        self.out_png, self.out_json = lostandfound_files(root, split, protocol)
+        self.out_png.mkdir(parents=True, exist_ok=True)
+        self.images: list[dict] = []
+        self.annotations: list[dict] = []
+        self.counts = {"frames": 0, "unknown_segments": 0, "voided_obstacle_pixels": 0, "excluded_frames": 0}
+
+    def add(self, loc: str, frame: str, labels: np.ndarray, inst: np.ndarray | None) -> None:
+        if loc in self.excluded:
+            self.counts["excluded_frames"] += 1
+            return
+        pan, segs = convert_frame(labels, inst, self.void)
+        if self.void:
+            self.counts["voided_obstacle_pixels"] += int(np.count_nonzero(np.isin(labels, sorted(self.void))))
+        self.counts["unknown_segments"] += sum(s["category_id"] == UNKNOWN["id"] for s in segs)
+        Image.fromarray(id2rgb(pan)).save(self.out_png / f"{frame}_panoptic.png")
+        image_id = len(self.images)
+        self.images.append({"id": image_id, "file_name": f"{loc}/{frame}_leftImg8bit.png",
+                            "height": int(labels.shape[0]), "width": int(labels.shape[1])})
+        self.annotations.append({"image_id": image_id, "file_name": f"{frame}_panoptic.png", "segments_info": segs})
+        self.counts["frames"] += 1
+
+    def finish(self, n_files: int) -> str | None:
+        """Write the JSON, print the counts; a count mismatch on a complete split, or ``None``."""
+        info = {"description": f"Lost&Found {self.split} in COCO panoptic format (Hyp2Former)",
+                "protocol": self.protocol, "protocol_description": self.spec["description"],
+                "void_label_ids": sorted(self.void), "exclude_locations": sorted(self.excluded),
+                "counts": self.counts}
+        data = {"info": info, "images": self.images, "annotations": self.annotations,
+                "categories": cityscapes_categories() + [UNKNOWN]}
+        self.out_json.parent.mkdir(exist_ok=True)
+        self.out_json.write_text(json.dumps(data, sort_keys=True))
+        c = self.counts
+        print(f"[{self.protocol}] {c['frames']} frames, {c['unknown_segments']} unknown segments, "
+              f"{c['excluded_frames']} frames of excluded locations, {c['voided_obstacle_pixels']} obstacle "
+              f"pixels made VOID -> {self.out_json}", flush=True)
+        expected = self.spec["frames"].get(self.split)
+        if n_files == FULL_FRAMES.get(self.split) and expected is not None and c["frames"] != expected:
+            return f"[{self.protocol}] {c['frames']} frames, the protocol says {expected}"
+        return None
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default=str(Path(os.environ.get("DETECTRON2_DATASETS", "datasets")) / "lostandfound"))
     ap.add_argument("--split", default="test")
+    ap.add_argument("--protocol", nargs="+", default=[LOSTANDFOUND_DEFAULT_PROTOCOL],
+                    choices=sorted(lostandfound_protocols()),
+                    help="one or more protocols (hyp2former/data/splits/lostandfound_protocols.yaml)")
     args = ap.parse_args(argv)
     root = Path(args.root)
-    gt_dir = root / "gtCoarse" / args.split
-    img_dir = root / "leftImg8bit" / args.split
-    for p in (gt_dir, img_dir):
+    for p in (root / "gtCoarse" / args.split, root / "leftImg8bit" / args.split):
         if not p.is_dir():
             print(f"error: {p} not found. Expected the Lost&Found release under $DETECTRON2_DATASETS/lostandfound "
-                  "(leftImg8bit/<split>/<seq>/*_leftImg8bit.png, gtCoarse/<split>/<seq>/*_gtCoarse_labelIds.png "
-                  "and *_gtCoarse_instanceIds.png)", file=sys.stderr)
+                  "(extract leftImg8bit.zip and gtCoarse.zip there: "
+                  "leftImg8bit/<split>/<NN_location>/*_leftImg8bit.png, "
+                  "gtCoarse/<split>/<NN_location>/*_gtCoarse_{labelIds,instanceIds}.png)", file=sys.stderr)
             return 2
-    out_png = root / f"panoptic_{args.split}"
-    out_png.mkdir(parents=True, exist_ok=True)
-    images, annotations, skipped, missing_img = [], [], [], []
-    for lab_path in sorted(gt_dir.glob("*/*_gtCoarse_labelIds.png")):
-        frame = lab_path.name[: -len("_gtCoarse_labelIds.png")]
-        seq = lab_path.parent.name
-        img_rel = f"{seq}/{frame}_leftImg8bit.png"
-        if not (img_dir / img_rel).is_file():
-            missing_img.append(img_rel)
+    writers = [ProtocolWriter(root, args.split, p) for p in dict.fromkeys(args.protocol)]
+    n_files, unlabelled, missing_img = 0, 0, []
+    for loc, frame, lab_path, has_image in iter_label_files(root, args.split):
+        n_files += 1
+        if not has_image:
+            missing_img.append(f"{loc}/{frame}_leftImg8bit.png")
             continue
-        labels = np.asarray(Image.open(lab_path), dtype=np.int64)
+        labels, inst = read_frame(lab_path)
         if not labels.any():
-            skipped.append(frame)
+            unlabelled += 1
             continue
-        inst_path = lab_path.with_name(f"{frame}_gtCoarse_instanceIds.png")
-        inst = np.asarray(Image.open(inst_path), dtype=np.int64) if inst_path.is_file() else None
-        pan, segs = convert_frame(labels, inst)
-        Image.fromarray(id2rgb(pan)).save(out_png / f"{frame}_panoptic.png")
-        image_id = len(images)
-        images.append({"id": image_id, "file_name": img_rel, "height": int(labels.shape[0]),
-                       "width": int(labels.shape[1])})
-        annotations.append({"image_id": image_id, "file_name": f"{frame}_panoptic.png", "segments_info": segs})
-    cats = cityscapes_categories() + [UNKNOWN]
-    data = {"info": {"description": f"Lost&Found {args.split} in COCO panoptic format (Hyp2Former)"},
-            "images": images, "annotations": annotations, "categories": cats}
-    (root / "annotations").mkdir(exist_ok=True)
-    out_json = root / "annotations" / f"panoptic_lostandfound_{args.split}.json"
-    out_json.write_text(json.dumps(data, sort_keys=True))
-    n_unk = sum(s["category_id"] == UNKNOWN["id"] for a in annotations for s in a["segments_info"])
-    print(f"{len(images)} labelled frames ({n_unk} obstacle instances) -> {out_json}; "
-          f"{len(skipped)} frames without labels skipped; {len(missing_img)} without an image")
+        for w in writers:
+            w.add(loc, frame, labels, inst)
+    print(f"{args.split}: {n_files} label files (full release {FULL_FRAMES.get(args.split, '?')}), "
+          f"{n_files - unlabelled - len(missing_img)} labelled, {unlabelled} without labels skipped, "
+          f"{len(missing_img)} without an image", flush=True)
     if missing_img:
         print(f"warning: frames without a leftImg8bit image (left out): {missing_img[:5]}...", file=sys.stderr)
+    problems = [p for p in (w.finish(n_files) for w in writers) if p]
+    if n_files != FULL_FRAMES.get(args.split):
+        print("note: not the complete split: frame counts are not checked against the protocols'")
+    if problems:
+        print("error: counts differ from the protocol: " + "; ".join(problems), file=sys.stderr)
+        return 1
     return 0

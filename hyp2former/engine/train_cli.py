@@ -9,6 +9,7 @@ from detectron2.config import get_cfg
 from detectron2.engine import default_argument_parser, default_setup
 from detectron2.evaluation import verify_results
 from detectron2.utils import comm
+from detectron2.utils.logger import setup_logger
 
 from .. import jsonio
 from ..config import add_hyp2former_config, config_file_path, merge_into
@@ -25,6 +26,8 @@ def setup(args):
     merge_into(cfg, args.config_file, args.opts)
     cfg.freeze()
     default_setup(cfg, args)
+    # The project's own log lines (e.g. the open-set evaluator's table and protocol), like detectron2's.
+    setup_logger(cfg.OUTPUT_DIR, distributed_rank=comm.get_rank(), name="hyp2former", abbrev_name="h2f")
     return cfg
 
 

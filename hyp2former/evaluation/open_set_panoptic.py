@@ -87,6 +87,12 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         with open(meta.panoptic_json) as f:
             gt = json.load(f)
         self._gt = {a["image_id"]: a for a in gt["annotations"]}
+        # A named ground-truth protocol (Lost&Found's): registered and written ones must agree.
+        self.protocol = getattr(meta, "gt_protocol", None)
+        written = (gt.get("info") or {}).get("protocol")
+        if written is not None and (self.protocol is None or not self.protocol.endswith(written)):
+            raise ValueError(f"{dataset_name}: {meta.panoptic_json} was written for protocol {written!r}, "
+                             f"the dataset is registered as {self.protocol!r}")
         self.reset()
 
     def reset(self) -> None:
@@ -190,6 +196,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         diag = self._candidate_results([c for part in cands for c in part])
         res.update(diag)
         report["mining_diagnostics"] = diag
+        report["gt_protocol"] = self.protocol
         self._log(res)
         if self.output_dir:
             Path(self.output_dir).mkdir(parents=True, exist_ok=True)
@@ -203,8 +210,9 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
             if f"PQ{suf}" in res:
                 rows.append([label, res[f"PQ{suf}"], res[f"SQ{suf}"], res[f"RQ{suf}"]])
         table = tabulate(rows, headers=["", "PQ", "SQ", "RQ"], tablefmt="pipe", floatfmt=".3f")
-        logger.info("Open-set panoptic evaluation on %s (%d images):\n%s", self.dataset_name,
-                    self._acc.images, table)
+        protocol = f", protocol {self.protocol}" if self.protocol else ""
+        logger.info("Open-set panoptic evaluation on %s (%d images%s):\n%s", self.dataset_name,
+                    self._acc.images, protocol, table)
         rec = {k: v for k, v in res.items() if k.startswith("unknown_recall/")}
         if rec:
             logger.info("Unknown recall per held-out class: %s",

@@ -195,5 +195,6 @@ def evaluate_files(
             for acc in pool.map(_score, tasks):
                 total += acc
     report = total.report()
-    report["inputs"] = {"gt_json": str(gt_json), "pred_json": str(pred_json), "unknown_category": spec.unknown}
+    report["inputs"] = {"gt_json": str(gt_json), "pred_json": str(pred_json), "unknown_category": spec.unknown,
+                        "gt_protocol": (gt.get("info") or {}).get("protocol")}
     return report
