@@ -181,8 +181,10 @@ FORCE_UNKNOWN = ["MODEL.HYP2FORMER.MINING.MODE", "all_remaining", "MODEL.MASK_FO
                  "MODEL.MASK_FORMER.TEST.OVERLAP_THRESHOLD", "0.0"]
 
 
-@pytest.mark.parametrize("config", ["cityscapes/hyp2former_R50_h4", "coco/hyp2former_R50_ow"])
-def test_demo_and_export_name_unknown_segments(trained, replica, tmp_path, config):
+# Both export formats, one per dataset (an R50 ONNX export takes about two minutes here).
+@pytest.mark.parametrize("config,fmt", [("cityscapes/hyp2former_R50_h4", "onnx"),
+                                        ("coco/hyp2former_R50_ow", "torchscript")])
+def test_demo_and_export_name_unknown_segments(trained, replica, tmp_path, config, fmt):
     group, stem = config.split("/")
     cfg = REPO / "configs" / group / f"{stem}.yaml"
     small = SMALL + (SMALL_CITYSCAPES if group == "cityscapes" else SMALL_COCO)
@@ -195,12 +197,12 @@ def test_demo_and_export_name_unknown_segments(trained, replica, tmp_path, confi
     segs = json.loads(next((tmp_path / "demo").glob("*_segments.json")).read_text())["segments"]
     assert any(s["unknown"] and s["class"] == "unknown" for s in segs), segs
     assert all(s["class"] != "unknown" for s in segs if not s["unknown"])
-    exp = run([sys.executable, "tools/export_model.py", "--config-file", str(cfg), "--output", str(tmp_path / "onnx"),
-               "--opts", *opts, *FORCE_UNKNOWN], replica)
+    exp = run([sys.executable, "tools/export_model.py", "--config-file", str(cfg), "--format", fmt,
+               "--output", str(tmp_path / "export"), "--opts", *opts, *FORCE_UNKNOWN], replica)
     assert exp.returncode == 0, exp.stderr[-3000:]
-    spec = json.loads((tmp_path / "onnx" / "runtime.json").read_text())
+    spec = json.loads((tmp_path / "export" / "runtime.json").read_text())
     assert spec["unknown"]["name"] == "unknown" and len(spec["classes"]) == (19 if group == "cityscapes" else 117)
-    rt = run([sys.executable, "-m", "hyp2former_runtime", str(tmp_path / "onnx"), str(image),
+    rt = run([sys.executable, "-m", "hyp2former_runtime", str(tmp_path / "export"), str(image),
               "--output", str(tmp_path / "rt")], replica)
     assert rt.returncode == 0, rt.stderr[-3000:]
     preds = json.loads((tmp_path / "rt" / "predictions.json").read_text())
