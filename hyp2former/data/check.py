@@ -28,7 +28,7 @@ from PIL import Image
 
 from .cityscapes import CITYSCAPES_SPLITS, LOSTANDFOUND_PROTOCOLS, lostandfound_name
 from .coco_openworld import SPLITS as COCO_SPLITS
-from .panoptic import DatasetMissingError, datasets_root
+from .panoptic import DEFAULT_FIX, DatasetMissingError, datasets_root
 
 __all__ = ["check_dataset", "main"]
 
@@ -49,7 +49,7 @@ def family_names(family: str) -> list[str]:
 
 
 def _fix(meta, part: str) -> str:
-    return (getattr(meta, "prepare_fixes", None) or {}).get(part) or "prepare it as datasets/README.md says"
+    return (getattr(meta, "prepare_fixes", None) or {}).get(part) or DEFAULT_FIX
 
 
 def check_detectron2_cityscapes(name: str) -> list[str]:

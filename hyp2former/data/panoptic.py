@@ -90,8 +90,11 @@ def panoptic_metadata(categories: list[dict], unknown: dict | None = None) -> di
     return meta
 
 
+DEFAULT_FIX = "prepare the data as datasets/README.md says"  # where a registration names no command
+
+
 def _missing(what: str, path: Path, name: str, layout: str, fix: str = "") -> DatasetMissingError:
-    fix = fix or "prepare the data as datasets/README.md says"
+    fix = fix or DEFAULT_FIX
     return DatasetMissingError(
         f"dataset '{name}': {what} not found at '{path}'; to make it: {fix}. Expected layout under "
         f"$DETECTRON2_DATASETS (now '{datasets_root()}'):\n{layout}\nIf the data lies elsewhere, set "
@@ -142,7 +145,7 @@ def load_panoptic_json(
     except json.JSONDecodeError as e:
         raise DatasetMissingError(
             f"dataset '{name}': {json_file} is not valid JSON ({e}); to make it again: "
-            f"{fixes.get('panoptic JSON') or 'prepare the data as datasets/README.md says'}") from None
+            f"{fixes.get('panoptic JSON') or DEFAULT_FIX}") from None
     images = {img["id"]: img for img in data["images"]}
     contiguous = {**meta["thing_dataset_id_to_contiguous_id"], **meta["stuff_dataset_id_to_contiguous_id"]}
     things = set(meta["thing_dataset_id_to_contiguous_id"])
