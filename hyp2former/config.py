@@ -47,6 +47,10 @@ def add_hyp2former_config(cfg: CN) -> CN:
     """
     d = _setdefault
 
+    # ---------------------------------------------------------------- DATASETS
+    d(cfg.DATASETS, "REGISTER", [], "dataset description files (.yaml/.json, docs/CUSTOM_DATASET.md) or importable "
+      "modules; every tool registers them when it loads the config (hyp2former.data.description)")
+
     # ---------------------------------------------------------------- INPUT
     inp = cfg.INPUT
     d(inp, "DATASET_MAPPER_NAME", "PanopticDatasetMapper", "name in HYP2FORMER_MAPPER_REGISTRY")
@@ -176,7 +180,8 @@ def config_file_path(config_file: str) -> str:
 
 
 def merge_into(cfg: CN, config_file: str | None, opts: list[str]) -> None:
-    """Merge a file (a path or ``zoo://NAME``) and overrides into ``cfg``, explaining unknown keys."""
+    """Merge a file (a path or ``zoo://NAME``) and overrides into ``cfg``, explaining unknown keys, then
+    register the datasets that ``DATASETS.REGISTER`` describes."""
     try:
         if config_file:
             cfg.merge_from_file(config_file_path(config_file))
@@ -192,3 +197,7 @@ def merge_into(cfg: CN, config_file: str | None, opts: list[str]) -> None:
             "`hyp2former.add_hyp2former_config(get_cfg())` or `hyp2former.load_config(...)`, "
             "and check the key's spelling."
         ) from e
+    if cfg.DATASETS.get("REGISTER"):
+        from .data.description import register_datasets_from_cfg  # the data package imports detectron2's catalogs
+
+        register_datasets_from_cfg(cfg, config_file_path(config_file) if config_file else None)

@@ -80,6 +80,8 @@ FEATURES = ("res2", "res3", "res4", "res5")
 RULES: dict[str, Rule] = {
     # INPUT
     "INPUT.DATASET_MAPPER_NAME": _name(),
+    # DATASETS
+    "DATASETS.REGISTER": _list(_name(), min_len=0),
     "INPUT.AUGMENTATION": _choice("lsj", "multiscale_crop"),
     "INPUT.IMAGE_SIZE": _int(1),
     "INPUT.MIN_SCALE": _num(0.0, lo_open=True),

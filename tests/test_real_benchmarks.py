@@ -24,12 +24,15 @@ from replicas import LOSTANDFOUND_TRUTH, build_all
 
 REPO = Path(__file__).resolve().parent.parent
 DOC = REPO / "datasets" / "README.md"
-CONFIGS = sorted((REPO / "configs" / "cityscapes").glob("*.yaml")) + sorted((REPO / "configs" / "coco").glob("*.yaml"))
+CONFIGS = (sorted((REPO / "configs" / "cityscapes").glob("*.yaml")) + sorted((REPO / "configs" / "coco").glob("*.yaml"))
+           + sorted((REPO / "configs" / "coco" / "eopsn").glob("*.yaml")))
 NAMES = {  # registered name -> images in the replica
     "cityscapes_fine_panoptic_train_ow": 4, "cityscapes_fine_panoptic_val_ow": 4,
     "lostandfound_test_panoptic_all_obstacles": 3, "lostandfound_test_panoptic_no_known": 3,
     "lostandfound_test_panoptic_smiyc_no_known": 2,
     "coco_2017_train_panoptic_ow": 3, "coco_2017_val_panoptic_ow_open": 2, "coco_2017_val_panoptic_ow_closed": 3,
+    # EOPSN's protocols keep every image: 4 train, 5 val.
+    **{f"coco_2017_{s}_panoptic_eopsn_k{k}": n for k in (5, 10, 20) for s, n in (("train", 4), ("val", 5))},
 }
 # Sizes only: the R50 recipes as they are, at 64-128 px with a narrow head, two iterations.
 SMALL = [
@@ -115,6 +118,10 @@ def test_every_registered_real_name_loads(replica):
     assert sum(not s["iscrowd"] and s["category_id"] == 13 for s in cs["segs"]) == 2 * 4  # two cars per frame
     coco_open = out["coco_2017_val_panoptic_ow_open"]
     assert sum(s["category_id"] == coco_open["unknown"] for s in coco_open["segs"]) == 2
+    # EOPSN K5 holds out car (COCO id 3): VOID in training, `unknown` (class kept) in val.
+    k5_train, k5_val = out["coco_2017_train_panoptic_eopsn_k5"], out["coco_2017_val_panoptic_eopsn_k5"]
+    assert not any(s["category_id"] == k5_train["unknown"] or s.get("original_category_id") for s in k5_train["segs"])
+    assert any(s["category_id"] == k5_val["unknown"] and s.get("original_category_id") == 3 for s in k5_val["segs"])
 
 
 def test_lostandfound_protocols_on_the_replica(replica):
@@ -163,9 +170,16 @@ def trained(replica, tmp_path_factory) -> dict[str, Path]:
 
 
 def test_every_real_config_trains_and_evaluates_known_and_unknown(trained):
-    assert len(CONFIGS) >= 12
+    assert len(CONFIGS) >= 15
     for config in CONFIGS:
         res = json.loads((trained[config.stem] / "eval" / "eval_metrics.json").read_text())
+        if config.parent.name == "eopsn":  # one split of every val image, scored three ways
+            name = f"coco_2017_val_panoptic_eopsn_{config.stem.rsplit('_', 1)[1]}"
+            res = {name: res}  # detectron2 returns one dataset's results unkeyed
+            assert all(math.isfinite(res[name]["panoptic_seg"][k]) for k in ("PQ", "PQ_th", "PQ_st", "PQ_unk"))
+            log = (trained[config.stem] / "eval.log").read_text()
+            assert f"As EOPSN reports it (EOPSN K{name.rsplit('_k', 1)[1]})" in log and "| Unknown Things |" in log
+            continue
         if config.parent.name == "cityscapes":
             known, unknown = "cityscapes_fine_panoptic_val_ow", "lostandfound_test_panoptic_all_obstacles"
         else:

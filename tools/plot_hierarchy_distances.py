@@ -25,30 +25,8 @@ import numpy as np  # noqa: E402
 
 import hyp2former  # noqa: E402
 from hyp2former.data.dataset_mapper import read_image_checked  # noqa: E402
+from hyp2former.hyperbolic.hierarchy_tools import tree_layout  # noqa: E402
 from hyp2former.predictor import Predictor  # noqa: E402
-
-
-def tree_layout(hierarchy) -> dict[int, tuple[float, float]]:
-    """x: leaves evenly spaced in tree order, parents at their children's mean; y: level."""
-    children: dict[int, list[int]] = {}
-    for i, p in enumerate(hierarchy.parent.tolist()):
-        if p >= 0:
-            children.setdefault(p, []).append(i)
-    pos: dict[int, tuple[float, float]] = {}
-    counter = [0]
-
-    def place(n: int) -> float:
-        kids = children.get(n, [])
-        if not kids:
-            x = float(counter[0])
-            counter[0] += 1
-        else:
-            x = float(np.mean([place(k) for k in kids]))
-        pos[n] = (x, float(hierarchy.level[n]))
-        return x
-
-    place(hierarchy.root)
-    return pos
 
 
 def pick_segment(segments: list[dict], unknown_id: int | None, wanted: int | None) -> dict:

@@ -1,4 +1,8 @@
-"""Datasets and mappers. Importing this module registers the built-in datasets (lazily)."""
+"""Datasets and mappers. Importing this module registers the built-in datasets (lazily).
+
+A user's own dataset: :func:`register_openworld_panoptic` from Python, or a description file
+named in the config's ``DATASETS.REGISTER`` (:mod:`.description`), which every tool registers
+(docs/CUSTOM_DATASET.md)."""
 
 from .cityscapes import (
     CITYSCAPES_CLASSES,
@@ -8,13 +12,16 @@ from .cityscapes import (
     register_cityscapes_panoptic,
     register_lostandfound,
 )
-from .coco_openworld import register_coco_openworld
+from .coco_openworld import COCO_PROTOCOLS, register_coco_openworld
 from .dataset_mapper import (
     HYP2FORMER_MAPPER_REGISTRY,
     ImageDecodeError,
     PanopticDatasetMapper,
     build_mapper,
 )
+from .description import DatasetDescriptionError, register_datasets_from_cfg, register_datasets_from_file
+from .openworld import SPLIT_ROLES, OpenWorldSpecError, openworld_metadata, register_openworld_panoptic
+from .openworld_split import TRAIN_RULES, least_frequent, split_train, split_val
 from .panoptic import (
     DatasetMissingError,
     datasets_root,
@@ -27,12 +34,14 @@ from .shapes_ow.register import register_shapes_ow, register_shapes_ow_first
 
 register_shapes_ow()
 register_shapes_ow_first()
-register_coco_openworld()
+for _protocol in COCO_PROTOCOLS:
+    register_coco_openworld(protocol=_protocol)
 register_cityscapes_panoptic()
 for _protocol in LOSTANDFOUND_PROTOCOLS:
     register_lostandfound(protocol=_protocol)
 
 __all__ = [
+    "COCO_PROTOCOLS",
     "CITYSCAPES_CLASSES",
     "CITYSCAPES_THINGS",
     "LOSTANDFOUND_PROTOCOLS",
@@ -53,4 +62,15 @@ __all__ = [
     "register_panoptic_dataset",
     "register_shapes_ow",
     "register_shapes_ow_first",
+    "DatasetDescriptionError",
+    "OpenWorldSpecError",
+    "SPLIT_ROLES",
+    "TRAIN_RULES",
+    "least_frequent",
+    "openworld_metadata",
+    "register_datasets_from_cfg",
+    "register_datasets_from_file",
+    "register_openworld_panoptic",
+    "split_train",
+    "split_val",
 ]

@@ -2,6 +2,7 @@
 
     python -m hyp2former.data.check coco cityscapes lostandfound [--partial]
     python -m hyp2former.data.check cityscapes_fine_panoptic_val_ow lostandfound_test_panoptic_no_known
+    python -m hyp2former.data.check --register my_data/datasets.yaml my_data_train my_data_val_open
 
 A family (``coco``, ``cityscapes``, ``lostandfound``) stands for its registered names (Lost&Found:
 the protocols prepared so far). For each name: the folders and the JSON are present and parse,
@@ -27,6 +28,7 @@ from detectron2.data import DatasetCatalog, MetadataCatalog
 from PIL import Image
 
 from .cityscapes import CITYSCAPES_SPLITS, LOSTANDFOUND_PROTOCOLS, lostandfound_name
+from .coco_openworld import EOPSN_KS, eopsn_splits
 from .coco_openworld import SPLITS as COCO_SPLITS
 from .panoptic import DEFAULT_FIX, DatasetMissingError, datasets_root
 
@@ -37,8 +39,10 @@ DETECTRON2_CITYSCAPES = {"cityscapes_fine_panoptic_train": "train", "cityscapes_
 
 def family_names(family: str) -> list[str]:
     """The registered names a family stands for (Lost&Found: the prepared protocols, else the default)."""
-    if family == "coco":
-        return [f"coco_2017_{s}" for s in COCO_SPLITS]
+    if family == "coco":  # the paper's split, and EOPSN's protocols where prepared
+        eopsn = [f"coco_2017_{s}" for k in EOPSN_KS for s in eopsn_splits(k)]
+        return [f"coco_2017_{s}" for s in COCO_SPLITS] + [
+            n for n in eopsn if Path(MetadataCatalog.get(n).panoptic_json).is_file()]
     if family == "cityscapes":
         return [name for name, _ in CITYSCAPES_SPLITS.values()]
     if family == "lostandfound":
@@ -125,8 +129,21 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("names", nargs="+", help="families (coco, cityscapes, lostandfound) or registered names")
     ap.add_argument("--partial", action="store_true", help="a subset of a release: counts are reported, not checked")
+    ap.add_argument("--register", action="append", default=[], metavar="FILE",
+                    help="a dataset description file (docs/CUSTOM_DATASET.md) to register first; its names "
+                         "may then be checked")
     args = ap.parse_args(argv)
     import hyp2former  # noqa: F401  (registers the datasets)
+
+    from .description import register_datasets_from_file
+    from .openworld_split import OpenWorldSpecError
+
+    for path in args.register:
+        try:
+            register_datasets_from_file(path)
+        except (OpenWorldSpecError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
 
     failed = False
     for family in args.names:

@@ -20,7 +20,8 @@ from pathlib import Path
 import yaml
 from cityscapesscripts.helpers.labels import labels as _labels
 
-from .panoptic import UNKNOWN_CATEGORY, datasets_root, panoptic_metadata, register_panoptic_dataset
+from .openworld import openworld_metadata, register_openworld_panoptic
+from .panoptic import UNKNOWN_CATEGORY, datasets_root
 
 __all__ = ["CITYSCAPES_CLASSES", "CITYSCAPES_THINGS", "CITYSCAPES_SPLITS", "LOSTANDFOUND_PROTOCOLS",
            "cityscapes_categories", "cityscapes_metadata", "lostandfound_protocols", "register_cityscapes_panoptic",
@@ -36,6 +37,7 @@ def cityscapes_categories() -> list[dict]:
 
 
 CITYSCAPES_CLASSES = [c["name"] for c in cityscapes_categories()]
+CITYSCAPES_HIERARCHY = "cityscapes_h4.yaml"  # the default (H4); configs may name H3 / H5
 CITYSCAPES_THINGS = [c["name"] for c in cityscapes_categories() if c["isthing"]]
 # Registered split -> (name, full-release image count).
 CITYSCAPES_SPLITS = {"train": ("cityscapes_fine_panoptic_train_ow", 2975),
@@ -50,9 +52,7 @@ CITYSCAPES_LAYOUT = f"""  cityscapes/
 
 def cityscapes_metadata() -> dict:
     """Metadata of every Cityscapes-label-space dataset: 19 known classes, no-object, ``unknown``."""
-    meta = panoptic_metadata(cityscapes_categories(), unknown=UNKNOWN_CATEGORY)
-    meta["hierarchy"] = "cityscapes_h4.yaml"
-    return meta
+    return openworld_metadata(cityscapes_categories(), CITYSCAPES_HIERARCHY, (), UNKNOWN_CATEGORY, "cityscapes")
 
 
 def cityscapes_image_path(img: dict) -> str:
@@ -76,10 +76,11 @@ def register_cityscapes_panoptic(root: str | Path | None = None) -> list[str]:
             "panoptic JSON": CITYSCAPES_PREPARE + " (after extracting gtFine_trainvaltest.zip)",
             "panoptic PNG folder": CITYSCAPES_PREPARE,
         }
-        register_panoptic_dataset(
-            name, cityscapes_metadata(), base / "leftImg8bit" / split, base / "gtFine" / f"cityscapes_panoptic_{split}",
-            base / "gtFine" / f"cityscapes_panoptic_{split}.json", layout=CITYSCAPES_LAYOUT,
-            image_path=cityscapes_image_path, fixes=fixes, expected_images=count,
+        register_openworld_panoptic(
+            name, base / "leftImg8bit" / split, base / "gtFine" / f"cityscapes_panoptic_{split}",
+            base / "gtFine" / f"cityscapes_panoptic_{split}.json", hierarchy=CITYSCAPES_HIERARCHY,
+            categories=cityscapes_categories(), split_role="train" if split == "train" else "report",
+            layout=CITYSCAPES_LAYOUT, image_path=cityscapes_image_path, fixes=fixes, expected_images=count,
         )
         names.append(name)
     return names
@@ -122,13 +123,12 @@ def register_lostandfound(root: str | Path | None = None, split: str = "test",
     gtCoarse/{split}/<NN_location>/*_gtCoarse_{{labelIds,instanceIds}}.png         (official: gtCoarse.zip)
     panoptic_{split}_{protocol}/*.png, annotations/panoptic_lostandfound_{split}_{protocol}.json   (prepared)
   Prepare with: {prepare}"""
-    meta = cityscapes_metadata()
-    meta["gt_protocol"] = f"Lost&Found {protocol}"
     spec = lostandfound_protocols()[protocol]
     name = name or lostandfound_name(split, protocol)
     pngs, js = lostandfound_files(base, split, protocol)
-    register_panoptic_dataset(
-        name, meta, base / "leftImg8bit" / split, pngs, js, layout=layout,
+    register_openworld_panoptic(
+        name, base / "leftImg8bit" / split, pngs, js, hierarchy=CITYSCAPES_HIERARCHY,
+        categories=cityscapes_categories(), split_role="report", gt_protocol=f"Lost&Found {protocol}", layout=layout,
         fixes={"image folder": f"extract leftImg8bit.zip into {base}", "panoptic JSON": prepare,
                "panoptic PNG folder": prepare},
         expected_images=spec["frames"].get(split),

@@ -8,6 +8,7 @@ import logging
 import numpy as np
 import torch
 from detectron2.config import configurable
+from detectron2.data import MetadataCatalog
 from detectron2.data import detection_utils as utils
 from detectron2.data import transforms as T
 from detectron2.structures import BitMasks, Instances
@@ -97,18 +98,22 @@ class PanopticDatasetMapper:
     """Panoptic mapper for COCO-panoptic-format records.
 
     Training: augment the image and the segment-id map together, then one binary mask and
-    class per non-crowd segment (``unknown`` segments included when the dataset has them).
+    class per non-crowd segment. ``unknown`` segments (an un-split file's held-out classes) get
+    no target: their pixels are VOID, as under EOPSN's training rule.
     Inference: resize the image only; the record's ``height``/``width`` give the output size.
 
     Args:
         is_train: training or inference.
         augmentations: detectron2 augmentations applied to the image and the id map.
         image_format: ``"RGB"`` or ``"BGR"``.
+        unknown_id: contiguous id of ``unknown`` in the training data (``None``: none).
     """
 
     @configurable
-    def __init__(self, is_train: bool = True, *, augmentations: list, image_format: str) -> None:
+    def __init__(self, is_train: bool = True, *, augmentations: list, image_format: str,
+                 unknown_id: int | None = None) -> None:
         self.is_train = is_train
+        self.unknown_id = unknown_id
         self.augmentations = T.AugmentationList(augmentations)
         self.image_format = image_format
         logger.info("PanopticDatasetMapper(train=%s) augmentations: %s", is_train, augmentations)
@@ -122,7 +127,10 @@ class PanopticDatasetMapper:
             augs = TRAIN_AUGMENTATIONS[name](cfg)
         else:
             augs = [T.ResizeShortestEdge(cfg.INPUT.MIN_SIZE_TEST, cfg.INPUT.MAX_SIZE_TEST)]
-        return {"is_train": is_train, "augmentations": augs, "image_format": cfg.INPUT.FORMAT}
+        unknown_id = None
+        if is_train and cfg.DATASETS.TRAIN:
+            unknown_id = getattr(MetadataCatalog.get(cfg.DATASETS.TRAIN[0]), "unknown_contiguous_id", None)
+        return {"is_train": is_train, "augmentations": augs, "image_format": cfg.INPUT.FORMAT, "unknown_id": unknown_id}
 
     def __call__(self, record: dict) -> dict:
         record = copy.deepcopy(record)
@@ -147,7 +155,8 @@ class PanopticDatasetMapper:
         if ids is None:
             raise KeyError(f"training record {record['file_name']} has no pan_seg_file_name")
         ids = np.rint(aug.sem_seg).astype(np.int64)
-        segs = [s for s in record["segments_info"] if not s.get("iscrowd", 0)]
+        segs = [s for s in record["segments_info"]
+                if not s.get("iscrowd", 0) and (self.unknown_id is None or s["category_id"] != self.unknown_id)]
         inst = Instances(image.shape[:2])
         inst.gt_classes = torch.tensor([s["category_id"] for s in segs], dtype=torch.int64)
         masks = [ids == s["id"] for s in segs]

@@ -130,7 +130,7 @@ def load_panoptic_json(
     Raises:
         DatasetMissingError: a folder or the JSON is absent (message names the path,
             the expected layout and ``DETECTRON2_DATASETS``).
-        KeyError: a segment's category is neither known nor ``unknown``.
+        KeyError: a segment's category is neither known, nor ``unknown``, nor held out.
     """
     json_file, image_root, panoptic_root = Path(json_file), Path(image_root), Path(panoptic_root)
     fixes = fixes or {}
@@ -150,6 +150,8 @@ def load_panoptic_json(
     contiguous = {**meta["thing_dataset_id_to_contiguous_id"], **meta["stuff_dataset_id_to_contiguous_id"]}
     things = set(meta["thing_dataset_id_to_contiguous_id"])
     unknown_id = meta.get("unknown_dataset_id")
+    # Held-out classes in an un-split file are `unknown` (their class kept), as the split writes them.
+    held = set(meta.get("held_out_classes") or {}) if unknown_id is not None else set()
     records = []
     for ann in data["annotations"]:
         img = images[ann["image_id"]]
@@ -158,6 +160,9 @@ def load_panoptic_json(
             cat = s["category_id"]
             if cat == unknown_id and unknown_id is not None:
                 cid, isthing = meta["unknown_contiguous_id"], True
+            elif cat in held and cat not in contiguous:
+                cid, isthing = meta["unknown_contiguous_id"], True
+                s = {**s, "original_category_id": cat}
             elif cat in contiguous:
                 cid, isthing = contiguous[cat], cat in things
             else:

@@ -1,7 +1,7 @@
 """Build the open-world COCO panoptic split (Hyp2Former paper, Table 3) from the official data.
 
     python datasets/prepare_coco_openworld.py [--coco-root $DETECTRON2_DATASETS/coco]
-        [--unknown-list FILE] [--output DIR]
+        [--protocol hyp2former|eopsn_k5|eopsn_k10|eopsn_k20] [--unknown-list FILE] [--output DIR]
 
 Reads ``annotations/panoptic_{train,val}2017.json`` under ``--coco-root`` (only those present:
 a root with only val, like the sample in ``shared/data``, gives the val outputs alone) and
@@ -15,6 +15,12 @@ writes into ``--output`` (default: ``<coco-root>/annotations``):
   ``original_category_id``.
 * ``panoptic_val2017_openworld_closed.json``: the other val images; known categories only.
 
+With ``--protocol eopsn_kK`` (EOPSN's K5 / K10 / K20 lists, ``splits/eopsn_unknown_kK.txt``) it
+writes ``panoptic_train2017_eopsn_kK.json`` (every training image; the unknown classes' segments
+VOID) and ``panoptic_val2017_eopsn_kK.json`` (every val image; unknown segments relabelled as
+above), the files of ``coco_2017_{train,val}_panoptic_eopsn_kK``.
+
+The splitting is :mod:`hyp2former.data.openworld_split`'s (``tools/make_openworld_split.py``).
 Segment ids are unchanged, so the official PNG folders serve all three JSONs; the originals
 are never written. Output is deterministic (images sorted by id, keys sorted). On the full
 official data (118,287 train / 5,000 val images) the counts 98,112 train and 827 open-world
@@ -29,63 +35,47 @@ import os
 import sys
 from pathlib import Path
 
-from .coco_openworld import SPLITS, UNKNOWN_CATEGORY, coco_openworld_unknown
+from .coco_openworld import COCO_PROTOCOLS, SPLITS, coco_openworld_unknown
+from .openworld_split import split_train, split_val
+
+DESCRIPTION = "COCO 2017 panoptic"
 
 FULL = {"train": 118287, "val": 5000}
 EXPECTED = {"train": SPLITS["train_panoptic_ow"][3], "val_open": SPLITS["val_panoptic_ow_open"][3]}
 
 
-def split_annotations(data: dict, unknown_ids: set[int], split: str) -> dict[str, dict]:
-    """Open-world JSONs of one official split (``train`` or ``val``)."""
-    images = {img["id"]: img for img in data["images"]}
-    known_cats = sorted((c for c in data["categories"] if c["id"] not in unknown_ids), key=lambda c: c["id"])
-    has_unknown = {a["image_id"] for a in data["annotations"]
-                   if any(s["category_id"] in unknown_ids for s in a["segments_info"])}
-    anns = sorted(data["annotations"], key=lambda a: a["image_id"])
-
-    def pack(selected: list[dict], cats: list[dict], what: str) -> dict:
-        ids = [a["image_id"] for a in selected]
-        return {
-            "info": {"description": f"COCO 2017 panoptic, open-world {what} (Hyp2Former split)"},
-            "licenses": data.get("licenses", []),
-            "images": [images[i] for i in ids],
-            "annotations": selected,
-            "categories": cats,
-        }
-
+def split_annotations(data: dict, unknown_ids: set[int], split: str, train_rule: str = "remove",
+                      with_all: bool = False) -> dict[str, dict]:
+    """Open-world JSONs of one official split (``train`` or ``val``): :mod:`..openworld_split`."""
     if split == "train":
-        return {"train": pack([a for a in anns if a["image_id"] not in has_unknown], known_cats, "train")}
-    open_anns = []
-    for a in anns:
-        if a["image_id"] not in has_unknown:
-            continue
-        segs = []
-        for s in a["segments_info"]:
-            if s["category_id"] in unknown_ids:
-                s = {**s, "original_category_id": s["category_id"], "category_id": UNKNOWN_CATEGORY["id"]}
-            segs.append(s)
-        open_anns.append({**a, "segments_info": segs})
-    closed = [a for a in anns if a["image_id"] not in has_unknown]
-    return {
-        "val_open": pack(open_anns, known_cats + [UNKNOWN_CATEGORY], "val (images with unknowns)"),
-        "val_closed": pack(closed, known_cats, "val (known classes only)"),
-    }
+        return {"train": split_train(data, unknown_ids, train_rule, DESCRIPTION)}
+    return split_val(data, unknown_ids, DESCRIPTION, with_all=with_all)
 
 
 OUT_NAMES = {"train": "panoptic_train2017_openworld.json", "val_open": "panoptic_val2017_openworld_open.json",
              "val_closed": "panoptic_val2017_openworld_closed.json"}
 
 
+def eopsn_out_names(protocol: str) -> dict[str, str]:
+    """Split part -> file name of an EOPSN protocol (``eopsn_kK``): training and every val image."""
+    k = protocol.removeprefix("eopsn_k")
+    return {"train": f"panoptic_train2017_eopsn_k{k}.json", "val_all": f"panoptic_val2017_eopsn_k{k}.json"}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     default_root = Path(os.environ.get("DETECTRON2_DATASETS", "datasets")) / "coco"
     ap.add_argument("--coco-root", default=str(default_root))
-    ap.add_argument("--unknown-list", default=None, help="one COCO class name per line (default: the paper's 16)")
+    ap.add_argument("--protocol", default="hyp2former", choices=list(COCO_PROTOCOLS),
+                    help="hyp2former (the paper's split, default) or EOPSN's eopsn_k5 / eopsn_k10 / eopsn_k20")
+    ap.add_argument("--unknown-list", default=None, help="one COCO class name per line (default: the protocol's)")
     ap.add_argument("--output", default=None, help="default: <coco-root>/annotations")
     args = ap.parse_args(argv)
     root = Path(args.coco_root)
     out = Path(args.output) if args.output else root / "annotations"
-    unknown = coco_openworld_unknown(args.unknown_list)
+    unknown = coco_openworld_unknown(args.unknown_list, args.protocol)
+    eopsn = args.protocol != "hyp2former"
+    names = eopsn_out_names(args.protocol) if eopsn else OUT_NAMES
     found = {s: root / "annotations" / f"panoptic_{s}2017.json" for s in ("train", "val")}
     found = {s: p for s, p in found.items() if p.is_file()}
     if not found:
@@ -104,11 +94,14 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         unknown_ids = {by_name[u] for u in unknown}
         n_in = len(data["images"])
-        for name, js in split_annotations(data, unknown_ids, split).items():
-            (out / OUT_NAMES[name]).write_text(json.dumps(js, sort_keys=True))
+        parts = split_annotations(data, unknown_ids, split, "void" if eopsn else "remove", with_all=eopsn)
+        for name, js in parts.items():
+            if name not in names:
+                continue
+            (out / names[name]).write_text(json.dumps(js, sort_keys=True))
             counts[name] = len(js["images"])
-            print(f"{name}: {counts[name]} images -> {out / OUT_NAMES[name]}")
-        if n_in == FULL[split] and args.unknown_list is None:
+            print(f"{name}: {counts[name]} images -> {out / names[name]}")
+        if n_in == FULL[split] and args.unknown_list is None and not eopsn:
             for name in (("train",) if split == "train" else ("val_open",)):
                 if counts[name] != EXPECTED[name]:
                     problems.append(f"{name}: {counts[name]} images, the protocol says {EXPECTED[name]}")
@@ -120,5 +113,6 @@ def main(argv: list[str] | None = None) -> int:
     if problems:
         print("error: counts differ from the protocol: " + "; ".join(problems), file=sys.stderr)
         return 1
-    (out / "openworld_counts.json").write_text(json.dumps(counts, sort_keys=True, indent=1) + "\n")
+    record = "openworld_counts.json" if not eopsn else f"{args.protocol}_counts.json"
+    (out / record).write_text(json.dumps(counts, sort_keys=True, indent=1) + "\n")
     return 0

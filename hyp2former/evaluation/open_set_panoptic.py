@@ -43,7 +43,7 @@ from .export import contiguous_to_dataset
 from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
 from .progress import INFERENCE_LOGGER
 
-__all__ = ["OpenSetPanopticEvaluator", "delta_pq", "spec_from_metadata"]
+__all__ = ["EOPSN_ROWS", "OpenSetPanopticEvaluator", "delta_pq", "eopsn_table", "spec_from_metadata"]
 
 logger = logging.getLogger(__name__)
 WARMUP_NOTE = 5  # images after which the evaluator reports once, before detectron2's lines begin
@@ -213,10 +213,23 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         protocol = f", protocol {self.protocol}" if self.protocol else ""
         logger.info("Open-set panoptic evaluation on %s (%d images%s):\n%s", self.dataset_name,
                     self._acc.images, protocol, table)
+        if self.protocol and self.protocol.startswith("EOPSN") and "PQ_unk" in res:
+            logger.info("As EOPSN reports it (%s):\n%s", self.protocol, eopsn_table(res))
         rec = {k: v for k, v in res.items() if k.startswith("unknown_recall/")}
         if rec:
             logger.info("Unknown recall per held-out class: %s",
                         ", ".join(f"{k.split('/', 1)[1]} {v:.1f}" for k, v in rec.items()))
+
+
+# EOPSN's rows (its evaluation's "All" leaves the unknown category out) -> this evaluator's keys.
+EOPSN_ROWS = (("All", ""), ("Known Things", "_th"), ("Unknown Things", "_unk"), ("Stuff", "_st"))
+
+
+def eopsn_table(res: dict) -> str:
+    """The three-way PQ (known things / unknown things / stuff, and EOPSN's "All" over the known
+    classes) of ``panoptic_seg`` results, in EOPSN's names."""
+    rows = [[label, res[f"PQ{suf}"], res[f"SQ{suf}"], res[f"RQ{suf}"]] for label, suf in EOPSN_ROWS]
+    return tabulate(rows, headers=["", "PQ", "SQ", "RQ"], tablefmt="pipe", floatfmt=".1f")
 
 
 def delta_pq(closed_world: dict, open_world: dict) -> float:

@@ -26,9 +26,14 @@ TOP_K_GRID = (1, 2, 3, 4, 6)
 
 
 def check_split(dataset: str) -> None:
-    """Refuse a report split (``ValueError``): settings are chosen on the tuning split only."""
-    if dataset in REPORT_SPLITS:
-        raise ValueError(f"{dataset} is a report split: settings are chosen on {TUNING_SPLIT} only")
+    """Refuse a report split (``ValueError``): settings are chosen on a tuning split only. A
+    registered dataset's ``split_role`` metadata (``report``) refuses it too."""
+    from detectron2.data import DatasetCatalog, MetadataCatalog
+
+    role = MetadataCatalog.get(dataset).get("split_role", "") if dataset in DatasetCatalog.list() else ""
+    if dataset in REPORT_SPLITS or role == "report":
+        raise ValueError(f"{dataset} is a report split: settings are chosen on a tuning split only "
+                         f"({TUNING_SPLIT} on shapes_ow; a dataset registered with split_role 'tune' elsewhere)")
 
 
 PROTOCOLS = {  # protocol -> its rule, in words

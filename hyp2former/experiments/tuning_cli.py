@@ -32,7 +32,7 @@ from pathlib import Path
 
 from .. import jsonio
 from ..evaluation.progress import show_inference_progress
-from . import tuning
+from . import protocol, tuning
 
 __all__ = ["main"]
 
@@ -57,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--output", default="")
     args = ap.parse_args(argv)
     try:
+        protocol.model_config(args.model)  # registers the datasets its config describes (DATASETS.REGISTER)
         tuning.check_split(args.dataset)
     except ValueError as e:
         raise SystemExit(str(e)) from None

@@ -5,13 +5,15 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..panoptic import datasets_root, panoptic_metadata, register_panoptic_dataset
+from ..openworld import openworld_metadata, register_openworld_panoptic
+from ..panoptic import datasets_root
 from .generator import SPLITS, ShapesOWSpec, generate_shapes_ow, load_categories
 
 __all__ = ["FIRST_IMAGES", "register_shapes_ow", "register_shapes_ow_first", "shapes_ow_metadata"]
 
 FIRST_IMAGES = 32  # images of the `shapes_ow_first32_*` datasets (the regression gate's subset)
 
+ROLES = {"train": "train", "val_closed": "report", "val_open": "report", "val_open_tune": "tune"}
 LAYOUT = """  shapes_ow/
     images/{train,val_closed,val_open,val_open_tune}/*.png
     panoptic/{train,val_closed,val_open,val_open_tune}/*.png
@@ -28,9 +30,8 @@ def shapes_ow_metadata() -> dict:
     evaluator uses to report the two kinds of unknowns apart and false unknowns on clutter.
     """
     cats = load_categories()
-    meta = panoptic_metadata(cats["things"] + cats["stuff"], unknown=cats["unknown"])
-    meta["hierarchy"] = "shapes_ow.yaml"
-    meta["held_out_classes"] = {c["id"]: c["name"] for c in cats["held_out"]}
+    meta = openworld_metadata(cats["things"] + cats["stuff"] + cats["held_out"], "shapes_ow.yaml",
+                              [c["name"] for c in cats["held_out"]], cats["unknown"], "shapes_ow")
     meta["held_out_kinds"] = {c["id"]: c["kind"] for c in cats["held_out"]}
     meta["clutter_dataset_ids"] = [c["id"] for c in cats["stuff"] if c.get("clutter")]
     return meta
@@ -47,19 +48,20 @@ def register_shapes_ow(
     runs, i.e. at ``import hyp2former`` for the default names). Returns the names.
     """
     meta = shapes_ow_metadata()
+    raw = load_categories()
+    cats, meta_unknown = raw["things"] + raw["stuff"] + raw["held_out"], raw["unknown"]
     base = Path(root) if root is not None else datasets_root() / "shapes_ow"
     names = []
     for split in SPLITS:
         if not spec.count(split):
             continue
         name = f"{prefix}_{split}"
-        register_panoptic_dataset(
-            name, meta,
-            image_root=base / "images" / split,
-            panoptic_root=base / "panoptic" / split,
-            json_file=base / "annotations" / f"panoptic_{split}.json",
-            prepare=lambda: generate_shapes_ow(base, spec),
-            layout=LAYOUT,
+        register_openworld_panoptic(
+            name, base / "images" / split, base / "panoptic" / split, base / "annotations" / f"panoptic_{split}.json",
+            hierarchy=meta["hierarchy"], unknown_classes=list(meta["held_out_classes"].values()), categories=cats,
+            unknown_category=meta_unknown, split_role=ROLES[split],
+            metadata={k: meta[k] for k in ("held_out_kinds", "clutter_dataset_ids")},
+            prepare=lambda: generate_shapes_ow(base, spec), layout=LAYOUT,
         )
         names.append(name)
     return names
