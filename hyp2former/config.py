@@ -17,14 +17,20 @@ from typing import Any
 
 from detectron2.config import CfgNode as CN
 
-__all__ = ["add_hyp2former_config", "config_file_path", "merge_into", "UnknownConfigKeyError"]
+from .user_errors import UserInputError
+
+__all__ = ["ConfigTypeError", "add_hyp2former_config", "config_file_path", "merge_into", "UnknownConfigKeyError"]
 
 
-class UnknownConfigKeyError(KeyError):
+class UnknownConfigKeyError(UserInputError, KeyError):
     """A config file or override names a key that no config function added."""
 
     def __str__(self) -> str:  # KeyError's str() would quote the whole message
         return str(self.args[0])
+
+
+class ConfigTypeError(UserInputError, ValueError):
+    """A config file or override gives a key a value of another type than its default."""
 
 
 def _setdefault(node: CN, key: str, value: Any, comment: str = "") -> None:
@@ -182,17 +188,21 @@ def config_file_path(config_file: str) -> str:
 def merge_into(cfg: CN, config_file: str | None, opts: list[str]) -> None:
     """Merge a file (a path or ``zoo://NAME``) and overrides into ``cfg``, explaining unknown keys, then
     register the datasets that ``DATASETS.REGISTER`` describes."""
+    where = config_file or "opts"
     try:
         if config_file:
             cfg.merge_from_file(config_file_path(config_file))
+        where = "the command-line overrides"
         if opts:
             cfg.merge_from_list(opts)
+    except ValueError as e:  # yacs: a value of another type than the key's default
+        raise ConfigTypeError(f"{e} (in {where}); give the value in the key's type (e.g. -1.0 for a float)") from e
     except (KeyError, AssertionError) as e:
         # yacs raises KeyError for unknown keys in files, AssertionError in merge_from_list.
         if isinstance(e, AssertionError) and "Non-existent key" not in str(e):
             raise
         raise UnknownConfigKeyError(
-            f"{e.args[0] if e.args else e} (in {config_file or 'opts'}). Hyp2Former keys "
+            f"{e.args[0] if e.args else e} (in {where}). Hyp2Former keys "
             "exist only after `add_hyp2former_config(cfg)`: build the cfg with "
             "`hyp2former.add_hyp2former_config(get_cfg())` or `hyp2former.load_config(...)`, "
             "and check the key's spelling."

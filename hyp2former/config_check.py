@@ -15,11 +15,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from .hyperbolic.embedding_head import curvature_problem
+from .user_errors import UserInputError
 
 __all__ = ["ConfigValueError", "RULES", "check_num_classes", "validate_config"]
 
 
-class ConfigValueError(ValueError):
+class ConfigValueError(UserInputError, ValueError):
     """One or more config values are impossible; the message names each key and its range."""
 
 

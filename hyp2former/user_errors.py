@@ -15,13 +15,17 @@ import os
 import sys
 from collections.abc import Callable
 
-__all__ = ["DEBUG_ENV", "UserInputError", "is_user_error", "run_tool"]
+__all__ = ["DEBUG_ENV", "MissingInputError", "UserInputError", "is_user_error", "run_tool", "take_debug_flag"]
 
 DEBUG_ENV = "HYP2FORMER_DEBUG"
 
 
 class UserInputError(Exception):
     """Marker base of every bad-input error (mixed into the concrete error classes)."""
+
+
+class MissingInputError(UserInputError, FileNotFoundError):
+    """A file or folder given on the command line does not exist (the message names it)."""
 
 
 def is_user_error(exc: BaseException) -> bool:
@@ -41,16 +45,23 @@ def _user_error(exc: BaseException) -> BaseException:
     return exc
 
 
-def run_tool(main: Callable[..., object], *args, argv: list[str] | None = None) -> int:
+def take_debug_flag(argv: list[str] | None = None) -> bool:
+    """Whether a traceback is wanted: ``--debug`` in ``argv`` (default ``sys.argv``; removed from it,
+    so that the tool's own parser never sees it) or ``HYP2FORMER_DEBUG`` set and not ``0``."""
+    argv = sys.argv if argv is None else argv
+    flag = "--debug" in argv
+    while "--debug" in argv:
+        argv.remove("--debug")
+    return flag or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+
+
+def run_tool(main: Callable[..., object], *args, debug: bool | None = None) -> int:
     """``main(*args)`` with bad-input errors shown as one ``error:`` line (exit status 2).
 
-    ``--debug`` in ``argv`` (default ``sys.argv``; it is removed there) or ``HYP2FORMER_DEBUG=1``
-    lets the exception through with its traceback."""
-    argv = sys.argv if argv is None else argv
-    debug = os.environ.get(DEBUG_ENV, "") not in ("", "0")
-    if "--debug" in argv:
-        argv.remove("--debug")
-        debug = True
+    ``debug`` (default: :func:`take_debug_flag`) lets the exception through with its traceback.
+    Returns ``main``'s exit status (0 when it returns something else)."""
+    if debug is None:
+        debug = take_debug_flag()
     try:
         result = main(*args)
     except Exception as e:  # noqa: BLE001  (re-raised unless it is the user's input)
@@ -58,6 +69,9 @@ def run_tool(main: Callable[..., object], *args, argv: list[str] | None = None) 
             raise
         err = _user_error(e)
         text = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+        if "\nOriginal Traceback" in text:  # re-raised by a data-loader worker: its message is the last line
+            last = text.rstrip().splitlines()[-1]
+            text = last.split(": ", 1)[1] if last.startswith(f"{type(err).__name__}: ") else last
         first, _, rest = text.partition("\n")
         print(f"error: {first} (traceback: --debug or {DEBUG_ENV}=1)" + (f"\n{rest}" if rest else ""),
               file=sys.stderr)

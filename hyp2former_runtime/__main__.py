@@ -19,7 +19,8 @@ UNKNOWN_OUTLINE = (0, 0, 255)  # BGR red
 
 
 def draw(image_bgr: np.ndarray, result: dict, colors: dict[int, tuple[int, int, int]]) -> np.ndarray:
-    """The image with each segment blended in its class colour; unknowns outlined in red."""
+    """The image with each segment blended in its class colour and labelled with its class name
+    (as ``tools/demo.py`` labels them); unknowns outlined in red."""
     import cv2
 
     pan = result["panoptic_seg"]
@@ -34,6 +35,18 @@ def draw(image_bgr: np.ndarray, result: dict, colors: dict[int, tuple[int, int, 
             contours, _ = cv2.findContours((pan == s["id"]).astype(np.uint8), cv2.RETR_EXTERNAL,
                                            cv2.CHAIN_APPROX_NONE)
             cv2.drawContours(out, contours, -1, UNKNOWN_OUTLINE, 1)
+    scale = max(0.3, min(out.shape[:2]) / 600)
+    for s in result["segments_info"]:
+        ys, xs = np.nonzero(pan == s["id"])
+        if not len(ys):
+            continue
+        label = str(s.get("name", s["category_id"]))
+        (tw, th), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+        org = (int(np.clip(xs.mean() - tw / 2, 0, max(0, out.shape[1] - tw))),
+               int(np.clip(ys.mean() + th / 2, th, out.shape[0] - 1)))
+        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, scale,
+                    UNKNOWN_OUTLINE if s.get("unknown") else (255, 255, 255), 1, cv2.LINE_AA)
     return out
 
 

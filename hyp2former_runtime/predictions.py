@@ -38,7 +38,8 @@ class PredictionWriter:
         stem = Path(file_name).stem
         cv2.imwrite(str(self.png_dir / f"{stem}.png"), id2rgb(panoptic)[..., ::-1])  # BGR for cv2
         self.annotations.append({"image_id": image_id, "file_name": f"{stem}.png", "segments_info": [
-            {"id": s["id"], "category_id": self.to_dataset[s["category_id"]], "score": round(float(s["score"]), 4)}
+            {"id": s["id"], "category_id": self.to_dataset[s["category_id"]], "score": round(float(s["score"]), 4),
+             **({"unknown": True} if s.get("unknown") else {})}
             for s in segments]})
 
     def write(self) -> Path:

@@ -68,9 +68,9 @@ class PanopticRuntime:
     def __call__(self, image_bgr: np.ndarray) -> dict:
         outs, x = self.network(image_bgr)
         panoptic, first, category, isthing, score, area = self.backend.postprocess(outs, x.image_hw, x.out_hw)
-        segments = segments_info(first, category, isthing, score, area)
+        segments = segments_info(first, category, isthing, score, area, unknown_id=self.unknown_id)
         for s in segments:
-            s["unknown"] = s["category_id"] == self.unknown_id
+            s.setdefault("unknown", False)
             s["name"] = self.names.get(s["category_id"], str(s["category_id"]))
         return {"panoptic_seg": panoptic.astype(np.int32), "segments_info": segments}
 

@@ -222,7 +222,19 @@ def _bad_inputs(tmp_path, gj: str, pj: str) -> dict[str, tuple[list[str], str]]:
     wrong_area = json.loads(json.dumps(gt))
     seg = wrong_area["annotations"][0]["segments_info"][0]
     seg["area"] = int(seg["area"]) + 7
+    gt_cat = json.loads(json.dumps(gt))  # a GT segment of a category the GT does not list
+    gt_cat["annotations"][0]["segments_info"][0]["category_id"] = 777
+    gt_dup = json.loads(json.dumps(gt))  # one GT segment id twice
+    segs = gt_dup["annotations"][0]["segments_info"]
+    segs.append(dict(segs[0]))
+    gt_size = json.loads(json.dumps(gt))  # the images entry disagrees with the PNG
+    gt_size.setdefault("images", [{"id": a["image_id"], "file_name": a["file_name"]} for a in gt["annotations"]])
+    for img in gt_size["images"]:
+        img["height"], img["width"] = 5, 6
     return {
+        "segment of the GT with a category the GT lacks": (["--gt-json", write("gtcat.json", gt_cat)], "777"),
+        "segment id twice in the GT": (["--gt-json", write("gtdup.json", gt_dup)], "more than once"),
+        "GT images entry of another size than its PNG": (["--gt-json", write("gtsize.json", gt_size)], "6x5"),
         "unknown id not among the categories": (["--unknown", "999"], "999"),
         "unknown name not among the categories": (["--unknown", "foo"], "foo"),
         "prediction JSON is a list": (["--pred-json", write("list.json", pred["annotations"])], "list"),

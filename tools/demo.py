@@ -25,6 +25,8 @@ import argparse
 import json
 from pathlib import Path
 
+import thread_policy  # noqa: F401  (first: the OpenMP wait policy, before torch loads)
+
 import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 import cv2
@@ -34,6 +36,7 @@ import hyp2former
 from hyp2former.data.dataset_mapper import read_image_checked
 from hyp2former.data.panoptic_codec import id2rgb
 from hyp2former.predictor import Predictor, class_name, draw_panoptic
+from hyp2former.user_errors import MissingInputError, run_tool
 
 IMAGE_EXTS = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 
@@ -47,9 +50,9 @@ def list_inputs(inputs: list[str]) -> list[Path]:
         elif p.is_file():
             paths.append(p)
         else:
-            raise FileNotFoundError(f"--input {item}: no such file or folder")
+            raise MissingInputError(f"--input {item}: no such file or folder")
     if not paths:
-        raise FileNotFoundError(f"--input {inputs}: no images found")
+        raise MissingInputError(f"--input {inputs}: no images found")
     return paths
 
 
@@ -157,4 +160,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_tool(main))  # bad input: one error line (--debug: the traceback)

@@ -17,6 +17,8 @@ import argparse
 import time
 from pathlib import Path
 
+import thread_policy  # noqa: F401  (first: the OpenMP wait policy, before torch loads)
+
 import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 from detectron2.modeling import build_model

@@ -21,6 +21,8 @@ import argparse
 import logging
 import sys
 
+import thread_policy  # noqa: F401  (first: the OpenMP wait policy, before torch loads)
+
 import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 from detectron2.data import MetadataCatalog
@@ -28,6 +30,7 @@ from detectron2.data import MetadataCatalog
 import hyp2former
 from hyp2former.export import FORMATS, export_model
 from hyp2former.model_zoo import load_checkpoint
+from hyp2former.user_errors import run_tool
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -97,4 +100,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_tool(main))  # bad input: one error line (--debug: the traceback)

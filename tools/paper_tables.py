@@ -34,6 +34,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import thread_policy  # noqa: F401  (first: the OpenMP wait policy, before torch loads)
+
 import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 from hyp2former.experiments.paper_plan import REPO, evaluate_and_tabulate, load_plan, snapshot_partial, train_all

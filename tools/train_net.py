@@ -16,12 +16,17 @@ non-finite losses).
 
 from __future__ import annotations
 
+import thread_policy  # noqa: F401  (first: the OpenMP wait policy, before torch loads)
+
 import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 from hyp2former.engine.launch import launch
 from hyp2former.engine.train_cli import main, parse_args
+from hyp2former.user_errors import run_tool, take_debug_flag
 
 if __name__ == "__main__":
+    debug = take_debug_flag()  # --debug / HYP2FORMER_DEBUG=1: tracebacks of bad-input errors too
     args = parse_args()
-    launch(main, args.num_gpus, num_machines=args.num_machines, machine_rank=args.machine_rank,
-           dist_url=args.dist_url, args=(args,))
+    raise SystemExit(run_tool(lambda: launch(main, args.num_gpus, num_machines=args.num_machines,
+                                             machine_rank=args.machine_rank, dist_url=args.dist_url, args=(args,)),
+                              debug=debug))

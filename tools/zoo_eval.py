@@ -36,9 +36,12 @@ detectron2's inference lines give the images done, the rate and the ETA every 5 
 
 from __future__ import annotations
 
+import thread_policy  # noqa: F401  (first: the OpenMP wait policy, before torch loads)
+
 import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 from hyp2former.experiments.zoo_report import main
+from hyp2former.user_errors import run_tool
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_tool(main))  # bad input: one error line (--debug: the traceback)

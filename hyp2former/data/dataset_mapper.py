@@ -15,11 +15,13 @@ from detectron2.structures import BitMasks, Instances
 from detectron2.utils.registry import Registry
 from PIL import Image
 
+from ..user_errors import UserInputError
 from .panoptic_codec import rgb2id
 
 __all__ = [
     "HYP2FORMER_MAPPER_REGISTRY",
     "ImageDecodeError",
+    "PanopticSizeError",
     "PanopticDatasetMapper",
     "build_mapper",
     "read_image_checked",
@@ -41,7 +43,11 @@ def build_mapper(cfg, is_train: bool):
     return HYP2FORMER_MAPPER_REGISTRY.get(cfg.INPUT.DATASET_MAPPER_NAME)(cfg, is_train)
 
 
-class ImageDecodeError(ValueError):
+class PanopticSizeError(UserInputError, ValueError):
+    """A panoptic PNG and its image differ in size (the message names both files)."""
+
+
+class ImageDecodeError(UserInputError, ValueError):
     """An image or panoptic PNG could not be read; the message names the file."""
 
 
@@ -137,6 +143,11 @@ class PanopticDatasetMapper:
         image = read_image_checked(record["file_name"], self.image_format)
         utils.check_image_size(record, image)
         ids = read_panoptic_ids(record["pan_seg_file_name"]) if "pan_seg_file_name" in record else None
+        if ids is not None and ids.shape != image.shape[:2]:
+            raise PanopticSizeError(
+                f"the panoptic PNG {record['pan_seg_file_name']} is {ids.shape[1]}x{ids.shape[0]} but its image "
+                f"{record['file_name']} is {image.shape[1]}x{image.shape[0]} (width x height); make the PNG again at "
+                "the image's size (python -m hyp2former.data.check finds every such pair)")
         # float32 represents every COCO panoptic id (< 2**24) exactly and goes through
         # detectron2's nearest-neighbour resize of non-uint8 maps.
         seg = ids.astype(np.float32) if (self.is_train and ids is not None) else None

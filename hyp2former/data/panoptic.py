@@ -18,6 +18,8 @@ from typing import Callable
 
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
+from ..user_errors import UserInputError
+
 __all__ = [
     "UNKNOWN_CATEGORY",
     "DatasetMissingError",
@@ -34,7 +36,7 @@ UNKNOWN_CATEGORY = {"id": 201, "name": "unknown", "isthing": 1, "color": list(UN
                     "supercategory": "unknown"}
 
 
-class DatasetMissingError(FileNotFoundError):
+class DatasetMissingError(UserInputError, FileNotFoundError):
     """A registered dataset's files are not where the registration expects them."""
 
 
@@ -94,12 +96,24 @@ DEFAULT_FIX = "prepare the data as datasets/README.md says"  # where a registrat
 
 
 def _missing(what: str, path: Path, name: str, layout: str, fix: str = "") -> DatasetMissingError:
+    """The missing-data error: what is missing where, the command that makes it, the layout (when
+    the registration gives one) and the advice that applies to the path as registered."""
     fix = fix or DEFAULT_FIX
-    return DatasetMissingError(
-        f"dataset '{name}': {what} not found at '{path}'; to make it: {fix}. Expected layout under "
-        f"$DETECTRON2_DATASETS (now '{datasets_root()}'):\n{layout}\nIf the data lies elsewhere, set "
-        "DETECTRON2_DATASETS to the folder that holds it."
-    )
+    root = datasets_root().resolve()
+    path = Path(path)
+    if not path.is_absolute():
+        where = (f"'{path}' is relative: it is looked up from the current folder ({Path.cwd()}); run from the folder "
+                 "it is relative to, or register an absolute path")
+    elif path.resolve().is_relative_to(root):
+        where = (f"it lies under $DETECTRON2_DATASETS (now '{datasets_root()}'); if the data lies elsewhere, set "
+                 "DETECTRON2_DATASETS to the folder that holds it")
+    else:
+        where = (f"it is an absolute path outside $DETECTRON2_DATASETS (now '{datasets_root()}'), which does not "
+                 "move it: correct the path where the dataset is registered")
+    text = f"dataset '{name}': {what} not found at '{path}'; to make it: {fix}. The path: {where}."
+    if layout.strip():
+        text += f" Expected layout:\n{layout}"
+    return DatasetMissingError(text)
 
 
 ImagePath = Callable[[dict], str]

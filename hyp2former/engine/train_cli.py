@@ -13,6 +13,7 @@ from detectron2.utils.logger import setup_logger
 
 from .. import jsonio
 from ..config import add_hyp2former_config, config_file_path, merge_into
+from ..data.catalog_check import require_registered
 from ..model_zoo import load_checkpoint
 from .trainer import Trainer
 
@@ -25,6 +26,10 @@ def setup(args):
     cfg = add_hyp2former_config(get_cfg())
     merge_into(cfg, args.config_file, args.opts)
     cfg.freeze()
+    for key in ("TRAIN", "TEST"):  # before anything is built: a misspelt name, with the closest ones
+        if key == "TEST" or not args.eval_only:
+            for name in cfg.DATASETS[key]:
+                require_registered(name, f"DATASETS.{key}")
     default_setup(cfg, args)
     # The project's own log lines (e.g. the open-set evaluator's table and protocol), like detectron2's.
     setup_logger(cfg.OUTPUT_DIR, distributed_rank=comm.get_rank(), name="hyp2former", abbrev_name="h2f")

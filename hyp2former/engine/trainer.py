@@ -43,6 +43,7 @@ from ..data import build_mapper
 from ..evaluation import build_evaluator
 from ..model_zoo import load_checkpoint
 from ..solver import build_optimizer
+from ..user_errors import UserInputError
 from .train_loader import build_train_stream_loader, sample_seed
 
 __all__ = ["CheckpointError", "StepTrainer", "Trainer", "amp_settings"]
@@ -51,7 +52,7 @@ logger = logging.getLogger(__name__)
 MODEL_SEED_SALT = 0x5EED  # keeps the model's per-iteration seeds apart from the data stream's
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(UserInputError, RuntimeError):
     """A checkpoint to resume from cannot be used; the message names the file."""
 
 

@@ -41,6 +41,7 @@ from .. import jsonio
 from ..data.dataset_mapper import read_panoptic_ids
 from .export import contiguous_to_dataset
 from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
+from .panoptic_files import PanopticFilesError
 from .progress import INFERENCE_LOGGER
 
 __all__ = ["EOPSN_ROWS", "OpenSetPanopticEvaluator", "delta_pq", "eopsn_table", "spec_from_metadata"]
@@ -75,15 +76,20 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
     Args:
         dataset_name: a registered dataset with panoptic metadata.
         output_dir: where ``open_set_pq.json`` (the full report) goes (``None``: nowhere).
+        mining_mode: the model's ``MODEL.HYP2FORMER.MINING.MODE``; ``"closed"`` predicts no
+            unknowns, so the printed table leaves the unknown rows out and says so (the results
+            keep every key).
     """
 
-    def __init__(self, dataset_name: str, output_dir: str | None = None) -> None:
+    def __init__(self, dataset_name: str, output_dir: str | None = None, mining_mode: str | None = None) -> None:
         meta = MetadataCatalog.get(dataset_name)
         self.dataset_name = dataset_name
+        self.mining_mode = mining_mode
         self.output_dir = output_dir
         self.spec = spec_from_metadata(meta)
         self._contig_to_dataset = contiguous_to_dataset(meta)
         self._panoptic_root = Path(meta.panoptic_root)
+        self._json = meta.panoptic_json
         with open(meta.panoptic_json) as f:
             gt = json.load(f)
         self._gt = {a["image_id"]: a for a in gt["annotations"]}
@@ -111,7 +117,20 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                     raise KeyError(f"{self.dataset_name}: predicted contiguous category {cid} has no dataset id")
                 pred_segments.append({"id": s["id"], "category_id": self._contig_to_dataset[cid]})
             ann = self._gt[inp["image_id"]]
-            gt_ids = read_panoptic_ids(str(self._panoptic_root / ann["file_name"]))
+            gt_png = self._panoptic_root / ann["file_name"]
+            gt_ids = read_panoptic_ids(str(gt_png))
+            if gt_ids.shape != pred_ids.shape:
+                raise PanopticFilesError(
+                    f"{self.dataset_name}: image {inp['image_id']} ({inp.get('file_name', '?')}): its panoptic PNG "
+                    f"{gt_png} is {gt_ids.shape[1]}x{gt_ids.shape[0]} but the prediction (made at the image's size "
+                    f"in the JSON) is {pred_ids.shape[1]}x{pred_ids.shape[0]} (width x height); make the PNG, the "
+                    f"image and the JSON's images entry agree")
+            known = self.spec.known | ({self.spec.unknown} if self.spec.unknown is not None else set())
+            for seg in ann["segments_info"]:
+                if seg["category_id"] not in known:
+                    raise PanopticFilesError(
+                        f"{self.dataset_name}: {self._json}: image {inp['image_id']} segment {seg['id']} has "
+                        f"category_id {seg['category_id']}, which is not one of the dataset's categories")
             self._acc.add(gt_ids, ann["segments_info"], pred_ids, pred_segments)
             if self._acc.images == WARMUP_NOTE:
                 # detectron2's own progress lines start after its warm-up (about 11 images); one
@@ -204,16 +223,22 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         return OrderedDict({"panoptic_seg": res})
 
     def _log(self, res: dict) -> None:
+        closed = self.mining_mode == "closed"
         rows = []
         for label, suf in (("All known", ""), ("Known things", "_th"), ("Known stuff", "_st"), ("Unknown", "_unk"),
                            ("Unknown (within)", "_unk_within"), ("Unknown (outside)", "_unk_outside")):
+            if suf.startswith("_unk") and (closed or (suf != "_unk" and not self.spec.held_out_kinds)):
+                continue  # closed mode predicts none; the kinds exist only where the dataset has them
             if f"PQ{suf}" in res:
                 rows.append([label, res[f"PQ{suf}"], res[f"SQ{suf}"], res[f"RQ{suf}"]])
         table = tabulate(rows, headers=["", "PQ", "SQ", "RQ"], tablefmt="pipe", floatfmt=".3f")
         protocol = f", protocol {self.protocol}" if self.protocol else ""
         logger.info("Open-set panoptic evaluation on %s (%d images%s):\n%s", self.dataset_name,
                     self._acc.images, protocol, table)
-        if self.protocol and self.protocol.startswith("EOPSN") and "PQ_unk" in res:
+        if closed and self.spec.unknown is not None:
+            logger.info("closed mode: no unknowns predicted (MODEL.HYP2FORMER.MINING.MODE closed), so unknown PQ "
+                        "is not reported; MODEL.HYP2FORMER.MINING.MODE hierarchy evaluates open-world")
+        if self.protocol and self.protocol.startswith("EOPSN") and "PQ_unk" in res and not closed:
             logger.info("As EOPSN reports it (%s):\n%s", self.protocol, eopsn_table(res))
         rec = {k: v for k, v in res.items() if k.startswith("unknown_recall/")}
         if rec:

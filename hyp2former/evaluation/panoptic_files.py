@@ -22,12 +22,13 @@ import cv2
 import numpy as np
 
 from ..data.panoptic_codec import rgb2id
+from ..user_errors import UserInputError
 from .open_set_report import OpenSetAccumulator, OpenSetSpec
 
 __all__ = ["PanopticFilesError", "evaluate_files", "read_id_png"]
 
 
-class PanopticFilesError(ValueError):
+class PanopticFilesError(UserInputError, ValueError):
     """The GT or prediction files are inconsistent; the message names the file."""
 
 
@@ -120,8 +121,15 @@ def check_gt_areas(gt_ids: np.ndarray, gt_segments: list[dict], where: str) -> N
 def _score(args: tuple) -> OpenSetAccumulator:
     spec, pairs = args
     acc = OpenSetAccumulator(spec)
-    for gt_png, gt_segs, pred_png, pred_segs, where in pairs:
+    for gt_png, gt_segs, pred_png, pred_segs, where, size in pairs:
         gt_ids, pred_ids = read_id_png(gt_png), read_id_png(pred_png)
+        if size is not None and tuple(gt_ids.shape) != tuple(size):
+            raise PanopticFilesError(f"{where}: the GT PNG {gt_png} is {gt_ids.shape[1]}x{gt_ids.shape[0]}, the "
+                                     f"JSON's images entry says {size[1]}x{size[0]} (width x height)")
+        if pred_ids.shape != gt_ids.shape:
+            raise PanopticFilesError(f"{where}: the prediction PNG {pred_png} is {pred_ids.shape[1]}x"
+                                     f"{pred_ids.shape[0]}, the GT PNG {gt_png} {gt_ids.shape[1]}x"
+                                     f"{gt_ids.shape[0]} (width x height)")
         check_gt_areas(gt_ids, gt_segs, where)
         try:
             acc.add(gt_ids, gt_segs, pred_ids, pred_segs)
@@ -164,6 +172,8 @@ def evaluate_files(
     stray = sorted(set(preds) - set(gt_anns))
     if stray:
         raise PanopticFilesError(f"{pred_json}: predictions for images not in the GT: {stray[:5]}")
+    sizes = {img["id"]: (img["height"], img["width"]) for img in gt.get("images", [])
+             if isinstance(img, dict) and {"id", "height", "width"} <= set(img)}
     pairs = []
     for image_id, ga in gt_anns.items():
         pa = preds.get(image_id)
@@ -176,10 +186,23 @@ def evaluate_files(
         if bad:
             raise PanopticFilesError(f"{pred_json}: image {image_id} predicts categories {bad} that the GT "
                                      f"categories lack")
+        where = f"GT JSON {gt_json}, image {image_id} ({ga['file_name']})"
+        # The GT side is held to the same rules: a segment of an unlisted category would drop out
+        # of every total (a silent wrong number), a repeated id would merge two segments.
+        for seg in ga["segments_info"]:
+            if seg["category_id"] not in known_cats:
+                raise PanopticFilesError(f"{where}: segments_info segment {seg['id']} has category_id "
+                                         f"{seg['category_id']}, which is not in the GT categories")
+        for side, segs, src in (("GT", ga["segments_info"], where), ("prediction", pa["segments_info"],
+                                                                        f"{pred_json}, image {image_id}")):
+            ids = [s["id"] for s in segs]
+            dup = sorted({i for i in ids if ids.count(i) > 1})
+            if dup:
+                raise PanopticFilesError(f"{src}: segments_info lists {side} segment id(s) {dup} more than once")
         pairs.append((str(Path(gt_folder) / ga["file_name"]), ga["segments_info"],
-                      str(Path(pred_folder) / pa["file_name"]), pa["segments_info"],
-                      f"GT JSON {gt_json}, image {image_id} ({ga['file_name']})"))
-    for gp, _, pp, _, _ in pairs[:1]:
+                      str(Path(pred_folder) / pa["file_name"]), pa["segments_info"], where,
+                      sizes.get(image_id)))
+    for gp, _, pp, _, _, _ in pairs[:1]:
         for p in (gp, pp):
             if not Path(p).is_file():
                 raise PanopticFilesError(f"panoptic PNG {p} does not exist")

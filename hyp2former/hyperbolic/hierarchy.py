@@ -23,13 +23,15 @@ import torch
 import yaml
 from torch import Tensor
 
+from ..user_errors import UserInputError
+
 __all__ = ["Hierarchy", "HierarchyError", "load_hierarchy", "hierarchy_path", "ROOT_CHILDREN"]
 
 ROOT_CHILDREN = ("object", "background", "ignored")
 HELD_OUT_KEY = "held_out"
 
 
-class HierarchyError(ValueError):
+class HierarchyError(UserInputError, ValueError):
     """A hierarchy file breaks the schema; the message names the file and the node."""
 
 

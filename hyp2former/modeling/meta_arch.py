@@ -16,7 +16,8 @@ from detectron2.modeling.backbone import Backbone
 from detectron2.structures import BitMasks, ImageList, Instances
 from torch import Tensor, nn
 
-from ..config_check import check_num_classes, validate_config
+from ..config_check import ConfigValueError, check_num_classes, validate_config
+from ..data.catalog_check import require_metadata
 from ..hyperbolic import HyperbolicBranch, build_hyperbolic_branch
 from . import outputs_memo, segment_cap
 from .criterion import SetCriterion
@@ -157,9 +158,13 @@ class Hyp2Former(nn.Module):
         thing_ids = sorted(thing_map.values()) if thing_map else list(range(num_classes))
         hyperbolic, extra = None, {}
         if cfg.MODEL.HYP2FORMER.HYPERBOLIC_ON:
-            names = list(getattr(meta, "known_classes", []) or [])
+            if not cfg.DATASETS.TRAIN:
+                raise ConfigValueError("MODEL.HYP2FORMER.HYPERBOLIC_ON needs DATASETS.TRAIN: the hierarchy is checked "
+                                       "against the training dataset's classes")
+            names = list(require_metadata(cfg.DATASETS.TRAIN[0], "known_classes",
+                                          "the class names that the hierarchy's leaves must match"))
             if len(names) != num_classes:
-                raise ValueError(
+                raise ConfigValueError(
                     f"MODEL.HYP2FORMER.HYPERBOLIC_ON needs the train dataset's metadata 'known_classes' "
                     f"({len(names)} names) to match MODEL.SEM_SEG_HEAD.NUM_CLASSES ({num_classes})"
                 )

@@ -157,7 +157,8 @@ class PanopticInference(nn.Module):
         Returns:
             ``panoptic_seg [H, W]`` int32 (0 = void) and ``segments_info``: per segment
             ``{"id", "category_id", "isthing", "score", "area", "query"}`` (contiguous category ids;
-            ``query``: index of the segment's first query).
+            ``query``: index of the segment's first query), and ``"unknown"`` (``True`` for the
+            unknown segments) when the model has an ``unknown`` class.
         """
         sel = known if known is not None else self.select_known(mask_cls)
         if extra is not None and extra.max_segments is not None:
@@ -185,7 +186,8 @@ class PanopticInference(nn.Module):
         if not bool(valid.any()):
             return panoptic, []
         panoptic, first, area = self.number(winner, won_fg, valid, cur_labels)
-        return panoptic, segments_info(first, cur_labels, self.is_thing[cur_labels], cur_scores.float(), area, idx)
+        return panoptic, segments_info(first, cur_labels, self.is_thing[cur_labels], cur_scores.float(), area, idx,
+                                       unknown_id=self.unknown_id)
 
     def number(self, winner: Tensor, won_fg: Tensor, valid: Tensor, labels: Tensor,
                onehot: bool = False) -> tuple[Tensor, Tensor, Tensor]:
