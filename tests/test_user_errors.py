@@ -183,15 +183,41 @@ def test_runtime_predictions_mark_unknowns_and_draw_labels(tmp_path):
 # --------------------------------------------------------------------------- closed mode says so
 
 
-def test_a_closed_mode_evaluation_says_so_instead_of_unknown_zeros(tiny_root, caplog):
+class _Keep(logging.Handler):
+    """Collects the messages of the ``hyp2former`` logger itself (detectron2's ``setup_logger``,
+    run by earlier tests, stops them from reaching pytest's root handler)."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+def _kept(fn) -> list[str]:
+    log = logging.getLogger("hyp2former")
+    keep, level = _Keep(), log.level
+    log.addHandler(keep)
+    log.setLevel(logging.INFO)
+    try:
+        fn()
+    finally:
+        log.removeHandler(keep)
+        log.setLevel(level)
+    return keep.messages
+
+
+def test_a_closed_mode_evaluation_says_so_instead_of_unknown_zeros(tiny_root):
+    from detectron2.utils.logger import setup_logger
+
+    setup_logger(name="hyp2former", abbrev_name="h2f")  # as train_net does: no propagation to the root
     ev = OpenSetPanopticEvaluator(f"{TINY_PREFIX}_val_open", mining_mode="closed")
     ev.reset()
     for rec in DatasetCatalog.get(f"{TINY_PREFIX}_val_open")[:2]:
         ev.process([{"image_id": rec["image_id"]}], [{"panoptic_seg": (torch.zeros((rec["height"], rec["width"]),
                                                                                    dtype=torch.int32), [])}])
-    with caplog.at_level(logging.INFO, logger="hyp2former"):
-        ev.evaluate()
-    text = caplog.text
+    text = "\n".join(_kept(ev.evaluate))
     assert "closed mode: no unknowns predicted" in text and "| Unknown " not in text
 
 
@@ -204,17 +230,4 @@ def test_the_readme_training_command_ends_with_the_closed_mode_line(tiny_root, t
 
     args = parse_args(["--config-file", "configs/shapes_ow/hyp2former_mnv2.yaml", "--eval-only",
                        *tiny_opts(str(tmp_path)), "MODEL.WEIGHTS", ""])
-    logging.getLogger("hyp2former").propagate = True
-    records: list[str] = []
-
-    class Keep(logging.Handler):
-        def emit(self, record):
-            records.append(record.getMessage())
-
-    handler = Keep()
-    logging.getLogger("hyp2former").addHandler(handler)
-    try:
-        main(args)
-    finally:
-        logging.getLogger("hyp2former").removeHandler(handler)
-    assert any("closed mode: no unknowns predicted" in r for r in records)
+    assert any("closed mode: no unknowns predicted" in m for m in _kept(lambda: main(args)))
