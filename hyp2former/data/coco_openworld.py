@@ -112,6 +112,7 @@ def register_coco_openworld(root: str | Path | None = None, protocol: str = "hyp
         splits = eopsn_splits(k)
         roles = {s: ("train" if s.startswith("train") else "report") for s in splits}
         prepare, gt = f"{PREPARE} --protocol {protocol}", f"EOPSN K{k}"
+    categories, unknown = coco_categories(), coco_openworld_unknown(protocol=protocol)  # read once for every split
     names = []
     for suffix, (img, pan, js, count) in splits.items():
         name = f"coco_2017_{suffix}"
@@ -121,7 +122,7 @@ def register_coco_openworld(root: str | Path | None = None, protocol: str = "hyp
                  "panoptic JSON": prepare}
         register_openworld_panoptic(
             name, base / img, base / pan, base / "annotations" / js, hierarchy=coco_hierarchy(protocol),
-            unknown_classes=coco_openworld_unknown(protocol=protocol), categories=coco_categories(),
+            unknown_classes=unknown, categories=categories,
             split_role=roles[suffix], gt_protocol=gt, layout=LAYOUT, fixes=fixes, expected_images=count)
         names.append(name)
     return names

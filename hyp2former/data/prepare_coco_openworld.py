@@ -35,7 +35,7 @@ import os
 import sys
 from pathlib import Path
 
-from .coco_openworld import COCO_PROTOCOLS, SPLITS, coco_openworld_unknown
+from .coco_openworld import COCO_PROTOCOLS, SPLITS, coco_openworld_unknown, eopsn_splits
 from .openworld_split import split_train, split_val
 
 DESCRIPTION = "COCO 2017 panoptic"
@@ -52,14 +52,16 @@ def split_annotations(data: dict, unknown_ids: set[int], split: str, train_rule:
     return split_val(data, unknown_ids, DESCRIPTION, with_all=with_all)
 
 
-OUT_NAMES = {"train": "panoptic_train2017_openworld.json", "val_open": "panoptic_val2017_openworld_open.json",
-             "val_closed": "panoptic_val2017_openworld_closed.json"}
+# Split part -> file name: the registrations' own (coco_openworld.SPLITS / eopsn_splits).
+OUT_NAMES = {"train": SPLITS["train_panoptic_ow"][2], "val_open": SPLITS["val_panoptic_ow_open"][2],
+             "val_closed": SPLITS["val_panoptic_ow_closed"][2]}
 
 
 def eopsn_out_names(protocol: str) -> dict[str, str]:
     """Split part -> file name of an EOPSN protocol (``eopsn_kK``): training and every val image."""
-    k = protocol.removeprefix("eopsn_k")
-    return {"train": f"panoptic_train2017_eopsn_k{k}.json", "val_all": f"panoptic_val2017_eopsn_k{k}.json"}
+    k = int(protocol.removeprefix("eopsn_k"))
+    files = eopsn_splits(k)
+    return {"train": files[f"train_panoptic_eopsn_k{k}"][2], "val_all": files[f"val_panoptic_eopsn_k{k}"][2]}
 
 
 def main(argv: list[str] | None = None) -> int:

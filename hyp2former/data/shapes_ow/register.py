@@ -21,6 +21,19 @@ LAYOUT = """  shapes_ow/
   (generated automatically on first use)"""
 
 
+HIERARCHY = "shapes_ow.yaml"  # the default (H4); configs may name H3 / H5
+
+
+def _registration() -> tuple[list[dict], list[str], dict, dict]:
+    """(every category, the held-out names, the ``unknown`` category, the extra metadata) of
+    every split, from ``categories.json``."""
+    cats = load_categories()
+    extra = {"held_out_kinds": {c["id"]: c["kind"] for c in cats["held_out"]},
+             "clutter_dataset_ids": [c["id"] for c in cats["stuff"] if c.get("clutter")]}
+    return (cats["things"] + cats["stuff"] + cats["held_out"], [c["name"] for c in cats["held_out"]],
+            cats["unknown"], extra)
+
+
 def shapes_ow_metadata() -> dict:
     """Metadata shared by every split: 20 known things, 8 stuff, and `unknown`.
 
@@ -29,12 +42,8 @@ def shapes_ow_metadata() -> dict:
     ``clutter_dataset_ids`` (the amorphous clutter stuff classes), which the open-set
     evaluator uses to report the two kinds of unknowns apart and false unknowns on clutter.
     """
-    cats = load_categories()
-    meta = openworld_metadata(cats["things"] + cats["stuff"] + cats["held_out"], "shapes_ow.yaml",
-                              [c["name"] for c in cats["held_out"]], cats["unknown"], "shapes_ow")
-    meta["held_out_kinds"] = {c["id"]: c["kind"] for c in cats["held_out"]}
-    meta["clutter_dataset_ids"] = [c["id"] for c in cats["stuff"] if c.get("clutter")]
-    return meta
+    categories, held_out, unknown, extra = _registration()
+    return {**openworld_metadata(categories, HIERARCHY, held_out, unknown, "shapes_ow"), **extra}
 
 
 def register_shapes_ow(
@@ -47,9 +56,7 @@ def register_shapes_ow(
     ``root`` defaults to ``$DETECTRON2_DATASETS/shapes_ow`` (the variable is read when this
     runs, i.e. at ``import hyp2former`` for the default names). Returns the names.
     """
-    meta = shapes_ow_metadata()
-    raw = load_categories()
-    cats, meta_unknown = raw["things"] + raw["stuff"] + raw["held_out"], raw["unknown"]
+    categories, held_out, unknown, extra = _registration()
     base = Path(root) if root is not None else datasets_root() / "shapes_ow"
     names = []
     for split in SPLITS:
@@ -58,9 +65,8 @@ def register_shapes_ow(
         name = f"{prefix}_{split}"
         register_openworld_panoptic(
             name, base / "images" / split, base / "panoptic" / split, base / "annotations" / f"panoptic_{split}.json",
-            hierarchy=meta["hierarchy"], unknown_classes=list(meta["held_out_classes"].values()), categories=cats,
-            unknown_category=meta_unknown, split_role=ROLES[split],
-            metadata={k: meta[k] for k in ("held_out_kinds", "clutter_dataset_ids")},
+            hierarchy=HIERARCHY, unknown_classes=held_out, categories=categories, unknown_category=unknown,
+            split_role=ROLES[split], metadata=extra,
             prepare=lambda: generate_shapes_ow(base, spec), layout=LAYOUT,
         )
         names.append(name)
