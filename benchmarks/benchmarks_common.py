@@ -7,7 +7,7 @@ from pathlib import Path
 import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 import torch
-from detectron2.data import MetadataCatalog
+from detectron2.data import DatasetCatalog, MetadataCatalog
 
 from hyp2former import jsonio
 from hyp2former.data import panoptic_metadata
@@ -17,12 +17,19 @@ __all__ = ["register_coco133", "write_json"]
 
 
 def register_coco133() -> str:
-    """A metadata-only dataset name with the 133 COCO classes and the COCO H4 hierarchy."""
+    """A metadata-only dataset name with the 133 COCO classes and the COCO H4 hierarchy
+    (registered, as the model's build requires; it holds no images)."""
     name = "bench_coco133_metadata"
+    if name not in DatasetCatalog.list():
+        DatasetCatalog.register(name, _no_images)
     meta = MetadataCatalog.get(name)
     if getattr(meta, "known_classes", None) is None:
         meta.set(**panoptic_metadata(coco_categories()), hierarchy="coco_panoptic_h4.yaml")
     return name
+
+
+def _no_images() -> list[dict]:
+    raise RuntimeError("bench_coco133_metadata holds metadata only (the benchmarks build models from it)")
 
 
 def write_json(path: str, payload: dict) -> None:

@@ -69,6 +69,13 @@ def add_hyp2former_config(cfg: CN) -> CN:
     _subnode(inp, "CROP")
     d(inp.CROP, "SINGLE_CATEGORY_MAX_AREA", 1.0, "max share of one class in a crop")
 
+    # ---------------------------------------------------------------- TEST
+    bs = _subnode(cfg.TEST, "BOOTSTRAP")
+    d(bs, "RESAMPLES", 0, "open-set evaluator: resample the images this many times for percentile intervals of "
+      "every PQ/SQ/RQ total (0: none; 1000 takes about a second)")
+    d(bs, "SEED", 0, "the resampling's random seed (same seed, same intervals)")
+    d(bs, "CI", 0.95, "the intervals' coverage")
+
     # ---------------------------------------------------------------- SOLVER
     sol = cfg.SOLVER
     d(sol, "OPTIMIZER", "ADAMW", "ADAMW or SGD")

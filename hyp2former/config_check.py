@@ -83,6 +83,9 @@ RULES: dict[str, Rule] = {
     "INPUT.DATASET_MAPPER_NAME": _name(),
     # DATASETS
     "DATASETS.REGISTER": _list(_name(), min_len=0),
+    "TEST.BOOTSTRAP.RESAMPLES": _int(0),
+    "TEST.BOOTSTRAP.SEED": _int(0),
+    "TEST.BOOTSTRAP.CI": _num(0.0, 1.0, lo_open=True, hi_open=True),
     "INPUT.AUGMENTATION": _choice("lsj", "multiscale_crop"),
     "INPUT.IMAGE_SIZE": _int(1),
     "INPUT.MIN_SCALE": _num(0.0, lo_open=True),

@@ -3,19 +3,29 @@
     python -m hyp2former.evaluate --gt-json GT.json --gt-folder GT_PNGS \\
         --pred-json PRED.json --pred-folder PRED_PNGS [--unknown unknown|ID] \\
         [--output report.json] [--closed-report CLOSED.json] [--subset] [--workers N] \\
-        [--min PQ_unk=25 --min PQ_known=55 ...] [--compare STORED.json --tolerance 1.0]
+        [--min PQ_unk=25 --min PQ_known=55 ...] [--compare STORED.json --tolerance 1.0] \\
+        [--bootstrap 1000 [--seed 0] [--ci 0.95] [--gate-by-interval]]
 
 Scores COCO-panoptic-format predictions (dataset category ids) against GT of the same format,
 with no model and no dataset catalog, writes one JSON report (``percent`` and ``fraction``
 blocks; totals, per-class, per-held-out-class recall, false unknowns; ``delta_PQ_known`` when
 ``--closed-report`` gives the closed-world report of the same model) and prints a table.
 
+Intervals: ``--bootstrap N`` resamples the images ``N`` times (a re-weighting of the per-image
+PQ sums the report keeps in its ``per_image`` block: seconds for thousands of images) and adds
+the percentile interval of every PQ / SQ / RQ total (``intervals``); with ``--compare`` (a stored
+report of another model on the same images) the paired interval of each difference and the
+fraction of resamples where its sign changes (``paired``), and with ``--closed-report`` (of the
+same images) the paired interval of ``delta_PQ_known``. The table prints the intervals.
+
 Gates: every ``--min KEY=VALUE`` (a percent metric of the report, e.g. ``PQ_unk``) must hold;
 ``--compare`` fails when a PQ total of the stored report's ``percent`` block dropped by more than
-``--tolerance`` points. Exit status: 0 all gates hold, 1 a gate failed (each named on stderr),
-2 bad arguments or inputs (a malformed or missing file, an ``--unknown`` name or id that the GT
-categories lack, a ``--min`` key the report does not have, a GT area that disagrees with its
-PNG): one line on stderr naming the file, the image and the field, never a traceback.
+``--tolerance`` points; with ``--gate-by-interval`` (needs ``--bootstrap``) only a drop whose
+whole paired interval lies below ``-tolerance`` fails. Exit status: 0 all gates hold, 1 a gate
+failed (each named on stderr), 2 bad arguments or inputs (a malformed or missing file, an
+``--unknown`` name or id that the GT categories lack, a ``--min`` key the report does not have, a
+GT area that disagrees with its PNG, a report to pair without per-image statistics): one line on
+stderr naming the file, the image and the field, never a traceback.
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ import sys
 from pathlib import Path
 
 from . import jsonio
+from .evaluation.bootstrap import BootstrapInputError, ImageStats, intervals, paired, significant_drops
 from .evaluation.open_set_report import check_gates, compare_reports
 from .evaluation.panoptic_files import PanopticFilesError, evaluate_files
 
@@ -45,12 +56,16 @@ def _gate(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"--min wants KEY=NUMBER (e.g. PQ_unk=25), got {text!r}") from None
 
 
-def _percent(path: str, flag: str) -> dict[str, float]:
-    """The ``percent`` block of a stored report (or a flat ``{metric: value}`` object)."""
+def _read(path: str, flag: str) -> object:
     try:
-        data = json.loads(Path(path).read_text())
+        return json.loads(Path(path).read_text())
     except json.JSONDecodeError as e:
         raise PanopticFilesError(f"{flag} {path} is not valid JSON: {e}") from e
+
+
+def _percent(path: str, flag: str) -> dict[str, float]:
+    """The ``percent`` block of a stored report (or a flat ``{metric: value}`` object)."""
+    data = _read(path, flag)
     if isinstance(data, dict) and isinstance(data.get("percent"), dict):
         data = data["percent"]
     if not isinstance(data, dict) or not all(isinstance(v, (int, float)) for v in data.values()):
@@ -58,21 +73,61 @@ def _percent(path: str, flag: str) -> dict[str, float]:
     return data
 
 
+def _ci(iv: dict | None, key: str) -> str:
+    if iv is None or key not in iv["percent"]:
+        return ""
+    v = iv["percent"][key]
+    return f" [{v['low']:6.2f}, {v['high']:6.2f}]"
+
+
 def table(report: dict) -> str:
     pct = report["percent"]
+    iv = report.get("intervals")
     protocol = report.get("inputs", {}).get("gt_protocol")
     lines = [f"ground-truth protocol: {protocol}"] if protocol else []
-    lines.append(f"{'total':30s} {'PQ':>7s} {'SQ':>7s} {'RQ':>7s}")
+    if iv:
+        lines.append(f"intervals: {100 * iv['ci']:g} % percentile bootstrap over {iv['images']} images, "
+                     f"{iv['resamples']} resamples, seed {iv['seed']}")
+    width = 17 if iv else 0
+    lines.append(f"{'total':30s} " + " ".join(f"{m:>7s}{'':{width}s}" for m in ("PQ", "SQ", "RQ")).rstrip())
     for label, suffix in TABLE_ROWS:
         if f"PQ_{suffix}" in pct:
-            lines.append(f"{label:30s} " + " ".join(f"{pct[f'{m}_{suffix}']:7.2f}" for m in ("PQ", "SQ", "RQ")))
+            lines.append(f"{label:30s} " + " ".join(f"{pct[f'{m}_{suffix}']:7.2f}{_ci(iv, f'{m}_{suffix}'):{width}s}"
+                                                    for m in ("PQ", "SQ", "RQ")).rstrip())
     if "delta_PQ_known" in pct:
-        lines.append(f"{'ΔPQ known (closed - open)':30s} {pct['delta_PQ_known']:7.2f}")
+        lines.append(f"{'ΔPQ known (closed - open)':30s} {pct['delta_PQ_known']:7.2f}{_ci(iv, 'delta_PQ_known')}")
+    pair = report.get("paired")
+    if pair:
+        lines.append(f"paired against {pair['against']} ({100 * pair['ci']:g} % interval of this - stored, "
+                     "share of resamples where the sign changes):")
+        for k, v in pair["percent"].items():
+            if k.startswith("PQ_"):
+                lines.append(f"  {k:28s} {v['difference']:+7.2f} [{v['low']:+6.2f}, {v['high']:+6.2f}]  "
+                             f"{v['sign_changes']:.3f}")
     for name, r in report.get("unknown_recall", {}).items():
         lines.append(f"unknown recall {name:15s} {r['recall_percent']:7.2f} ({r['matched']}/{r['total']})")
     if report.get("false_unknowns"):
         lines.append("false unknowns on: " + ", ".join(f"{k} {v}" for k, v in report["false_unknowns"].items()))
     return "\n".join(lines)
+
+
+def _add_intervals(report: dict, args: argparse.Namespace) -> None:
+    """``intervals`` (and ``paired`` with ``--compare``, the interval of ``delta_PQ_known`` with
+    a ``--closed-report`` that keeps per-image statistics) of ``--bootstrap N`` resamples."""
+    stats = ImageStats.from_report(report)
+    report["intervals"] = intervals(stats, args.bootstrap, args.seed, args.ci)
+    if args.closed_report:
+        closed = _read(args.closed_report, "--closed-report")
+        if isinstance(closed, dict) and "per_image" in closed:
+            d = paired(ImageStats.from_report(closed, f"--closed-report {args.closed_report}"), stats,
+                       args.bootstrap, args.seed, args.ci, ("the --closed-report", "this report"))
+            v = d["percent"]["PQ_known"]
+            report["intervals"]["percent"]["delta_PQ_known"] = {"value": v["difference"], "low": v["low"],
+                                                                "high": v["high"]}
+    if args.compare:
+        other = ImageStats.from_report(_read(args.compare, "--compare"), f"--compare {args.compare}")
+        report["paired"] = {"against": args.compare, **paired(
+            stats, other, args.bootstrap, args.seed, args.ci, ("this report", f"--compare {args.compare}"))}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,7 +147,18 @@ def main(argv: list[str] | None = None) -> int:
                     help="fail unless the report's percent metric KEY >= VALUE (repeatable)")
     ap.add_argument("--compare", help="a stored report: fail when a PQ total dropped by more than --tolerance")
     ap.add_argument("--tolerance", type=float, default=0.0, help="points of PQ a --compare may drop (default 0)")
+    ap.add_argument("--bootstrap", type=int, default=0, metavar="N",
+                    help="resample the images N times: percentile intervals of every total (and paired ones "
+                         "with --compare / --closed-report); 0: none (default)")
+    ap.add_argument("--seed", type=int, default=0, help="the bootstrap's random seed (default 0)")
+    ap.add_argument("--ci", type=float, default=0.95, help="the intervals' coverage (default 0.95)")
+    ap.add_argument("--gate-by-interval", action="store_true",
+                    help="--compare fails only on a drop whose whole paired interval lies below -tolerance")
     args = ap.parse_args(argv)  # bad arguments: argparse exits 2 with a usage line
+    if args.gate_by_interval and not (args.compare and args.bootstrap):
+        ap.error("--gate-by-interval needs --compare and --bootstrap N")
+    if args.bootstrap < 0 or not 0 < args.ci < 1:
+        ap.error("--bootstrap wants N >= 0 and --ci a coverage in (0, 1), e.g. 0.95")
     unknown: int | str | None = "unknown" if args.unknown is None else args.unknown
     if unknown.lower() == "none":
         unknown = None
@@ -109,11 +175,13 @@ def main(argv: list[str] | None = None) -> int:
             report["percent"]["delta_PQ_known"] = delta
             report["fraction"]["delta_PQ_known"] = delta / 100
         stored = _percent(args.compare, "--compare") if args.compare else None
+        if args.bootstrap:
+            _add_intervals(report, args)
         absent = sorted(k for k, _ in args.gates if k not in report["percent"])
         if absent:
             raise PanopticFilesError(f"--min {', '.join(absent)}: no such metric in this report (it has: "
                                      f"{', '.join(sorted(report['percent']))})")
-    except (PanopticFilesError, OSError) as e:
+    except (PanopticFilesError, BootstrapInputError, OSError) as e:
         print(f"error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     if args.output:
@@ -121,7 +189,9 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.output).write_text(jsonio.dumps(report, indent=2))
     print(table(report))
     failed = check_gates(report["percent"], dict(args.gates))
-    if stored is not None:
+    if stored is not None and args.gate_by_interval:
+        failed += significant_drops(report["paired"], args.tolerance)
+    elif stored is not None:
         failed += compare_reports(report["percent"], stored, args.tolerance)
     for f in failed:
         print(f"gate failed: {f}", file=sys.stderr)

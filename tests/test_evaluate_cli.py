@@ -291,3 +291,52 @@ def test_gt_area_check_accepts_the_real_coco_annotations():
         seg = dict(ann["segments_info"][0], area=ann["segments_info"][0]["area"] + 1)
         with pytest.raises(PanopticFilesError, match="area"):
             check_gt_areas(ids, [seg], ann["file_name"])
+
+
+def test_cli_bootstrap_intervals_paired_compare_and_interval_gate(tmp_path, capsys):
+    gts, preds, (gj, gf, pj, pf) = _case(tmp_path, 3, n=8, kinds=True)
+    base = ["--gt-json", gj, "--gt-folder", gf, "--workers", "1"]
+    good, worse, empty = (tmp_path / f"{n}.json" for n in ("good", "worse", "empty"))
+    assert evaluate_main([*base, "--pred-json", pj, "--pred-folder", pf, "--output", str(good),
+                          "--bootstrap", "300", "--seed", "4"]) == 0
+    rep = json.loads(good.read_text())
+    assert "intervals: 95 % percentile bootstrap over 8 images, 300 resamples, seed 4" in capsys.readouterr().out
+    iv = rep["intervals"]["percent"]
+    assert {f"{m}_{s}" for s in ("known", "known_th", "known_st", "unk", "unk_within", "unk_outside", "all")
+            for m in ("PQ", "SQ", "RQ")} <= set(iv)
+    for k, v in iv.items():
+        assert v["low"] <= v["high"] and v["value"] == pytest.approx(rep["percent"][k], abs=1e-9), k
+    assert len(rep["per_image"]["image_ids"]) == 8
+    # against itself: every paired difference is exactly 0, and the interval gate passes
+    assert evaluate_main([*base, "--pred-json", pj, "--pred-folder", pf, "--compare", str(good), "--bootstrap",
+                          "200", "--gate-by-interval", "--output", str(tmp_path / "self.json")]) == 0
+    pair = json.loads((tmp_path / "self.json").read_text())["paired"]["percent"]
+    assert all((v["difference"], v["low"], v["high"]) == (0.0, 0.0, 0.0) for v in pair.values())
+    # one image's prediction emptied: a drop the plain gate fails on, the interval does not call real
+    one = [(np.zeros_like(ids), []) if i == 0 else p for i, (p, (ids, _)) in enumerate(zip(preds, gts))]
+    pj1, pf1 = _write(tmp_path / "pred_one", one, "pred_one")
+    args1 = [*base, "--pred-json", pj1, "--pred-folder", pf1, "--compare", str(good)]
+    assert evaluate_main([*args1, "--output", str(worse)]) == 1
+    assert evaluate_main([*args1, "--bootstrap", "500", "--gate-by-interval"]) == 0
+    # every prediction emptied: a real drop, the interval gate fails and names it
+    pj0, pf0 = _write(tmp_path / "pred_empty", [(np.zeros_like(ids), []) for ids, _ in gts], "pred_empty")
+    capsys.readouterr()
+    assert evaluate_main([*base, "--pred-json", pj0, "--pred-folder", pf0, "--compare", str(good),
+                          "--bootstrap", "500", "--gate-by-interval", "--output", str(empty)]) == 1
+    err = capsys.readouterr().err
+    assert "PQ_known dropped by" in err and "entirely below" in err
+    assert json.loads(empty.read_text())["paired"]["percent"]["PQ_known"]["sign_changes"] == 0.0
+    # ΔPQ's interval, paired with a closed-world report of the same images
+    assert evaluate_main([*base, "--pred-json", pj1, "--pred-folder", pf1, "--closed-report", str(good),
+                          "--bootstrap", "200", "--output", str(worse)]) == 0
+    d = json.loads(worse.read_text())
+    dv = d["intervals"]["percent"]["delta_PQ_known"]
+    assert dv["value"] == pytest.approx(d["percent"]["delta_PQ_known"]) and dv["low"] <= dv["value"] <= dv["high"]
+    # a stored report without per-image statistics cannot be paired: one error line, exit 2
+    (tmp_path / "flat.json").write_text(json.dumps({"percent": rep["percent"]}))
+    capsys.readouterr()
+    assert evaluate_main([*base, "--pred-json", pj, "--pred-folder", pf, "--compare", str(tmp_path / "flat.json"),
+                          "--bootstrap", "50"]) == 2
+    assert "per-image statistics" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        evaluate_main([*base, "--pred-json", pj, "--pred-folder", pf, "--gate-by-interval"])

@@ -140,3 +140,32 @@ def test_evaluator_on_val_open_gt_as_prediction(tiny_root, monkeypatch):
     recalls = {k: v for k, v in res.items() if k.startswith("unknown_recall/")}
     assert recalls and all(v == pytest.approx(100.0) for v in recalls.values())
     assert set(k.split("/")[1] for k in recalls) <= set(meta.held_out_classes.values())
+
+
+def test_evaluator_bootstrap_intervals_from_the_config(tiny_root, tmp_path):
+    """TEST.BOOTSTRAP.RESAMPLES reaches the detectron2 evaluator: results gain <key>/ci_low and
+    /ci_high, the written report its intervals and per-image sums; a perfect prediction's
+    intervals are points at 100."""
+    from detectron2.config import get_cfg
+
+    import hyp2former
+    from hyp2former.data.dataset_mapper import read_panoptic_ids
+    from hyp2former.evaluation import build_evaluator
+
+    name = f"{TINY_PREFIX}_val_open"
+    cfg = hyp2former.add_hyp2former_config(get_cfg())
+    cfg.TEST.BOOTSTRAP.RESAMPLES = 100
+    cfg.TEST.BOOTSTRAP.SEED = 3
+    ev = build_evaluator(cfg, name, str(tmp_path))
+    ev.reset()
+    recs = DatasetCatalog.get(name)
+    for r in recs:
+        ids = torch.from_numpy(read_panoptic_ids(r["pan_seg_file_name"]).astype(np.int32))
+        infos = [{"id": s["id"], "category_id": s["category_id"], "isthing": s["isthing"]} for s in r["segments_info"]]
+        ev.process([{"image_id": r["image_id"]}], [{"panoptic_seg": (ids, infos)}])
+    res = ev.evaluate()["panoptic_seg"]
+    for key in ("PQ", "PQ_th", "PQ_st", "PQ_unk", "SQ_unk", "RQ_all"):
+        assert res[f"{key}/ci_low"] == pytest.approx(100.0) and res[f"{key}/ci_high"] == pytest.approx(100.0), key
+    report = json.loads((tmp_path / "open_set_pq.json").read_text())
+    assert report["intervals"]["resamples"] == 100 and report["intervals"]["seed"] == 3
+    assert sorted(report["per_image"]["image_ids"]) == sorted(r["image_id"] for r in recs)

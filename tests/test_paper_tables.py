@@ -354,3 +354,28 @@ def test_a_keep_weights_run_publishes_fp16_weights_and_its_training_metrics(tmp_
     assert (rec / "train_metrics.json").read_text() == (work / "metrics.json").read_text()
     runs, _ = pt.load_plan(REPO / "docs" / "paper_tables_long" / "plan.yaml")
     assert all(r.keep_weights for r in runs)
+
+
+def test_row_intervals_from_the_passes_per_image_sums_and_the_one_seed_cells():
+    from test_tradeoff import _block
+
+    def p(known, unknown, n, wobble=0.05):
+        return {"per_image": _block(known, unknown, n, wobble)}
+
+    closed, known, opened = p(62.0, 0.0, 40), p(61.0, 0.0, 40), p(55.0, 33.0, 60)
+    iv = owp.row_intervals(closed, known, opened, resamples=300, seed=2)
+    assert iv["resamples"] == 300
+    for k in ("PQ_unk", "PQ_known", "PQ_known_open", "delta_PQ"):
+        assert iv[k][0] < iv[k][1], k
+    assert iv["PQ_unk"][0] < 33.0 < iv["PQ_unk"][1] and iv["PQ_known"][0] < 61.0 < iv["PQ_known"][1]
+    assert iv["delta_PQ"][0] <= 1.0 <= iv["delta_PQ"][1]  # paired: closed minus the row's known PQ, about 1
+    assert owp.row_intervals(closed, {"metrics": {}}, opened) is None  # a pass without per-image sums
+    same = owp.row_intervals(known, known, opened, resamples=100)
+    assert same["delta_PQ"] == [0.0, 0.0]
+    s = owp.seed_summary({42: _row(33.0, 47.0)})
+    result = {"tables": {"table5": {"title": "T5", "rows": [
+        {"label": "a", "recipe": "baseline", "mining": "all_remaining", "planned_seeds": 1, "summary": s,
+         "intervals": {42: iv}}]}}}
+    md = markdown_tables(result, "cmd")
+    assert f"| a | 1 of 1 | 33.0 [{iv['PQ_unk'][0]:.1f}, {iv['PQ_unk'][1]:.1f}] |" in md
+    assert owp.format_interval(float("nan"), [1.0, 2.0]) == "—"

@@ -193,6 +193,29 @@ def test_zoo_eval_seed_table_uses_the_paper_tables_cells():
     assert rd.markdown({"models": {}, "table5": [], "seeds_table5": again}) == md
 
 
+def test_zoo_eval_pairs_each_table5_row_with_the_first_on_the_same_images():
+    from test_tradeoff import _block
+
+    rd = _zoo_eval()
+
+    def p(known, unknown, n):
+        return {"per_image": _block(known, unknown, n, 0.05)}
+
+    passes = [(p(62.0, 0.0, 40), p(55.0, 34.0, 60)), (p(62.0, 0.0, 40), p(55.0, 34.0, 60)),
+              (p(50.0, 0.0, 40), p(55.0, 40.0, 60)), ({"metrics": {}}, p(55.0, 34.0, 60))]
+    pairs = rd.paired_to_first(passes, resamples=200)
+    assert pairs[0] is None and pairs[3] is None  # the first row; a pass without per-image sums
+    assert (pairs[1]["PQ_unk"]["low"], pairs[1]["PQ_unk"]["high"]) == (0.0, 0.0)
+    assert pairs[2]["PQ_unk"]["low"] > 0 and pairs[2]["PQ_known"]["high"] < 0
+    rows = [{"row": f"r{i}", "hierarchy": True, "mining": "hierarchy", "unknown_recall": {}, "AUROC_s": 1.0,
+             "false_unknown_stuff": 0, "false_unknown_clutter": 0, "false_unknown_known_thing": 0,
+             **dict.fromkeys(("PQ_unk", "PQ_unk_within", "PQ_unk_outside", "SQ_unk", "RQ_unk", "PQ_known",
+                              "PQ_known_open", "delta_PQ"), 1.0)} for i in range(4)]
+    md = rd.markdown({"models": {}, "table5": rows, "table5_paired": pairs})
+    assert "| r1 | +0.0 [+0.0, +0.0] | 0.000 |" in md and "| r2 | **+6.0" in md and "| r3 |" not in md.split(
+        "Each row minus the first")[1]
+
+
 def test_gpu_check_dry_run_writes_every_stage(tmp_path):
     out = tmp_path / "gpu_check.json"
     r = _run(["benchmarks/gpu_check.py", "--dry-run", "--json", str(out)], tmp_path)

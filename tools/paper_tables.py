@@ -24,7 +24,11 @@ the training order and the tables. For every run ``<recipe>_s<seed>``, in the pl
    run's object-mask threshold is chosen on ``val_open_tune`` too (:func:`tune_object_threshold`)
    and used in all its passes; none is read from ``val_open`` or ``val_closed``.
 3. **Tables**: ``docs/paper_tables/tables.md`` and ``tables.json`` with, per row, mean ± sd over
-   the finished seeds and the per-seed values; a row with fewer seeds than planned says so.
+   the finished seeds and the per-seed values; a row with fewer seeds than planned says so. A
+   row of one seed whose evaluation kept per-image statistics (``per_image.json.gz`` beside its
+   ``metrics.json``) shows the 95 % bootstrap interval over images of each PQ instead; runs
+   recorded without them (their weights not kept) cannot have one. ``--eval-records``
+   evaluates again the recorded runs that keep fp16 weights.
 
 Interrupting the command loses at most the iterations since each run's last checkpoint.
 """
@@ -51,6 +55,9 @@ def main() -> int:
     ap.add_argument("--runs", default="", help="comma-separated run names (default: all, in plan order)")
     ap.add_argument("--train-only", action="store_true")
     ap.add_argument("--eval-only", action="store_true", help="evaluate finished runs and write the tables")
+    ap.add_argument("--eval-records", action="store_true",
+                    help="also evaluate again the recorded runs whose record keeps fp16 weights (the long plan's "
+                         "pair): their rows gain the per-image statistics and bootstrap intervals")
     ap.add_argument("--snapshot", action="store_true",
                     help="only copy each interrupted run's last checkpoint, log and command to DOCS/resume/ "
                          "(to commit; the command continues them from there on another machine)")
@@ -72,7 +79,7 @@ def main() -> int:
     if not args.eval_only:
         train_all(runs, work, docs, args.jobs, args.threads)
     if not args.train_only:
-        evaluate_and_tabulate(planned, tables, work, docs, Path(args.plan))
+        evaluate_and_tabulate(planned, tables, work, docs, Path(args.plan), eval_records=args.eval_records)
     return 0
 
 

@@ -23,7 +23,9 @@ called as ``fn(cfg, dataset_name, output_dir)`` and returns a ``DatasetEvaluator
 def hyp2former_panoptic(cfg, dataset_name: str, output_dir: str | None) -> DatasetEvaluator:
     """PQ/SQ/RQ of known things, known stuff, all known and ``unknown`` (panopticapi's
     definitions), plus unknown recall per held-out class."""
-    return OpenSetPanopticEvaluator(dataset_name, output_dir, mining_mode=cfg.MODEL.HYP2FORMER.MINING.MODE)
+    b = cfg.TEST.BOOTSTRAP
+    return OpenSetPanopticEvaluator(dataset_name, output_dir, mining_mode=cfg.MODEL.HYP2FORMER.MINING.MODE,
+                                    bootstrap=b.RESAMPLES, bootstrap_seed=b.SEED, ci=b.CI)
 
 
 @HYP2FORMER_EVALUATOR_REGISTRY.register()

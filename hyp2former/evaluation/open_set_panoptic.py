@@ -39,6 +39,7 @@ from tabulate import tabulate
 
 from .. import jsonio
 from ..data.dataset_mapper import read_panoptic_ids
+from .bootstrap import ImageStats, intervals
 from .export import contiguous_to_dataset
 from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
 from .panoptic_files import PanopticFilesError
@@ -79,12 +80,18 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         mining_mode: the model's ``MODEL.HYP2FORMER.MINING.MODE``; ``"closed"`` predicts no
             unknowns, so the printed table leaves the unknown rows out and says so (the results
             keep every key).
+        bootstrap: resamples of the images for percentile intervals of every total (0: none;
+            ``TEST.BOOTSTRAP.RESAMPLES``): results gain ``<key>/ci_low`` and ``<key>/ci_high``,
+            the report ``intervals``, the printed table an interval column.
+        bootstrap_seed / ci: the resampling's seed and the intervals' coverage.
     """
 
-    def __init__(self, dataset_name: str, output_dir: str | None = None, mining_mode: str | None = None) -> None:
+    def __init__(self, dataset_name: str, output_dir: str | None = None, mining_mode: str | None = None,
+                 bootstrap: int = 0, bootstrap_seed: int = 0, ci: float = 0.95) -> None:
         meta = MetadataCatalog.get(dataset_name)
         self.dataset_name = dataset_name
         self.mining_mode = mining_mode
+        self.bootstrap, self.bootstrap_seed, self.ci = int(bootstrap), int(bootstrap_seed), float(ci)
         self.output_dir = output_dir
         self.spec = spec_from_metadata(meta)
         self._contig_to_dataset = contiguous_to_dataset(meta)
@@ -102,6 +109,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         self.reset()
 
     def reset(self) -> None:
+        self.last_report: dict | None = None  # the full report of the last evaluate() (main process)
         self._acc = OpenSetAccumulator(self.spec)
         self._started = time.perf_counter()
         self._candidates: list[tuple[float, bool, str | None, bool, bool]] = []  # s, true, kind, consistent, on stuff
@@ -131,7 +139,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                     raise PanopticFilesError(
                         f"{self.dataset_name}: {self._json}: image {inp['image_id']} segment {seg['id']} has "
                         f"category_id {seg['category_id']}, which is not one of the dataset's categories")
-            self._acc.add(gt_ids, ann["segments_info"], pred_ids, pred_segments)
+            self._acc.add(gt_ids, ann["segments_info"], pred_ids, pred_segments, image_id=inp["image_id"])
             if self._acc.images == WARMUP_NOTE:
                 # detectron2's own progress lines start after its warm-up (about 11 images); one
                 # line here keeps a slow machine from going quiet for longer than that.
@@ -212,10 +220,19 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                 res[f"false_unknown/{place}"] = n
             res["claimed_unknowns"] = report["claimed_unknowns"]["claimed"]
             res["claimed_unknowns/total"] = report["claimed_unknowns"]["total"]
+        if self.bootstrap:
+            report["intervals"] = intervals(ImageStats.from_report(report), self.bootstrap, self.bootstrap_seed,
+                                            self.ci)
+            for flat, key in _RESULT_KEYS.items():
+                for m in ("PQ", "SQ", "RQ"):
+                    v = report["intervals"]["percent"].get(f"{m}_{flat}")
+                    if v is not None and f"{m}{key}" in res:
+                        res[f"{m}{key}/ci_low"], res[f"{m}{key}/ci_high"] = v["low"], v["high"]
         diag = self._candidate_results([c for part in cands for c in part])
         res.update(diag)
         report["mining_diagnostics"] = diag
         report["gt_protocol"] = self.protocol
+        self.last_report = report
         self._log(res)
         if self.output_dir:
             Path(self.output_dir).mkdir(parents=True, exist_ok=True)
@@ -230,11 +247,17 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
             if suf.startswith("_unk") and (closed or (suf != "_unk" and not self.spec.held_out_kinds)):
                 continue  # closed mode predicts none; the kinds exist only where the dataset has them
             if f"PQ{suf}" in res:
-                rows.append([label, res[f"PQ{suf}"], res[f"SQ{suf}"], res[f"RQ{suf}"]])
-        table = tabulate(rows, headers=["", "PQ", "SQ", "RQ"], tablefmt="pipe", floatfmt=".3f")
+                row = [label, res[f"PQ{suf}"], res[f"SQ{suf}"], res[f"RQ{suf}"]]
+                if self.bootstrap:
+                    row.append(f"[{res[f'PQ{suf}/ci_low']:.2f}, {res[f'PQ{suf}/ci_high']:.2f}]")
+                rows.append(row)
+        ci = [f"PQ {100 * self.ci:g} % interval"] if self.bootstrap else []
+        table = tabulate(rows, headers=["", "PQ", "SQ", "RQ", *ci], tablefmt="pipe", floatfmt=".3f")
         protocol = f", protocol {self.protocol}" if self.protocol else ""
-        logger.info("Open-set panoptic evaluation on %s (%d images%s):\n%s", self.dataset_name,
-                    self._acc.images, protocol, table)
+        boot = (f"; intervals: percentile bootstrap, {self.bootstrap} resamples of the images, seed "
+                f"{self.bootstrap_seed}") if self.bootstrap else ""
+        logger.info("Open-set panoptic evaluation on %s (%d images%s%s):\n%s", self.dataset_name,
+                    self._acc.images, protocol, boot, table)
         if closed and self.spec.unknown is not None:
             logger.info("closed mode: no unknowns predicted (MODEL.HYP2FORMER.MINING.MODE closed), so unknown PQ "
                         "is not reported; MODEL.HYP2FORMER.MINING.MODE hierarchy evaluates open-world")

@@ -120,6 +120,9 @@ class OpenSetAccumulator:
         self.false_unknowns = dict.fromkeys(FALSE_UNKNOWN_PLACES, 0)
         self.claimed = [0, 0]  # GT unknowns matched by a predicted known segment, GT unknowns
         self.images = 0
+        # Per image, in the order added: (image id, {category: [tp, fp, fn, iou]}, {kind: [tp, fp,
+        # fn, iou] of the unknown category}); the PQ sums are sums of these (bootstrap.py).
+        self.per_image: list[tuple[object, dict[int, list], dict[str, list]]] = []
 
     def __iadd__(self, other: OpenSetAccumulator) -> OpenSetAccumulator:
         self.stat += other.stat
@@ -134,15 +137,20 @@ class OpenSetAccumulator:
             self.false_unknowns[k] += v
         self.claimed = [a + b for a, b in zip(self.claimed, other.claimed)]
         self.images += other.images
+        self.per_image += other.per_image
         return self
 
     def add(self, gt_ids: np.ndarray, gt_segments: list[dict], pred_ids: np.ndarray,
-            pred_segments: list[dict]) -> None:
-        """Score one image (``[H, W]`` id maps, 0 = VOID; dataset category ids)."""
+            pred_segments: list[dict], image_id: object = None) -> None:
+        """Score one image (``[H, W]`` id maps, 0 = VOID; dataset category ids); ``image_id``
+        names it in the per-image statistics (default: its position among the images added)."""
         spec = self.spec
         ov = overlaps(gt_ids, gt_segments, pred_ids, pred_segments)
         m = match_image(gt_ids, gt_segments, pred_ids, pred_segments, ov)
         self.stat += m.stat
+        kind_sums: dict[str, list] = {}
+        self.per_image.append((self.images if image_id is None else image_id,
+                               {k: [c.tp, c.fp, c.fn, c.iou] for k, c in m.stat.cats.items()}, kind_sums))
         self.images += 1
         if spec.unknown is None:
             return
@@ -163,6 +171,7 @@ class OpenSetAccumulator:
             if c is not None:
                 t = self.kind_stat[k].cats[spec.unknown]
                 t.tp, t.fp, t.fn, t.iou = t.tp + c.tp, t.fp + c.fp, t.fn + c.fn, t.iou + c.iou
+                kind_sums[k] = [c.tp, c.fp, c.fn, c.iou]
         self._count_false_unknowns(m, gt_segments, pred_segments)
         self._count_claimed(ov, gt_unknowns, pred_segments)
 
@@ -257,7 +266,32 @@ class OpenSetAccumulator:
             "claimed_unknowns": ({"claimed": self.claimed[0], "total": self.claimed[1]}
                                  if spec.unknown is not None else {}),
             "images_with_unknowns_of_kind": dict(self.kind_seen),
+            "per_image": self.per_image_block(),
         }
+
+    def per_image_block(self) -> dict:
+        """Every image's PQ sums, for confidence intervals (:mod:`.bootstrap`): ``image_ids``,
+        ``category_ids``, ``groups`` (flat suffix -> the categories it averages and its
+        ``source``: ``image`` or a kind of unknown), ``stats`` rows ``[image index, category
+        index, TP, FP, FN, IoU sum]`` and ``kind_stats`` rows ``[image index, TP, FP, FN, IoU
+        sum]`` of the unknown category per kind; only non-zero entries are listed."""
+        spec = self.spec
+        cats = sorted(spec.known | ({spec.unknown} if spec.unknown is not None else set()))
+        index = {c: i for i, c in enumerate(cats)}
+        groups = {}
+        for name, (stat, ids) in self._groups().items():
+            source = next((k for k in KINDS if stat is self.kind_stat[k]), "image")
+            groups[TOTALS[name]] = {"source": source, "category_ids": sorted(ids)}
+        stats, kind_stats = [], {k: [] for k in KINDS}
+        for i, (_, per_cat, per_kind) in enumerate(self.per_image):
+            for c, v in sorted(per_cat.items()):
+                if c in index:  # a category outside the spec is in no total
+                    stats.append([i, index[c], *v])
+            for k, v in per_kind.items():
+                kind_stats[k].append([i, *v])
+        return {"format": 1, "image_ids": [img for img, _, _ in self.per_image], "category_ids": cats,
+                "groups": groups, "columns": ["image", "category", "TP", "FP", "FN", "IoU"], "stats": stats,
+                "kind_stats": kind_stats}
 
 
 def mask_overlaps(masks: np.ndarray, gt_ids: np.ndarray, segments: Sequence[dict]

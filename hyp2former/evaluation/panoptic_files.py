@@ -121,7 +121,7 @@ def check_gt_areas(gt_ids: np.ndarray, gt_segments: list[dict], where: str) -> N
 def _score(args: tuple) -> OpenSetAccumulator:
     spec, pairs = args
     acc = OpenSetAccumulator(spec)
-    for gt_png, gt_segs, pred_png, pred_segs, where, size in pairs:
+    for gt_png, gt_segs, pred_png, pred_segs, where, size, image_id in pairs:
         gt_ids, pred_ids = read_id_png(gt_png), read_id_png(pred_png)
         if size is not None and tuple(gt_ids.shape) != tuple(size):
             raise PanopticFilesError(f"{where}: the GT PNG {gt_png} is {gt_ids.shape[1]}x{gt_ids.shape[0]}, the "
@@ -132,7 +132,7 @@ def _score(args: tuple) -> OpenSetAccumulator:
                                      f"{gt_ids.shape[0]} (width x height)")
         check_gt_areas(gt_ids, gt_segs, where)
         try:
-            acc.add(gt_ids, gt_segs, pred_ids, pred_segs)
+            acc.add(gt_ids, gt_segs, pred_ids, pred_segs, image_id=image_id)
         except ValueError as e:
             raise PanopticFilesError(f"{pred_png} against {gt_png}: {e}") from e
     return acc
@@ -201,8 +201,8 @@ def evaluate_files(
                 raise PanopticFilesError(f"{src}: segments_info lists {side} segment id(s) {dup} more than once")
         pairs.append((str(Path(gt_folder) / ga["file_name"]), ga["segments_info"],
                       str(Path(pred_folder) / pa["file_name"]), pa["segments_info"], where,
-                      sizes.get(image_id)))
-    for gp, _, pp, _, _, _ in pairs[:1]:
+                      sizes.get(image_id), image_id))
+    for gp, _, pp, *_ in pairs[:1]:
         for p in (gp, pp):
             if not Path(p).is_file():
                 raise PanopticFilesError(f"panoptic PNG {p} does not exist")

@@ -5,6 +5,7 @@ starts ``tools/train_net.py`` and writes under ``docs/``)."""
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import shutil
@@ -270,14 +271,19 @@ def _variants(tables: dict, recipe: str) -> dict[str, dict]:
     return {row_key(r): r for t in tables.values() for r in t["rows"] if r["recipe"] == recipe}
 
 
-def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
-    """Every pass the tables need for one finished run (cached); writes its metrics.json.
+def evaluate_run(run: Run, tables: dict, work: Path, docs: Path, cache: Path | None = None) -> dict:
+    """Every pass the tables need for one finished run (cached); writes its metrics.json, and
+    the report passes' per-image PQ sums to ``per_image.json.gz`` beside it (each row's
+    ``intervals``: bootstrap intervals from them, :func:`~.protocol.row_intervals`).
+
+    ``work``: the run's folder (a training output folder, or a published record that keeps its
+    weights); ``cache``: where the passes are cached (default ``work/eval``).
 
     Each row's settings are chosen on val_open_tune: the object threshold by the closed-known
     protocol (or, in ``threshold: open_world`` rows, by the open-world one for the row's mode),
     K for ``hierarchy_tuned``, and an extension's setting for ``extension`` rows."""
 
-    cache = work / "eval"
+    cache = cache or work / "eval"
     threshold = tune_object_threshold(work, cache)
     t = threshold["chosen_object_mask_threshold"]
     passes = {"closed__val_closed": owp.evaluate(str(work), "closed", CLOSED, cache, object_threshold=t)}
@@ -310,7 +316,9 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
         passes[f"{key}__val_open"] = owp.evaluate(str(work), mode, OPEN, cache, top_k=k, diagnostics=True,
                                                    object_threshold=t_row, mining_opts=opts)
         rows[key] = {**owp.row(closed_pass, passes[f"{key}__val_closed"], passes[f"{key}__val_open"]),
-                     "object_threshold": t_row, "top_k": k, "mining_opts": opts or {}}
+                     "object_threshold": t_row, "top_k": k, "mining_opts": opts or {},
+                     "intervals": owp.row_intervals(closed_pass, passes[f"{key}__val_closed"],
+                                                    passes[f"{key}__val_open"])}
     out = {"run": run.name, "recipe": run.recipe, "seed": run.seed, "config": run.config,
            "passes": {k: {"metrics": v["metrics"], "s_per_image": v["s_per_image"],
                           "forward_reused": v.get("forward_reused", False)} for k, v in passes.items()},
@@ -326,19 +334,29 @@ def evaluate_run(run: Run, tables: dict, work: Path, docs: Path) -> dict:
     dst.mkdir(parents=True, exist_ok=True)
 
     (dst / "metrics.json").write_text(jsonio.dumps(out, indent=2, sort_keys=True))
+    with gzip.open(dst / "per_image.json.gz", "wt") as f:  # the evaluation's per-image record
+        f.write(jsonio.dumps({k: v.get("per_image") for k, v in passes.items()}))
     return out
 
 
-def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: Path, plan: Path) -> dict:
-    """Evaluate the finished runs and write ``tables.md`` / ``tables.json`` in ``docs``."""
+def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: Path, plan: Path,
+                          eval_records: bool = False) -> dict:
+    """Evaluate the finished runs and write ``tables.md`` / ``tables.json`` in ``docs``.
+    ``eval_records``: a recorded run whose record keeps its weights (``model_final_fp16.pth``)
+    but whose weights are not in ``work_root`` is evaluated again from the record's weights
+    (the per-image sums and intervals come with it)."""
 
     per_run = {}
     for run in runs:
         work = work_root / run.name
+        record = docs / "runs" / run.name
         if run_state(work) == "done":
             publish_run(run, work, docs)
             print(f"[paper-tables] evaluate {run.name}", flush=True)
             per_run[run.name] = evaluate_run(run, tables, work, docs)
+        elif eval_records and (record / "model_final_fp16.pth").is_file() and recorded(run, docs) is not None:
+            print(f"[paper-tables] evaluate {run.name} from its record's fp16 weights", flush=True)
+            per_run[run.name] = evaluate_run(run, tables, record, docs, cache=work / "eval_record")
         elif (rec := recorded(run, docs)) is not None:
             print(f"[paper-tables] {run.name}: weights not here, metrics from its record", flush=True)
             missing = [m for m in _variants(tables, run.recipe) if m not in rec["rows"]]
@@ -362,6 +380,7 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
             got = {m["seed"]: m["rows"][key] for m in per_run.values()
                    if m["recipe"] == spec["recipe"] and key in m["rows"]}
             row = {**spec, "planned_seeds": len(seeds), "summary": owp.seed_summary(got),
+                   "intervals": {seed: r["intervals"] for seed, r in got.items() if r.get("intervals")},
                    "object_threshold": {seed: r.get("object_threshold", per_run_threshold[spec["recipe"], seed])
                                         for seed, r in got.items()
                                         if "object_threshold" in r or (spec["recipe"], seed) in per_run_threshold}}
@@ -379,6 +398,8 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
     command = "python tools/paper_tables.py"
     if result["plan"] != "docs/paper_tables/plan.yaml":  # another plan: the flags that make it
         command += f" --plan {result['plan']} --work {work_root} --docs {docs}"
+    if eval_records:
+        command += " --eval-only --eval-records"
     (docs / "tables.md").write_text(markdown_tables(result, command))
     print(f"[paper-tables] wrote {docs / 'tables.md'} and {docs / 'tables.json'}", flush=True)
     return result

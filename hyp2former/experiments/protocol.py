@@ -25,8 +25,9 @@ from .. import jsonio, model_zoo
 from ..data import build_mapper
 from ..evaluation import build_evaluator
 
-__all__ = ["ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate", "format_mean_sd",
-           "mean_sd", "memo_for", "model_config", "row", "run_weights", "seed_summary"]
+__all__ = ["INTERVAL_KEYS", "ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate",
+           "format_interval", "format_mean_sd", "mean_sd", "memo_for", "model_config", "row", "row_intervals",
+           "run_weights", "seed_summary"]
 
 # Row fields that are averaged over seeds (percent, or counts for false unknowns).
 ROW_KEYS = (
@@ -117,7 +118,8 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
              object_threshold: float | None = None, reuse_forward: bool = True,
              mining_opts: dict | None = None, loader_workers: int | None = None) -> dict:
     """Metrics (percent; counts for ``false_unknown/*`` and ``candidates/*``) of ``model``
-    with mining ``mode`` on ``dataset``, and seconds per image.
+    with mining ``mode`` on ``dataset``, seconds per image, and ``per_image``: the report's
+    per-image PQ sums (:mod:`hyp2former.evaluation.bootstrap` resamples them).
 
     ``reuse_forward``: the network's outputs of an earlier pass in this process over the same
     model and split are reused (only what follows the network runs again; the metrics are the
@@ -165,7 +167,9 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     out = {"model": model, "mode": mode, "dataset": dataset, "images": len(DatasetCatalog.get(dataset)),
            "top_k": top_k, "scope": scope, "beta": beta, "mining_opts": dict(mining_opts or {}),
            "metrics": {k: round(float(v), 4) for k, v in res.items()}, "s_per_image": round(seconds, 4),
-           "forward_reused": reused}
+           "forward_reused": reused,
+           # every image's PQ sums, from which hyp2former.evaluation.bootstrap resamples intervals
+           "per_image": (evaluator.last_report or {}).get("per_image")}
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
         cache.write_text(jsonio.dumps(out, indent=2))
@@ -216,6 +220,48 @@ def row(closed_known: dict, mode_known: dict, mode_open: dict) -> dict:
         "candidates": {p.split("/", 1)[1]: v for p, v in o.items() if p.startswith("candidates/")},
     }
     return {key: (round(v, 4) if isinstance(v, float) else v) for key, v in r.items()}
+
+
+# Row fields with a bootstrap interval: (field, pass, report key); pass "open" / "known" is the
+# row's mode on val_open / val_closed; delta_PQ pairs the closed-mode pass with the "known" one.
+INTERVAL_KEYS = (("PQ_unk", "open", "PQ_unk"), ("PQ_unk_within", "open", "PQ_unk_within"),
+                 ("PQ_unk_outside", "open", "PQ_unk_outside"), ("SQ_unk", "open", "SQ_unk"),
+                 ("RQ_unk", "open", "RQ_unk"), ("PQ_known", "known", "PQ_known"),
+                 ("PQ_known_open", "open", "PQ_known"), ("delta_PQ", "known", "PQ_known"))
+
+
+def row_intervals(closed_known: dict, mode_known: dict, mode_open: dict, resamples: int = 1000, seed: int = 0,
+                  ci: float = 0.95) -> dict | None:
+    """Percentile bootstrap intervals (images resampled) of a :func:`row`'s fields, from the
+    three passes' per-image sums: ``{"resamples", "seed", "ci", field: [low, high], ...}``;
+    ΔPQ's is paired (the same images drawn for the closed-mode and the row's pass). ``None``
+    when a pass has no per-image statistics (a result cached by an older version)."""
+    from ..evaluation.bootstrap import ImageStats, paired, percentile_interval, resample_weights, totals
+
+    blocks = [p.get("per_image") for p in (closed_known, mode_known, mode_open)]
+    if any(b is None for b in blocks):
+        return None
+    closed, known, opened = (ImageStats.from_report(b) for b in blocks)
+    w = {"known": resample_weights(len(known.image_ids), resamples, seed),
+         "open": resample_weights(len(opened.image_ids), resamples, seed + 1)}
+    boot = {"known": totals(known, w["known"]), "open": totals(opened, w["open"])}
+    out: dict = {"resamples": resamples, "seed": seed, "ci": ci}
+    for field, side, key in INTERVAL_KEYS:
+        if field == "delta_PQ":
+            d = paired(closed, known, resamples, seed, ci)["percent"]["PQ_known"]
+            out[field] = [d["low"], d["high"]]
+        elif key in boot[side]:
+            out[field] = list(percentile_interval(boot[side][key], ci))
+    return out
+
+
+def format_interval(value: float, interval: list[float] | None, digits: int = 1) -> str:
+    """``"34.4 [30.1, 38.6]"`` (the value alone without an interval; ``"—"`` for NaN)."""
+    if value is None or value != value:
+        return "—"
+    if not interval:
+        return f"{value:.{digits}f}"
+    return f"{value:.{digits}f} [{interval[0]:.{digits}f}, {interval[1]:.{digits}f}]"
 
 
 def mean_sd(values: list[float]) -> tuple[float, float]:

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
-from .protocol import format_mean_sd
+from .protocol import format_interval, format_mean_sd
 from .tuning import THRESHOLD_GRID, TOP_K_GRID
 
 __all__ = ["markdown_tables"]
+
+
+def _cell(summary: dict, intervals: dict | None, key: str, digits: int = 1) -> str:
+    """A table cell: the one seed's value and its interval, or mean ± sd over the seeds."""
+    if intervals:
+        return format_interval(summary[key]["mean"], intervals.get(key), digits)
+    return format_mean_sd(summary[key], digits)
 
 
 def markdown_tables(result: dict, command: str) -> str:
@@ -37,7 +44,9 @@ def markdown_tables(result: dict, command: str) -> str:
              "mode on `val_open_tune` (ties: the higher). Rows marked *extension* are not the paper's method: "
              "an opt-in addition (`MODEL.HYP2FORMER.MINING.MASK_QUALITY` / `KNOWN_REJECTION`, off by default) "
              "whose setting is chosen on `val_open_tune` by the highest mean of known and unknown PQ, the "
-             "extension off being one of the trials. Nothing was chosen on `val_open` or `val_closed`.", ""]
+             "extension off being one of the trials. Nothing was chosen on `val_open` or `val_closed`. "
+             "[low, high] after a one-seed value: its 95 % percentile bootstrap interval over the split's images "
+             "(1,000 resamples; ΔPQ's paired), where the evaluation kept per-image statistics.", ""]
     for t in result["tables"].values():
         lines += [f"## {t['title']}", ""] + ([t["note"], ""] if t.get("note") else []) + [
                   "| row | seeds | PQ_unk | PQ_unk within | PQ_unk outside | SQ_unk | RQ_unk | PQ_known | "
@@ -50,10 +59,13 @@ def markdown_tables(result: dict, command: str) -> str:
                 continue
             fu = " / ".join(f"{s[k]['mean']:.0f}" for k in ("false_unknown_stuff", "false_unknown_clutter",
                                                             "false_unknown_known_thing"))
-            cells = [fmt(s[k]) for k in ("PQ_unk", "PQ_unk_within", "PQ_unk_outside", "SQ_unk", "RQ_unk",
-                                         "PQ_known", "PQ_known_open")]
+            # one seed with per-image statistics: its bootstrap interval over images; else mean ± sd
+            iv = next(iter(r.get("intervals", {}).values()), None) if len(s["seeds"]) == 1 else None
+
+            cells = [_cell(s, iv, k) for k in ("PQ_unk", "PQ_unk_within", "PQ_unk_outside", "SQ_unk", "RQ_unk",
+                                       "PQ_known", "PQ_known_open")]
             claimed = s.get("claimed_unknowns", {"mean": None})["mean"]
-            cells += [fmt(s["delta_PQ"], 2), fmt(s["AUROC_s"]), fu,
+            cells += [_cell(s, iv, "delta_PQ", 2), fmt(s["AUROC_s"]), fu,
                       "—" if claimed is None or claimed != claimed else f"{claimed:.0f}"]
             lines.append(f"| {r['label']} | {len(s['seeds'])} of {r['planned_seeds']} | " + " | ".join(cells) + " |")
         lines += ["", "Per seed (PQ_unk / PQ_known / AUROC s):", ""]

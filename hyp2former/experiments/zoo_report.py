@@ -183,6 +183,26 @@ def pictures(out_dir: Path, model: str, num: int) -> dict:
     return out
 
 
+def paired_to_first(row_passes: list[tuple[dict, dict]], resamples: int = 1000, seed: int = 0) -> list[dict | None]:
+    """Each Table 5 row against the first (the baseline), on the same images: the difference of
+    unknown PQ (``val_open``) and of known PQ (``val_closed``, the row's mining) with its paired
+    95 % bootstrap interval and the share of resamples where its sign changes. ``None`` for the
+    first row, or where a pass has no per-image statistics."""
+    from ..evaluation.bootstrap import ImageStats, paired
+
+    out: list[dict | None] = [None]
+    base_known, base_open = row_passes[0]
+    for known, opened in row_passes[1:]:
+        if any(p.get("per_image") is None for p in (known, opened, base_known, base_open)):
+            out.append(None)
+            continue
+        stats = {side: (ImageStats.from_report(a["per_image"]), ImageStats.from_report(b["per_image"]))
+                 for side, a, b in (("open", opened, base_open), ("known", known, base_known))}
+        out.append({"PQ_unk": paired(*stats["open"], resamples, seed)["percent"]["PQ_unk"],
+                    "PQ_known": paired(*stats["known"], resamples, seed)["percent"]["PQ_known"]})
+    return out
+
+
 def fmt(v: float, digits: int = 1) -> str:
     return "—" if v != v else f"{v:.{digits}f}"
 
@@ -208,18 +228,39 @@ def markdown(s: dict) -> str:
                      f"{fmt(v['PQ_st'])} | {m['infer_s_per_image']:.3f} |")
     lines += ["", "## Table 5 on shapes_ow v2, zoo weights (seed 42)", "",
               "Unknown: `val_open` (all / within-taxonomy / out-of-taxonomy); known: `val_closed` with the "
-              "row's mining, and on `val_open`; FU: false unknowns on stuff / clutter / known things.", "",
+              "row's mining, and on `val_open`; FU: false unknowns on stuff / clutter / known things. "
+              "[low, high]: 95 % percentile bootstrap interval over the split's images (1,000 resamples; ΔPQ's "
+              "paired).", "",
               "| hierarchy | mining | PQ_unk | within | outside | SQ_unk | RQ_unk | PQ_known | PQ_known open | "
               "ΔPQ | AUROC s | FU stuff / clutter / things |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in s["table5"]:
         k = r.get("top_k")
         mining = r["mining"] if k is None else f"{r['mining']}, K = {'ceil(Q/10)' if k == PAPER_K else k}"
+        iv = r.get("intervals") or {}
+        cell = {k: owp.format_interval(r[k], iv.get(k), 2 if k == "delta_PQ" else 1)
+                for k in ("PQ_unk", "PQ_unk_within", "PQ_unk_outside", "SQ_unk", "RQ_unk", "PQ_known",
+                          "PQ_known_open", "delta_PQ")}
         lines.append(
-            f"| {'yes' if r['hierarchy'] else 'no'} | {mining} | {fmt(r['PQ_unk'])} | {fmt(r['PQ_unk_within'])} | "
-            f"{fmt(r['PQ_unk_outside'])} | {fmt(r['SQ_unk'])} | {fmt(r['RQ_unk'])} | {fmt(r['PQ_known'])} | "
-            f"{fmt(r['PQ_known_open'])} | {fmt(r['delta_PQ'], 2)} | {fmt(r['AUROC_s'])} | "
+            f"| {'yes' if r['hierarchy'] else 'no'} | {mining} | {cell['PQ_unk']} | {cell['PQ_unk_within']} | "
+            f"{cell['PQ_unk_outside']} | {cell['SQ_unk']} | {cell['RQ_unk']} | {cell['PQ_known']} | "
+            f"{cell['PQ_known_open']} | {cell['delta_PQ']} | {fmt(r['AUROC_s'])} | "
             + " / ".join(f"{r[k]:.0f}" for k in ("false_unknown_stuff", "false_unknown_clutter",
                                                  "false_unknown_known_thing")) + " |")
+    pairs = s.get("table5_paired") or []
+    if any(pairs):
+        lines += ["", "Each row minus the first, on the same images (paired 95 % bootstrap interval; share of "
+                  "resamples where the sign changes); **bold**: the interval excludes 0.", "",
+                  "| row | unknown PQ difference | sign changes | known PQ difference | sign changes |",
+                  "|---|---|---|---|---|"]
+        for r, p in zip(s["table5"], pairs):
+            if p is None:
+                continue
+            cells = []
+            for k in ("PQ_unk", "PQ_known"):
+                d = p[k]
+                text = f"{d['difference']:+.1f} [{d['low']:+.1f}, {d['high']:+.1f}]"
+                cells += [f"**{text}**" if d["low"] > 0 or d["high"] < 0 else text, f"{d['sign_changes']:.3f}"]
+            lines.append(f"| {r['row']} | " + " | ".join(cells) + " |")
     classes = sorted({c for r in s["table5"] for c in r["unknown_recall"]})
     if classes:
         lines += ["", "Unknown recall per held-out class (%):", "", "| row | " + " | ".join(classes) + " |",
@@ -316,13 +357,17 @@ def main(argv: list[str] | None = None) -> int:
                                    "infer_s_per_image": r["s_per_image"],
                                    "train_info": None if Path(name).is_dir() else model_zoo.zoo.train_info(name)}
     passes = {key: iter(v["passes"]) for key, v in done.items()}  # each task's passes, in table5's order
+    row_passes = []
     for spec in table5:
         role = spec["model"]
         known, opened = next(passes[role, CLOSED]), next(passes[role, OPEN])
-        entry = {**spec, "model": roles[role], **owp.row(done[role, CLOSED]["closed"], known, opened)}
+        row_passes.append((known, opened))
+        entry = {**spec, "model": roles[role], **owp.row(done[role, CLOSED]["closed"], known, opened),
+                 "intervals": owp.row_intervals(done[role, CLOSED]["closed"], known, opened)}
         summary["table5"].append(entry)
         print(f"[demo] Table 5 row ({spec['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}, "
               f"AUROC s {fmt(entry['AUROC_s'])}", flush=True)
+    summary["table5_paired"] = paired_to_first(row_passes)
     summary["seeds_table5"] = stored_seed_rows()
     first = summary["models"][args.baseline]
     summary["val_closed"] = first["val_closed"]
