@@ -31,6 +31,7 @@ bench: setup  ## benchmarks (tables on stdout, JSON in output/bench/)
 	$(PY) -W ignore benchmarks/bench_train_step.py --json output/bench/train_step.json
 	$(PY) -W ignore benchmarks/bench_mining.py --e2e-reps 15 --json output/bench/mining.json
 	$(PY) -W ignore benchmarks/bench_eval_passes.py --json output/bench/eval_passes.json
+	$(PY) -W ignore benchmarks/bench_bootstrap.py --json output/bench/bootstrap.json
 	$(PY) -W ignore benchmarks/bench_threads.py --json output/bench/threads.json
 	$(PY) -W ignore benchmarks/bench_export.py --threads 2 --reps 7 --json output/bench/export.json
 	$(VENV)/bin/pip install -q "transformers>=4.40,<5"  # setup.py's `bench` extra: the HF Mask2Former compared with
