@@ -30,10 +30,13 @@ test: setup lint  ## ruff + the whole pytest suite (CPU)
 bench: setup  ## benchmarks (tables on stdout, JSON in output/bench/)
 	$(PY) -W ignore benchmarks/bench_train_step.py --json output/bench/train_step.json
 	$(PY) -W ignore benchmarks/bench_mining.py --e2e-reps 15 --json output/bench/mining.json
+	$(PY) -W ignore benchmarks/bench_cost_curves.py --json output/bench/cost_curves.json --figure output/bench/cost_curves.png
+	$(PY) -W ignore benchmarks/bench_cap_route.py --json output/bench/cap_route.json
 	$(PY) -W ignore benchmarks/bench_eval_passes.py --json output/bench/eval_passes.json
 	$(PY) -W ignore benchmarks/bench_bootstrap.py --json output/bench/bootstrap.json
 	$(PY) -W ignore benchmarks/bench_threads.py --json output/bench/threads.json
 	$(PY) -W ignore benchmarks/bench_export.py --threads 2 --reps 7 --json output/bench/export.json
+	$(PY) -W ignore benchmarks/bench_onnx_options.py --reps 5 --json output/bench/onnx_options.json
 	$(VENV)/bin/pip install -q "transformers>=4.40,<5"  # setup.py's `bench` extra: the HF Mask2Former compared with
 	$(PY) -W ignore benchmarks/bench_inference_hf.py --reps 9 --warmup 1 --profile --json output/bench/inference_hf.json
 

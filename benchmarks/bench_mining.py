@@ -109,8 +109,11 @@ def bench_e2e(name: str, reps: int) -> dict:
 
         recs = DatasetCatalog.get("shapes_ow_val_open")
         image = hyp2former.build_mapper(cfg, False)(recs[0])
-        if side > 128:  # a mosaic of val_open images at the requested size
-            tiles = [hyp2former.build_mapper(cfg, False)(r)["image"] for r in recs[: (side // 128) * (2 * side // 128)]]
+        if side > 128:  # a mosaic of val_open images at their own 128 px: side x 2 side
+            from detectron2.data.detection_utils import read_image
+
+            tiles = [torch.as_tensor(read_image(r["file_name"], format=cfg.INPUT.FORMAT).copy()).permute(2, 0, 1)
+                     for r in recs[: (side // 128) * (2 * side // 128)]]
             rows = [torch.cat(tiles[i:i + 2 * side // 128], 2) for i in range(0, len(tiles), 2 * side // 128)]
             image = {"image": torch.cat(rows, 1)}
     tc, th = [], []

@@ -153,3 +153,37 @@ def test_leaf_only_is_proxy_anchor_on_learnable_proxies(h):
     part = (m.positive | m.negative).any(0)
     assert part.tolist() == h.learnable.tolist()
     assert math.isclose(float(m.alpha[h.ignored]), 2.5)
+
+
+@pytest.mark.parametrize("use_ignored", [True, False])
+def test_all_stages_at_once_equal_stage_by_stage(h, use_ignored):
+    """``stages_forward`` (one distance computation for every decoder stage) gives each stage's
+    loss and gradients as ``forward`` per stage; stages with other sample counts are refused."""
+    g = torch.Generator().manual_seed(3)
+    b, q, d, s = 2, 6, 5, 4
+    proxies = HierarchicalProxies(h, d)(C).detach().requires_grad_()
+    emb = L.exp_map0(torch.randn(s, b, q, d, generator=g) * 0.7, C).requires_grad_()
+    targets = [{"labels": torch.tensor([0, 2, 5])}, {"labels": torch.tensor([1, 4])}]
+    indices = [[(torch.randperm(q, generator=g)[:len(t["labels"])], torch.randperm(len(t["labels"]), generator=g))
+                for t in targets] for _ in range(s)]
+    stages = [{"hyp_embed": emb[i], "hyp_proxies": proxies, "hyp_curvature": C} for i in range(s)]
+    loss = HierarchicalProxyAnchorLoss(h, use_ignored=use_ignored)
+    batched = loss.stages_forward(stages, targets, indices, 1.0)
+    grads_b = torch.autograd.grad(sum(x["loss_hyp"] for x in batched), (emb, proxies))
+    terms_b = list(loss.last_terms)
+    loss.clear_diagnostics()
+    single = [loss(st, targets, ind, 1.0) for st, ind in zip(stages, indices)]
+    grads_s = torch.autograd.grad(sum(x["loss_hyp"] for x in single), (emb, proxies))
+    for x, y in zip(batched, single):
+        assert x["loss_hyp"].item() == pytest.approx(y["loss_hyp"].item(), rel=1e-6, abs=1e-7)
+    for gb, gs in zip(grads_b, grads_s):
+        assert torch.allclose(gb, gs, rtol=1e-5, atol=1e-7)
+    assert len(terms_b) == s and all(torch.allclose(a[0], c[0]) for a, c in zip(terms_b, loss.last_terms))
+    # the branch's stacked tensor of all stages (in the final stage's dict) gives the same
+    with_stack = [{**stages[0], "hyp_embed_stages": emb}] + stages[1:]
+    again = loss.stages_forward(with_stack, targets, indices, 1.0)
+    assert all(torch.equal(x["loss_hyp"], y["loss_hyp"]) for x, y in zip(again, batched))
+    if not use_ignored:  # a stage that matched fewer queries: other sample counts, one call per stage
+        short = [list(indices[0])] + indices[1:]
+        short[0][0] = (short[0][0][0][:1], short[0][0][1][:1])
+        assert loss.stages_forward(stages, targets, short, 1.0) is None

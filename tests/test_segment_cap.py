@@ -77,6 +77,18 @@ def test_ties_and_zeros_are_recomputed_exactly_and_confident_masks_cost_less():
     assert not stats["full"] and stats["pairs"] * 24 * 24 < 0.25 * 20 * 256 * 512
 
 
+def test_undecided_masks_choose_the_full_route_and_lose_nothing():
+    """Noise masks leave most (query, tile) pairs undecided: the cost rule hands the work to the
+    caller's full route (``None``), or runs the full competition itself; the answer is the same."""
+    low, scores = _case("noise", 4, 16, 32, 64)
+    ref = _full(low, scores, (128, 256))
+    stats: dict = {}
+    assert surviving_queries(low, scores, (128, 256), THR, stats, fallback=False) is None and stats["full"]
+    assert stats["pairs"] > 0.1 * 16 * 8 * 16  # above the measured break-even share
+    assert torch.equal(surviving_queries(low, scores, (128, 256), THR), ref)
+    assert torch.equal(surviving_queries(low, scores, (128, 256), THR, max_share=math.inf), ref)
+
+
 def test_a_quarter_scale_decision_gets_the_thin_segment_wrong():
     """Negative control: on a thin segment, deciding on the low-resolution masks themselves (a
     1/4-scale cap) gives another answer than the full competition; the tiles give the full one."""
@@ -136,6 +148,12 @@ def test_the_model_gives_the_same_panoptic_result_by_both_routes_and_without_can
         full_route = model.inference([image], images, outputs)[0]["panoptic_seg"]
         assert len(calls) == 1
         assert torch.equal(low_route[0], full_route[0]) and low_route[1] == full_route[1]
+        # the bounds call the full route cheaper: the model takes it, with the same result
+        monkeypatch.setattr(segment_cap, "ENABLED", True)
+        monkeypatch.setattr(segment_cap, "FULL_PATH_SHARE", 0.0)
+        by_cost = model.inference([image], images, outputs)[0]["panoptic_seg"]
+        assert len(calls) == 2
+        assert torch.equal(by_cost[0], full_route[0]) and by_cost[1] == full_route[1]
         hook = model.inference_hook
         model.inference_hook = MinesNothing()
         mined_nothing = model.inference([image], images, outputs)[0]["panoptic_seg"]

@@ -15,7 +15,8 @@ __all__ = ["HyperbolicBranch", "build_hyperbolic_branch"]
 
 class HyperbolicBranch(nn.Module):
     """Adds ``hyp_embed`` ``[B, Q, D]`` to the decoder's final and aux stage dicts, and the shared
-    ``hyp_proxies`` ``[P, D]`` and ``hyp_curvature``.
+    ``hyp_proxies`` ``[P, D]`` and ``hyp_curvature``; the final dict also gets
+    ``hyp_embed_stages`` ``[S, B, Q, D]``, all stages' embeddings in one tensor.
 
     Args:
         embed_head: ``head(x, c)`` mapping ``[..., hidden]`` to ``[..., D]``.
@@ -43,6 +44,7 @@ class HyperbolicBranch(nn.Module):
             s["hyp_embed"] = e
             s["hyp_proxies"] = proxies
             s["hyp_curvature"] = c
+        outputs["hyp_embed_stages"] = emb  # [S, B, Q, D], final stage first: L_hyp of all stages at once
         return outputs
 
     def distances(self, emb: Tensor, proxies: Tensor, dense: bool = False) -> Tensor:

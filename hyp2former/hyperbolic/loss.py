@@ -30,9 +30,42 @@ from ..distributed import all_gather_rows
 from .hierarchy import Hierarchy
 from .lorentz import pairwise_dist
 
-__all__ = ["hierarchical_proxy_anchor_loss", "HierarchicalProxyAnchorLoss", "MASK_FILL"]
+__all__ = ["hierarchical_proxy_anchor_loss", "HierarchicalProxyAnchorLoss", "MASK_FILL", "stacked_proxy_anchor_loss"]
 
 MASK_FILL = -1e30  # stands for -inf in masked logsumexp (finite: no NaN gradients)
+
+
+def stacked_proxy_anchor_loss(
+    emb: Tensor,
+    labels: Tensor,
+    proxies: Tensor,
+    positive: Tensor,
+    negative: Tensor,
+    alpha: Tensor,
+    delta: float,
+    c: float | Tensor,
+) -> tuple[Tensor, Tensor]:
+    """:func:`hierarchical_proxy_anchor_loss` of ``S`` batches at once (the decoder's stages):
+    ``emb [S, N, D]``, ``labels [S, N]`` -> positive and negative terms ``[S]``, each batch's
+    own (its log-sum-exps run over its ``N`` samples only; 0 with a gradient path when ``N ==
+    0``). One distance computation and one log-sum-exp for all stages instead of one per stage."""
+    st, n, d = emb.shape
+    if n == 0:
+        zero = (proxies.sum() * 0.0 + emb.sum() * 0.0).expand(st)
+        return zero, zero
+    with torch.autocast(device_type=emb.device.type, enabled=False):
+        s = -pairwise_dist(emb.float().reshape(st * n, d), proxies.float(), c).reshape(st, n, -1)  # [S, N, P]
+        pos = positive[labels]  # [S, N, P]
+        neg = negative[labels]
+        a = alpha.float()
+        z_pos = (-a * (s - delta)).masked_fill(~pos, MASK_FILL)
+        z_neg = (a * (s + delta)).masked_fill(~neg, MASK_FILL)
+        has_pos, has_neg = pos.any(1), neg.any(1)  # [S, P]
+        lse_pos = F.softplus(torch.logsumexp(z_pos, 1)) * has_pos
+        lse_neg = F.softplus(torch.logsumexp(z_neg, 1)) * has_neg
+        pos_term = lse_pos.sum(1) / has_pos.sum(1).clamp_min(1)
+        neg_term = lse_neg.sum(1) / has_neg.sum(1).clamp_min(1)
+        return pos_term, neg_term
 
 
 def hierarchical_proxy_anchor_loss(
@@ -61,20 +94,8 @@ def hierarchical_proxy_anchor_loss(
     Returns:
         Scalar loss (0 with a gradient path when ``N == 0``).
     """
-    if emb.shape[0] == 0:
-        zero = proxies.sum() * 0.0 + emb.sum() * 0.0
-        return (zero, zero) if return_terms else zero
-    with torch.autocast(device_type=emb.device.type, enabled=False):
-        s = -pairwise_dist(emb.float(), proxies.float(), c)  # [N, P]
-        pos = positive[labels]
-        neg = negative[labels]
-        a = alpha.float()[None, :]
-        z_pos = (-a * (s - delta)).masked_fill(~pos, MASK_FILL)
-        z_neg = (a * (s + delta)).masked_fill(~neg, MASK_FILL)
-        has_pos, has_neg = pos.any(0), neg.any(0)
-        pos_term = F.softplus(torch.logsumexp(z_pos, 0))[has_pos].sum() / has_pos.sum().clamp_min(1)
-        neg_term = F.softplus(torch.logsumexp(z_neg, 0))[has_neg].sum() / has_neg.sum().clamp_min(1)
-        return (pos_term, neg_term) if return_terms else pos_term + neg_term
+    pos, neg = stacked_proxy_anchor_loss(emb[None], labels[None], proxies, positive, negative, alpha, delta, c)
+    return (pos[0], neg[0]) if return_terms else pos[0] + neg[0]
 
 
 class HierarchicalProxyAnchorLoss(nn.Module):
@@ -149,6 +170,32 @@ class HierarchicalProxyAnchorLoss(nn.Module):
         if bool(bad.any()):
             raise ValueError("a GT label is not a known class of the hierarchy")
         return labels, valid
+
+    def stages_forward(self, stages: list[dict], targets: list[dict], indices: list, num_masks: float
+                       ) -> list[dict[str, Tensor]] | None:
+        """:meth:`forward` of every stage at once (``indices``: each stage's matching): one
+        ``{"loss_hyp": ...}`` per stage, the values of calling :meth:`forward` stage by stage.
+        ``None`` when the stages' sample counts differ (then the caller calls :meth:`forward`
+        per stage)."""
+        emb = stages[0].get("hyp_embed_stages")  # the branch's one tensor of all stages, if it is that
+        if emb is None or emb.shape[0] != len(stages):
+            emb = torch.stack([s["hyp_embed"] for s in stages])  # [S, B, Q, D]
+        lv = [self.node_labels(emb.shape[2], targets, ind) for ind in indices]
+        labels, valid = torch.stack([x[0] for x in lv]), torch.stack([x[1] for x in lv])  # [S, B, Q]
+        counts = valid.flatten(1).sum(1)
+        if not bool((counts == counts[0]).all()):
+            return None
+        st, d = emb.shape[0], emb.shape[-1]
+        samples = emb[valid].reshape(st, -1, d).float()  # [S, N, D]: each stage's valid queries in order
+        sample_labels = labels[valid].reshape(st, -1)
+        # the batch of every rank, as forward gathers it: rows are samples, one column per stage
+        samples = all_gather_rows(samples.transpose(0, 1).contiguous()).transpose(0, 1)
+        sample_labels = all_gather_rows(sample_labels.t().contiguous()).t()
+        pos, neg = stacked_proxy_anchor_loss(samples, sample_labels, stages[0]["hyp_proxies"], self.positive,
+                                             self.negative, self.alpha, self.delta, stages[0]["hyp_curvature"])
+        for p, n in zip(pos.detach(), neg.detach()):
+            self.last_terms.append((p, n))
+        return [{"loss_hyp": loss} for loss in (pos + neg).unbind(0)]
 
     def forward(self, stage: dict, targets: list[dict], indices, num_masks: float) -> dict[str, Tensor]:
         emb = stage["hyp_embed"]

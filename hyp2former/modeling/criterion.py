@@ -8,7 +8,9 @@ from per-sample generators when the targets carry seeds (``point_sampling``).
 
 Extra per-stage losses (Hyp2Former's ``L_hyp``) plug in through ``extra_losses``: callables
 ``f(stage_outputs, targets, indices, num_masks) -> dict[str, Tensor]`` whose keys must appear in
-``weight_dict``. They see the same matching as the built-in losses.
+``weight_dict``. They see the same matching as the built-in losses. An extra loss that also has
+``stages_forward(stages, targets, indices_per_stage, num_masks) -> list[dict] | None`` is called
+once for all stages after they are matched (fewer, larger operations; ``None``: per stage after all).
 """
 
 from __future__ import annotations
@@ -141,8 +143,13 @@ class SetCriterion(nn.Module):
             "loss_dice": dice_loss(src_pts, tgt_pts, num_masks),
         }
 
+    def _extra(self, name: str):
+        return self.extra_loss_modules[name] if name in self.extra_loss_modules else self._extra_callables[name]
+
     def _stage_losses(self, stage: dict, targets: list[dict], num_masks: float, ce_norm: float,
-                      stage_index: int) -> dict:
+                      stage_index: int, skip: frozenset = frozenset()) -> tuple[dict, list]:
+        """The built-in losses and the per-stage extra losses (but those in ``skip``) of one
+        stage, and its matching."""
         device = stage["pred_masks"].device
         indices = self.matcher(stage, targets, point_generators(targets, matcher_stream(stage_index), device))
         losses = {}
@@ -150,9 +157,9 @@ class SetCriterion(nn.Module):
         losses.update(self.loss_masks(stage, targets, indices, num_masks,
                                       point_generators(targets, loss_stream(stage_index), device)))
         for name in self._extra_order:
-            fn = self.extra_loss_modules[name] if name in self.extra_loss_modules else self._extra_callables[name]
-            losses.update(fn(stage, targets, indices, num_masks))
-        return losses
+            if name not in skip:
+                losses.update(self._extra(name)(stage, targets, indices, num_masks))
+        return losses, indices
 
     def forward(self, outputs: dict, targets: list[dict]) -> dict[str, Tensor]:
         """
@@ -172,11 +179,21 @@ class SetCriterion(nn.Module):
         num_masks = max(float(norms[0]) / w, 1.0)
         ce_norm = float(norms[1]) / w
         final = {k: v for k, v in outputs.items() if k != "aux_outputs"}
+        stages = [final, *outputs.get("aux_outputs", [])]
+        batched = frozenset(n for n in self._extra_order if hasattr(self._extra(n), "stages_forward"))
+        suffix = [""] + [f"_{i}" for i in range(len(stages) - 1)]
         # Losses (point sampling, BCE, dice, CE, L_hyp) in fp32 whatever the training precision.
         with torch.autocast(device_type=outputs["pred_logits"].device.type, enabled=False):
-            losses = self._stage_losses(final, targets, num_masks, ce_norm, 0)
-            for i, aux in enumerate(outputs.get("aux_outputs", [])):
-                losses.update(
-                    {f"{k}_{i}": v for k, v in self._stage_losses(aux, targets, num_masks, ce_norm, i + 1).items()}
-                )
+            losses, all_indices = {}, []
+            for i, stage in enumerate(stages):
+                stage_losses, indices = self._stage_losses(stage, targets, num_masks, ce_norm, i, batched)
+                losses.update({f"{k}{suffix[i]}": v for k, v in stage_losses.items()})
+                all_indices.append(indices)
+            for name in (n for n in self._extra_order if n in batched):
+                fn = self._extra(name)
+                per_stage = fn.stages_forward(stages, targets, all_indices, num_masks)
+                if per_stage is None:  # the loss cannot batch these stages: one call each
+                    per_stage = [fn(st, targets, ind, num_masks) for st, ind in zip(stages, all_indices)]
+                for i, stage_losses in enumerate(per_stage):
+                    losses.update({f"{k}{suffix[i]}": v for k, v in stage_losses.items()})
         return losses

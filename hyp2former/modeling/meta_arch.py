@@ -326,10 +326,12 @@ class Hyp2Former(nn.Module):
                         # K counts segments: which candidates would win one at output resolution,
                         # decided from the low-resolution masks (the same answer, segment_cap.py);
                         # then only the known queries and the K survivors are upsampled.
-                        extra = self.panoptic_inference.cap_extra_lowres(low_masks[b, idx], extra, known_b, idx,
-                                                                         (height, width))
-                        idx = (known_b.keep | extra.keep).nonzero().squeeze(1)
-                        capped = False
+                        # None: the masks' bounds show the full-resolution route below to be cheaper.
+                        lowres = self.panoptic_inference.cap_extra_lowres(low_masks[b, idx], extra, known_b, idx,
+                                                                          (height, width))
+                        if lowres is not None:
+                            extra, capped = lowres, False
+                            idx = (known_b.keep | extra.keep).nonzero().squeeze(1)
                     if idx.numel() == 0:
                         pan, info = torch.zeros((height, width), dtype=torch.int32, device=self.device), []
                     else:

@@ -304,10 +304,11 @@ class PanopticInference(nn.Module):
         return capped, first if same else None
 
     def cap_extra_lowres(self, low_masks: Tensor, extra: QuerySelection, known: QuerySelection,
-                         mask_index: Tensor, out_hw: tuple[int, int]) -> QuerySelection:
+                         mask_index: Tensor, out_hw: tuple[int, int]) -> QuerySelection | None:
         """:meth:`cap_extra` from the low-resolution masks: the same selection, without
         upsampling every candidate (:func:`~.segment_cap.surviving_queries`; the caller checks
-        :func:`~.segment_cap.applies`).
+        :func:`~.segment_cap.applies`). ``None`` where the masks' bounds show the full-resolution
+        route to be the cheaper one (the caller takes it; the answer is the same).
 
         ``low_masks`` ``[N, h, w]``: the mask logits of the sorted queries ``mask_index`` (every
         query of both selections), at 1/4 of the padded input; ``out_hw``: the output size.
@@ -317,9 +318,12 @@ class PanopticInference(nn.Module):
         keep, _, scores = self._merged(known, extra)
         _check_mask_index(keep, mask_index)
         rows = keep[mask_index].nonzero().squeeze(1)
+        survivors = surviving_queries(low_masks[rows], scores[mask_index[rows]], out_hw, self.overlap_threshold,
+                                      fallback=False)
+        if survivors is None:
+            return None
         valid = torch.zeros_like(keep)
-        valid[mask_index[rows]] = surviving_queries(low_masks[rows], scores[mask_index[rows]], out_hw,
-                                                    self.overlap_threshold)
+        valid[mask_index[rows]] = survivors
         return self._survivors(valid, extra)
 
     @staticmethod

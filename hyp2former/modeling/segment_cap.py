@@ -23,7 +23,10 @@ the undecided boundary, not with pixels × candidates:
    path uses), so the answer is the full path's in every case, ties included.
 
 Its preconditions (else the caller takes the full path): masks at 1/4 of the padded input, and
-an output size equal to the input size (no second resize to the original image size).
+an output size equal to the input size (no second resize to the original image size). The route
+is chosen by cost: when the bounds leave more (query, tile) pairs to verify than the measured
+break-even share (:data:`FULL_PATH_SHARE`), the caller's full-resolution route is the cheaper one
+and is taken instead (the same answer).
 """
 
 from __future__ import annotations
@@ -39,7 +42,12 @@ TILE = 16  # output pixels per tile side (4 low-resolution cells)
 WINDOW = TILE // STRIDE + 2  # low-resolution rows / columns a tile's pixels interpolate from
 MIN_ELEMENTS = 2**23  # candidates x output pixels below which the full competition is cheaper outright
 ENABLED = True  # False: callers take the full-resolution path (benchmarks compare the two)
-FULL_PATH_SHARE = 0.5  # verify tiles only while that costs less than this share of the full competition
+# The route by cost: verifying one (query, tile) pair costs about 15 us on a 2-core x86 CPU, the
+# bounds about 1.1 us per (query, tile) and the full route (upsample every candidate, compete)
+# about 2.6 us per (query, tile) of 16 x 16 output pixels (benchmarks/bench_cap_route.py), so the
+# tiles are cheaper while fewer than about (2.6 - 1.1) / 15 = 0.1 of the (query, tile) pairs need
+# verifying. Untrained masks need most of them, a trained model's decisive masks a few per cent.
+FULL_PATH_SHARE = 0.1
 REL_MARGIN = 1e-6  # |tile upsampling - full upsampling| <= a few ulps << this x (1 + |logit|)
 
 
@@ -208,7 +216,8 @@ class _Tiles:
 
 
 def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_threshold: float,
-                      stats: dict | None = None, max_share: float = FULL_PATH_SHARE) -> Tensor:
+                      stats: dict | None = None, max_share: float | None = None,
+                      fallback: bool = True) -> Tensor | None:
     """``valid [N]``: the queries that win a segment in the mask competition of :func:`compete`
     on their masks upsampled ×4 (bilinear) and cropped to ``out_hw`` — the same answer, without
     upsampling every mask (module docstring).
@@ -220,8 +229,11 @@ def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], over
         overlap_threshold: min won area / own mask area of a segment.
         stats: if given, filled with the work done (tiles, verified pairs, exact tiles, whether
             the full competition ran).
-        max_share: the full competition runs instead when verifying the undecided tiles would
-            cost more than this share of it.
+        max_share: the share of (query, tile) pairs that need verifying above which the full
+            competition is the cheaper route (``None``: :data:`FULL_PATH_SHARE`, measured;
+            ``inf``: always verify tiles).
+        fallback: where the full competition is cheaper, run it here (``True``) or return
+            ``None`` so that the caller takes its own full-resolution route.
     """
     n, h, w = low.shape
     if n == 0:
@@ -254,11 +266,14 @@ def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], over
     q, ty, tx = need.nonzero(as_tuple=True)
     if stats is not None:
         stats.update(tiles=t.nty * t.ntx, queries=n, pairs=int(q.numel()), exact_tiles=0, full=False)
-    if q.numel() * (STRIDE * WINDOW) ** 2 > max_share * n * t.oh * t.ow:
-        # Masks undecided almost everywhere (e.g. untrained weights, logits near 0 on every
-        # pixel): verifying tiles would cost more than the full competition.
+    if q.numel() > (FULL_PATH_SHARE if max_share is None else max_share) * n * t.nty * t.ntx:
+        # Masks undecided on many tiles (e.g. untrained weights, logits near 0 on every pixel,
+        # or a model's masks spread over an image far larger than it was trained on): verifying
+        # tiles would cost more than the full competition.
         if stats is not None:
             stats["full"] = True
+        if not fallback:
+            return None
         up = F.interpolate(low[None], size=(STRIDE * h, STRIDE * w), mode="bilinear", align_corners=False)[0]
         return compete(up[:, : t.oh, : t.ow], scores, overlap_threshold, overwrite=True)[2]
     if q.numel():
