@@ -7,7 +7,9 @@ Both models are built in this process and stepped alternately in ABBA order on t
 synthetic batch, so drift of the machine affects both alike; the table gives medians, the
 ratio of the medians and ``paired``, the median of the per-pair ratios Hyp2Former / baseline.
 One iteration = forward, losses, backward and the optimizer step (the real optimizer builder,
-with its parameter groups and clipping).
+with its parameter groups and clipping). The extra time of Hyp2Former is also split (paired
+medians of forward with losses, backward, optimizer) and the hyperbolic branch's forward and
+``L_hyp``'s forward are timed on their own.
 """
 
 from __future__ import annotations
@@ -72,14 +74,49 @@ def build(cfg_file: str, opts: list[str], hyperbolic: bool, train_name: str | No
     return cfg, model, hyp2former.build_optimizer(cfg, model)
 
 
-def step(model, opt, data) -> float:
+PARTS = ("forward", "backward", "optimizer")
+
+
+def step(model, opt, data, parts: list | None = None) -> float:
+    """One iteration's seconds; ``parts`` gets ``(forward with losses, backward, optimizer)``."""
     t0 = time.perf_counter()
     losses = model(data)
     total = sum(losses.values())
+    t1 = time.perf_counter()
     opt.zero_grad(set_to_none=True)
     total.backward()
+    t2 = time.perf_counter()
     opt.step()
-    return time.perf_counter() - t0
+    t3 = time.perf_counter()
+    if parts is not None:
+        parts.append((t1 - t0, t2 - t1, t3 - t2))
+    return t3 - t0
+
+
+class BranchTimers:
+    """Seconds of the hyperbolic branch's forward and of ``L_hyp``'s forward, per call."""
+
+    def __init__(self) -> None:
+        from hyp2former.hyperbolic.branch import HyperbolicBranch
+        from hyp2former.hyperbolic.loss import HierarchicalProxyAnchorLoss
+
+        self.times: dict[str, list[float]] = {"branch": [], "loss": []}
+        self._saved = [(HyperbolicBranch, "forward", "branch"), (HierarchicalProxyAnchorLoss, "stages_forward", "loss")]
+        self._orig = [getattr(c, n) for c, n, _ in self._saved]
+        for (cls, name, key), fn in zip(self._saved, self._orig):
+            setattr(cls, name, self._timed(fn, key))
+
+    def _timed(self, fn, key: str):
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            out = fn(*a, **k)
+            self.times[key].append(time.perf_counter() - t0)
+            return out
+        return timed
+
+    def close(self) -> None:
+        for (cls, name, _), fn in zip(self._saved, self._orig):
+            setattr(cls, name, fn)
 
 
 def run_case(name: str, reps: int, warmup: int) -> dict:
@@ -89,21 +126,29 @@ def run_case(name: str, reps: int, warmup: int) -> dict:
     _, hyp, opt_h = build(cfg_file, opts, True, train_name)
     meta = MetadataCatalog.get(cfg_b.DATASETS.TRAIN[0])
     data = batch(bs, side, cfg_b.MODEL.SEM_SEG_HEAD.NUM_CLASSES, list(meta.thing_dataset_id_to_contiguous_id.values()))
-    tb, th = [], []
+    tb, th, pb, ph = [], [], [], []
+    timers = BranchTimers()
     for i in range(warmup + reps):
+        parts_b, parts_h = (pb, ph) if i >= warmup else (None, None)
         if i % 2 == 0:  # ABBA order, so that neither variant always runs second
-            b = step(base, opt_b, data)
-            h = step(hyp, opt_h, data)
+            b = step(base, opt_b, data, parts_b)
+            h = step(hyp, opt_h, data, parts_h)
         else:
-            h = step(hyp, opt_h, data)
-            b = step(base, opt_b, data)
+            h = step(hyp, opt_h, data, parts_h)
+            b = step(base, opt_b, data, parts_b)
         if i >= warmup:
             tb.append(b)
             th.append(h)
+    timers.close()
     mb, mh = statistics.median(tb), statistics.median(th)
     paired = statistics.median(x / y for x, y in zip(th, tb))
     return {"name": name, "batch": bs, "image": side, "reps": reps, "baseline_s": round(mb, 4),
             "hyp2former_s": round(mh, 4), "ratio": round(mh / mb, 4), "ratio_paired": round(paired, 4),
+            # paired differences Hyp2Former - baseline per part of the iteration, and the branch's own forwards
+            "extra_ms": {p: round(1e3 * statistics.median(h[j] - b[j] for h, b in zip(ph, pb)), 2)
+                         for j, p in enumerate(PARTS)},
+            "branch_forward_ms": round(1e3 * statistics.median(timers.times["branch"][warmup:] or [0.0]), 2),
+            "l_hyp_forward_ms": round(1e3 * statistics.median(timers.times["loss"][warmup:] or [0.0]), 2),
             "baseline_all_s": [round(x, 4) for x in tb], "hyp2former_all_s": [round(x, 4) for x in th]}
 
 
@@ -121,6 +166,11 @@ def main() -> int:
     for r in rows:
         print(f"{r['name']:<18} {r['batch']:>5} {r['image']:>5} {r['baseline_s']:>14.4f} "
               f"{r['hyp2former_s']:>16.4f} {r['ratio']:>7.3f} {r['ratio_paired']:>7.3f}")
+    for r in rows:
+        e = r["extra_ms"]
+        print(f"{r['name']}: Hyp2Former - baseline, paired medians: forward {e['forward']:.1f} ms, backward "
+              f"{e['backward']:.1f} ms, optimizer {e['optimizer']:.1f} ms; the branch's forward "
+              f"{r['branch_forward_ms']:.2f} ms, L_hyp's forward (all stages) {r['l_hyp_forward_ms']:.2f} ms")
     write_json(args.json, {"cases": rows})
     return 0
 
