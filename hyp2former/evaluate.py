@@ -63,9 +63,9 @@ def _read(path: str, flag: str) -> object:
         raise PanopticFilesError(f"{flag} {path} is not valid JSON: {e}") from e
 
 
-def _percent(path: str, flag: str) -> dict[str, float]:
-    """The ``percent`` block of a stored report (or a flat ``{metric: value}`` object)."""
-    data = _read(path, flag)
+def _percent(data: object, path: str, flag: str) -> dict[str, float]:
+    """The ``percent`` block of a stored report ``data`` read from ``path`` (or a flat
+    ``{metric: value}`` object)."""
     if isinstance(data, dict) and isinstance(data.get("percent"), dict):
         data = data["percent"]
     if not isinstance(data, dict) or not all(isinstance(v, (int, float)) for v in data.values()):
@@ -111,13 +111,13 @@ def table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def _add_intervals(report: dict, args: argparse.Namespace) -> None:
-    """``intervals`` (and ``paired`` with ``--compare``, the interval of ``delta_PQ_known`` with
-    a ``--closed-report`` that keeps per-image statistics) of ``--bootstrap N`` resamples."""
+def _add_intervals(report: dict, args: argparse.Namespace, closed: object, stored: object) -> None:
+    """``intervals`` (and ``paired`` with the ``--compare`` report ``stored``, the interval of
+    ``delta_PQ_known`` with a ``--closed-report`` ``closed`` that keeps per-image statistics) of
+    ``--bootstrap N`` resamples."""
     stats = ImageStats.from_report(report)
     report["intervals"] = intervals(stats, args.bootstrap, args.seed, args.ci)
     if args.closed_report:
-        closed = _read(args.closed_report, "--closed-report")
         if isinstance(closed, dict) and "per_image" in closed:
             d = paired(ImageStats.from_report(closed, f"--closed-report {args.closed_report}"), stats,
                        args.bootstrap, args.seed, args.ci, ("the --closed-report", "this report"))
@@ -125,7 +125,7 @@ def _add_intervals(report: dict, args: argparse.Namespace) -> None:
             report["intervals"]["percent"]["delta_PQ_known"] = {"value": v["difference"], "low": v["low"],
                                                                 "high": v["high"]}
     if args.compare:
-        other = ImageStats.from_report(_read(args.compare, "--compare"), f"--compare {args.compare}")
+        other = ImageStats.from_report(stored, f"--compare {args.compare}")
         report["paired"] = {"against": args.compare, **paired(
             stats, other, args.bootstrap, args.seed, args.ci, ("this report", f"--compare {args.compare}"))}
 
@@ -167,16 +167,18 @@ def main(argv: list[str] | None = None) -> int:
     try:
         report = evaluate_files(args.gt_json, args.gt_folder, args.pred_json, args.pred_folder, unknown=unknown,
                                 workers=args.workers, subset=args.subset, require_unknown=args.unknown is not None)
+        closed_data = _read(args.closed_report, "--closed-report") if args.closed_report else None
+        stored_data = _read(args.compare, "--compare") if args.compare else None
         if args.closed_report:
-            closed = _percent(args.closed_report, "--closed-report")
+            closed = _percent(closed_data, args.closed_report, "--closed-report")
             if "PQ_known" not in closed:
                 raise PanopticFilesError(f"--closed-report {args.closed_report}: its 'percent' block has no 'PQ_known'")
             delta = closed["PQ_known"] - report["percent"]["PQ_known"]
             report["percent"]["delta_PQ_known"] = delta
             report["fraction"]["delta_PQ_known"] = delta / 100
-        stored = _percent(args.compare, "--compare") if args.compare else None
+        stored = _percent(stored_data, args.compare, "--compare") if args.compare else None
         if args.bootstrap:
-            _add_intervals(report, args)
+            _add_intervals(report, args, closed_data, stored_data)
         absent = sorted(k for k, _ in args.gates if k not in report["percent"])
         if absent:
             raise PanopticFilesError(f"--min {', '.join(absent)}: no such metric in this report (it has: "

@@ -76,7 +76,7 @@ class ImageStats:
                 if g["source"] == "image":
                     mask[[slot[c] for c in g["category_ids"]]] = True
                 else:  # a kind's total: the unknown category's slot of that kind
-                    mask[len(cats) + kinds.index(g["source"])] = bool(g["category_ids"]) and g["source"] in kinds
+                    mask[len(cats) + kinds.index(g["source"])] = bool(g["category_ids"])
                 groups[suffix] = mask
         except (KeyError, TypeError, ValueError, IndexError) as e:
             raise BootstrapInputError(f"{where}: malformed 'per_image' block ({type(e).__name__}: {e})") from e

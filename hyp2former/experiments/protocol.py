@@ -26,8 +26,8 @@ from ..data import build_mapper
 from ..evaluation import build_evaluator
 
 __all__ = ["INTERVAL_KEYS", "ROW_KEYS", "choose_mining", "choose_object_threshold", "clear_memo", "evaluate",
-           "format_interval", "format_mean_sd", "mean_sd", "memo_for", "model_config", "row", "row_intervals",
-           "run_weights", "seed_summary"]
+           "format_difference", "format_interval", "format_mean_sd", "mean_sd", "memo_for", "model_config", "row",
+           "row_intervals", "run_weights", "seed_summary"]
 
 # Row fields that are averaged over seeds (percent, or counts for false unknowns).
 ROW_KEYS = (
@@ -223,11 +223,11 @@ def row(closed_known: dict, mode_known: dict, mode_open: dict) -> dict:
 
 
 # Row fields with a bootstrap interval: (field, pass, report key); pass "open" / "known" is the
-# row's mode on val_open / val_closed; delta_PQ pairs the closed-mode pass with the "known" one.
+# row's mode on val_open / val_closed, "delta" the closed-mode pass minus the "known" one.
 INTERVAL_KEYS = (("PQ_unk", "open", "PQ_unk"), ("PQ_unk_within", "open", "PQ_unk_within"),
                  ("PQ_unk_outside", "open", "PQ_unk_outside"), ("SQ_unk", "open", "SQ_unk"),
                  ("RQ_unk", "open", "RQ_unk"), ("PQ_known", "known", "PQ_known"),
-                 ("PQ_known_open", "open", "PQ_known"), ("delta_PQ", "known", "PQ_known"))
+                 ("PQ_known_open", "open", "PQ_known"), ("delta_PQ", "delta", "PQ_known"))
 
 
 def row_intervals(closed_known: dict, mode_known: dict, mode_open: dict, resamples: int = 1000, seed: int = 0,
@@ -236,21 +236,21 @@ def row_intervals(closed_known: dict, mode_known: dict, mode_open: dict, resampl
     three passes' per-image sums: ``{"resamples", "seed", "ci", field: [low, high], ...}``;
     ΔPQ's is paired (the same images drawn for the closed-mode and the row's pass). ``None``
     when a pass has no per-image statistics (a result cached by an older version)."""
-    from ..evaluation.bootstrap import ImageStats, paired, percentile_interval, resample_weights, totals
+    from ..evaluation.bootstrap import ImageStats, align, percentile_interval, resample_weights, totals
 
     blocks = [p.get("per_image") for p in (closed_known, mode_known, mode_open)]
     if any(b is None for b in blocks):
         return None
     closed, known, opened = (ImageStats.from_report(b) for b in blocks)
+    known, closed = align(known, closed, ("the row's val_closed pass", "the closed-mode pass"))
     w = {"known": resample_weights(len(known.image_ids), resamples, seed),
          "open": resample_weights(len(opened.image_ids), resamples, seed + 1)}
     boot = {"known": totals(known, w["known"]), "open": totals(opened, w["open"])}
+    # ΔPQ = closed − the row's known PQ, both on the same resamples of val_closed
+    boot["delta"] = {"PQ_known": totals(closed, w["known"])["PQ_known"] - boot["known"]["PQ_known"]}
     out: dict = {"resamples": resamples, "seed": seed, "ci": ci}
     for field, side, key in INTERVAL_KEYS:
-        if field == "delta_PQ":
-            d = paired(closed, known, resamples, seed, ci)["percent"]["PQ_known"]
-            out[field] = [d["low"], d["high"]]
-        elif key in boot[side]:
+        if key in boot[side]:
             out[field] = list(percentile_interval(boot[side][key], ci))
     return out
 
@@ -262,6 +262,12 @@ def format_interval(value: float, interval: list[float] | None, digits: int = 1)
     if not interval:
         return f"{value:.{digits}f}"
     return f"{value:.{digits}f} [{interval[0]:.{digits}f}, {interval[1]:.{digits}f}]"
+
+
+def format_difference(difference: float, low: float, high: float) -> str:
+    """``"+1.9 [+0.9, +2.7]"``, in bold where the interval excludes 0."""
+    text = f"{difference:+.1f} [{low:+.1f}, {high:+.1f}]"
+    return f"**{text}**" if low > 0 or high < 0 else text
 
 
 def mean_sd(values: list[float]) -> tuple[float, float]:

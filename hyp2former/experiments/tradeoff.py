@@ -185,10 +185,15 @@ def run(out_dir: Path, models: dict[str, str] | None = None, rows: tuple[dict, .
     result["seconds"] = round(time.perf_counter() - started, 1)
     with gzip.open(out_dir / "per_image.json.gz", "wt") as f:
         f.write(jsonio.dumps(per_image))
+    _write(out_dir, result)
+    return result
+
+
+def _write(out_dir: Path, result: dict) -> None:
+    """``tradeoff.json``, ``frontier.png`` and ``tradeoff.md`` of ``result``."""
     (out_dir / "tradeoff.json").write_text(jsonio.dumps(result, indent=2))
     plot(result, out_dir / "frontier.png")
     (out_dir / "tradeoff.md").write_text(markdown(result))
-    return result
 
 
 def _intervals(result: dict, per_image: dict[str, dict], resamples: int, seed: int, ci: float) -> None:
@@ -222,9 +227,7 @@ def rerender(out_dir: Path, resamples: int = 1000, seed: int = 0, ci: float = 0.
         per_image = json.load(f)
     result["bootstrap"] = {"resamples": resamples, "seed": seed, "ci": ci}
     _intervals(result, per_image, resamples, seed, ci)
-    (out_dir / "tradeoff.json").write_text(jsonio.dumps(result, indent=2))
-    plot(result, out_dir / "frontier.png")
-    (out_dir / "tradeoff.md").write_text(markdown(result))
+    _write(out_dir, result)
     return result
 
 
@@ -333,10 +336,7 @@ def markdown(result: dict) -> str:
         if not pair["levels"]:
             lines.append(f"| {pair['rows'][0]} | {pair['rows'][1]} | no overlap | — |")
             continue
-        cells = []
-        for lv in pair["levels"]:
-            text = f"{lv['difference']:+.1f} [{lv['low']:+.1f}, {lv['high']:+.1f}]"
-            cells.append(f"**{text}**" if lv["real"] else text)
+        cells = [protocol.format_difference(lv["difference"], lv["low"], lv["high"]) for lv in pair["levels"]]
         levels = " / ".join(f"{lv['PQ_known']:.1f}" for lv in pair["levels"])
         lines.append(f"| {pair['rows'][0]} | {pair['rows'][1]} | {levels} | {' / '.join(cells)} |")
     lines.append("")

@@ -258,8 +258,7 @@ def markdown(s: dict) -> str:
             cells = []
             for k in ("PQ_unk", "PQ_known"):
                 d = p[k]
-                text = f"{d['difference']:+.1f} [{d['low']:+.1f}, {d['high']:+.1f}]"
-                cells += [f"**{text}**" if d["low"] > 0 or d["high"] < 0 else text, f"{d['sign_changes']:.3f}"]
+                cells += [owp.format_difference(d["difference"], d["low"], d["high"]), f"{d['sign_changes']:.3f}"]
             lines.append(f"| {r['row']} | " + " | ".join(cells) + " |")
     classes = sorted({c for r in s["table5"] for c in r["unknown_recall"]})
     if classes:

@@ -42,11 +42,11 @@ TILE = 16  # output pixels per tile side (4 low-resolution cells)
 WINDOW = TILE // STRIDE + 2  # low-resolution rows / columns a tile's pixels interpolate from
 MIN_ELEMENTS = 2**23  # candidates x output pixels below which the full competition is cheaper outright
 ENABLED = True  # False: callers take the full-resolution path (benchmarks compare the two)
-# The route by cost: verifying one (query, tile) pair costs about 15 us on a 2-core x86 CPU, the
-# bounds about 1.1 us per (query, tile) and the full route (upsample every candidate, compete)
-# about 2.6 us per (query, tile) of 16 x 16 output pixels (benchmarks/bench_cap_route.py), so the
-# tiles are cheaper while fewer than about (2.6 - 1.1) / 15 = 0.1 of the (query, tile) pairs need
-# verifying. Untrained masks need most of them, a trained model's decisive masks a few per cent.
+# The route by cost: verifying one (query, tile) pair costs about 16.5 us on a 2-core x86 CPU,
+# the bounds about 1.05 us per (query, tile) and the full route (upsample every candidate,
+# compete) about 2.74 us per (query, tile) of 16 x 16 output pixels (benchmarks/bench_cap_route.py),
+# so the tiles are cheaper while fewer than about (2.74 - 1.05) / 16.5 = 0.1 of the (query, tile)
+# pairs need verifying. Untrained masks need most of them, a trained model's decisive masks a few per cent.
 FULL_PATH_SHARE = 0.1
 REL_MARGIN = 1e-6  # |tile upsampling - full upsampling| <= a few ulps << this x (1 + |logit|)
 
