@@ -7,10 +7,10 @@ faster, and the per-unit costs behind ``segment_cap.FULL_PATH_SHARE``.
 For each case (the cases of ``bench_cost_curves.py``: R50 with random weights, R50 with decisive
 masks by construction, the trained zoo model on a mosaic of ``val_open`` images), the competing
 queries of hierarchy mining (kept known ones and candidates) are capped by the tile route
-(``surviving_queries`` forced to verify: ``max_share=inf``) and by the full route (every mask
-upsampled, then the competition), medians of ``--reps``. Printed: the share of (query, tile)
-pairs the bounds leave to verify, both times, the route the rule picks at the shipped
-``FULL_PATH_SHARE`` and whether it is the faster one; then the least-squares costs per (query,
+(``surviving_queries`` forced to verify: ``max_share=inf``) and by the full route (the
+competition at output resolution, masks upsampled band by band), medians of ``--reps``.
+Printed: the share of (query, tile) pairs the bounds leave to verify, both times, the route the rule picks at
+the shipped ``FULL_PATH_SHARE`` and whether it is the faster one; then the least-squares costs per (query,
 tile) of the bounds, per verified pair, and per (query, tile) of the full route, and the
 break-even share they give.
 """
@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
@@ -34,7 +33,8 @@ sys.path[:0] = [str(REPO)]
 import bench_cost_curves as curves  # noqa: E402
 
 from benchmarks_common import write_json  # noqa: E402
-from hyp2former.modeling import segment_cap as sc  # noqa: E402
+from hyp2former.modeling.postprocess import compete_at_output  # noqa: E402
+from hyp2former.modeling.postprocess import segment_cap as sc  # noqa: E402
 
 CASES = (("zoo_mnv2", (512, 1024), 20), ("zoo_mnv2", (256, 512), 20), ("zoo_mnv2", (1024, 2048), 20),
          ("r50_coco133_decisive", (512, 1024), 100), ("r50_coco133_decisive", (1024, 1024), 200),
@@ -55,9 +55,10 @@ def tile_route(low: torch.Tensor, scores: torch.Tensor, hw: tuple[int, int], sta
 
 
 def full_route(low: torch.Tensor, scores: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
-    """Every mask upsampled to the output, then the competition (the caller's full route)."""
-    up = F.interpolate(low[None], size=(4 * low.shape[1], 4 * low.shape[2]), mode="bilinear", align_corners=False)[0]
-    return sc.compete(up[:, : hw[0], : hw[1]], scores, 0.8, overwrite=True)[2]
+    """The competition at output resolution (the cap stage's other route: the masks upsampled
+    band by band, :func:`~hyp2former.modeling.postprocess.compete_at_output`)."""
+    padded = (4 * low.shape[1], 4 * low.shape[2])
+    return compete_at_output(low, scores, 0.8, padded, hw, hw)[2]
 
 
 def main() -> int:
@@ -74,7 +75,7 @@ def main() -> int:
             out = model.network_outputs(images)
             if case.endswith("decisive"):
                 out = curves.decisive(out, int(cfg.MODEL.SEM_SEG_HEAD.NUM_CLASSES))
-            known, extra, _ = model.select_unknowns(out)
+            known, extra = model.postprocess.select(out["pred_logits"], out["pred_masks"], model.query_distances(out))
             keep = known.keep[0] | extra.keep[0]
             if not bool(keep.any()):  # random weights may keep and mine nothing: every query competes
                 keep = torch.ones_like(keep)

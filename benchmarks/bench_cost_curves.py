@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """How inference cost grows with the image, the number of queries and the class set: forward,
-closed and hierarchy post-processing, and the mining's own parts, with peak memory.
+closed and hierarchy post-processing (both K scopes), and the mining's own parts, with peak memory.
 
     python benchmarks/bench_cost_curves.py [--cases r50_coco133,r50_city19,r50_coco133_decisive,zoo_mnv2]
         [--sizes 256x256,512x512,512x1024,1024x1024,1024x2048] [--queries 100,200] [--reps 3]
@@ -21,13 +21,16 @@ Cases (one model each, batch 1, CPU):
 
 Per (case, size, Q), medians of ``--reps`` runs on one forward's outputs: ``forward`` (backbone,
 decoder, hyperbolic branch), ``post_closed`` / ``post_hierarchy`` (everything after the network,
-closed mode / hierarchy mining, the segment cap's route as shipped), ``post_hierarchy_full``
-(the cap decided on every candidate's full-resolution mask), and the parts of
-``post_hierarchy``: ``distances`` (queries to proxies), ``scores`` (the mining's ``s`` and object
-consistency), ``selection`` (known and candidate selection, less ``scores``), ``cap`` (which
-candidates win a segment), ``upsample`` (masks to output size), ``merge`` (the panoptic merge).
-Peak memory: the largest resident-set growth above the stage's start (Linux ``VmHWM`` after
-resetting it through ``/proc/self/clear_refs``; memory the allocator reuses is not counted).
+closed mode / hierarchy mining with the config's K scope and K), ``post_other_scope`` (the other
+``MINING.TOP_K_SCOPE``, same K), ``post_hierarchy_full`` (the cap, where the scope has one,
+decided on every candidate's full-resolution mask), and the parts of ``post_hierarchy``, run by
+the pipeline's public stages: ``distances`` (queries to proxies), ``scores`` (the mining's ``s``
+and object consistency), ``selection`` (known and candidate selection, less ``scores``), ``cap``
+(which candidates win a segment; ``segments`` scope only), ``merge`` (masks to output size, the
+competition and the panoptic merge). Peak memory (of the forward, and of the closed and the
+hierarchy post-processing): the largest resident-set growth above the stage's start (Linux
+``VmHWM`` after resetting it through ``/proc/self/clear_refs``; memory the allocator reuses is
+not counted).
 Each series' growth with the pixel count is fitted as ``t ∝ pixels^e`` (least squares on logs)
 and stated per megapixel at the largest size.
 """
@@ -51,8 +54,7 @@ sys.path[:0] = [str(REPO)]
 
 import hyp2former  # noqa: E402
 from benchmarks_common import register_coco133, write_json  # noqa: E402
-from hyp2former.modeling import meta_arch, segment_cap  # noqa: E402
-from hyp2former.modeling.unknown_mining import ClosedWorld  # noqa: E402
+from hyp2former.modeling.postprocess import ClosedWorld  # noqa: E402
 
 CASES = {
     "r50_coco133": "configs/coco/hyp2former_R50_ow.yaml",
@@ -60,7 +62,8 @@ CASES = {
     "r50_coco133_decisive": "configs/coco/hyp2former_R50_ow.yaml",
     "zoo_mnv2": "zoo://shapes_ow/hyp2former_mnv2",
 }
-PARTS = ("distances", "scores", "selection", "cap", "upsample", "merge")
+PARTS = ("distances", "scores", "selection", "cap", "merge")
+OTHER_SCOPE = {"segments": "queries", "queries": "segments"}
 
 
 # ------------------------------------------------------------------ memory
@@ -84,50 +87,38 @@ def peak_rss(out: list[float]):
     out.append((_status("VmHWM") - start) / 1024 if ok else math.nan)
 
 
-# ------------------------------------------------------------------ the parts' timers
-class Timers:
-    """Wraps the functions of each part while active; ``totals`` holds seconds per part."""
-
-    def __init__(self, model) -> None:
-        self.model = model
-        self.totals = dict.fromkeys(PARTS, 0.0)
-        self._saved: list[tuple[object, str, object]] = []
-
-    def _wrap(self, owner, attr: str, part: str) -> None:
-        fn = getattr(owner, attr)
-
-        def timed(*a, **k):
+# ------------------------------------------------------------------ the parts, stage by stage
+def staged(model, inputs: list[dict], images, outputs: dict) -> tuple[dict, list]:
+    """The post-processing of ``model.inference`` run by the pipeline's public stages, each timed
+    (seconds per part, and the panoptic results). ``scores`` is the hook's scoring timed alone
+    (one more call); ``selection`` the known selection and the mining stage less it."""
+    pp = model.postprocess
+    t = dict.fromkeys(PARTS, 0.0)
+    t0 = time.perf_counter()
+    distances = model.query_distances(outputs)
+    t["distances"] = time.perf_counter() - t0
+    hook = pp.mining.hook
+    if distances is not None and hasattr(hook, "scores"):
+        t0 = time.perf_counter()
+        hook.scores(distances)
+        t["scores"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    known, unknown = pp.select(outputs["pred_logits"], outputs["pred_masks"], distances)
+    t["selection"] = time.perf_counter() - t0 - t["scores"]
+    padded = tuple(images.tensor.shape[-2:])
+    results = []
+    for b, (inp, size) in enumerate(zip(inputs, images.image_sizes)):
+        masks = pp.image_masks(outputs["pred_masks"][b], padded, tuple(size),
+                               (inp.get("height", size[0]), inp.get("width", size[1])))
+        known_b, unknown_b, competition = known.image(b), None if unknown is None else unknown.image(b), None
+        if unknown_b is not None and unknown_b.max_segments is not None:
             t0 = time.perf_counter()
-            try:
-                return fn(*a, **k)
-            finally:
-                self.totals[part] += time.perf_counter() - t0
-
-        self._saved.append((owner, attr, fn))
-        setattr(owner, attr, timed)
-
-    def __enter__(self) -> Timers:
-        m = self.model
-        if m.hyperbolic is not None:
-            self._wrap(m.hyperbolic, "distances", "distances")
-        if hasattr(m.inference_hook, "scores"):
-            self._wrap(m.inference_hook, "scores", "scores")
-        self._wrap(meta_arch, "select_queries", "selection")
-        pi = m.panoptic_inference
-        self._wrap(pi, "cap_extra_lowres", "cap")
-        self._wrap(pi, "cap_extra_with_competition", "cap")
-        self._wrap(meta_arch, "masks_at_output", "upsample")
-        self._wrap(pi, "forward", "merge")
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for owner, attr, fn in reversed(self._saved):
-            if owner is meta_arch:
-                setattr(owner, attr, fn)
-            else:
-                delattr(owner, attr)  # the instance attribute goes, the class's method shows again
-        self._saved.clear()
-        self.totals["selection"] -= self.totals["scores"]  # scores run inside the selection
+            unknown_b, competition = pp.cap(masks, known_b, unknown_b)
+            t["cap"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        results.append(pp.merge(masks, known_b, unknown_b, competition))
+        t["merge"] += time.perf_counter() - t0
+    return t, results
 
 
 # ------------------------------------------------------------------ models and inputs
@@ -209,12 +200,15 @@ def decisive(outputs: dict, num_classes: int, seed: int = 0) -> dict:
 def measure(case: str, queries: int, hw: tuple[int, int], reps: int) -> dict:
     cfg, model = build(case, queries, hw)
     image = image_of(case, cfg, hw)
-    hier, closed = model.inference_hook, ClosedWorld()
+    pp = model.postprocess
+    hier, closed = pp.mining.hook, ClosedWorld()
+    scope = hier.top_k_scope
     rec: dict = {"case": case, "queries": int(cfg.MODEL.MASK_FORMER.NUM_OBJECT_QUERIES), "size": f"{hw[0]}x{hw[1]}",
-                 "pixels": hw[0] * hw[1], "classes": int(cfg.MODEL.SEM_SEG_HEAD.NUM_CLASSES)}
-    times: dict[str, list[float]] = {k: [] for k in ("forward", "post_closed", "post_hierarchy",
+                 "pixels": hw[0] * hw[1], "classes": int(cfg.MODEL.SEM_SEG_HEAD.NUM_CLASSES),
+                 "scope": scope, "top_k": hier.top_k, "other_scope": OTHER_SCOPE[scope]}
+    times: dict[str, list[float]] = {k: [] for k in ("forward", "post_closed", "post_hierarchy", "post_other_scope",
                                                       "post_hierarchy_full", *PARTS)}
-    mem: dict[str, list[float]] = {"forward": [], "post_hierarchy": []}
+    mem: dict[str, list[float]] = {"forward": [], "post_closed": [], "post_hierarchy": []}
     with torch.no_grad():
         images = model.preprocess([image])
         for i in range(reps + 1):  # the first round warms up
@@ -224,26 +218,30 @@ def measure(case: str, queries: int, hw: tuple[int, int], reps: int) -> dict:
             t = {"forward": time.perf_counter() - t0}
             if case.endswith("decisive"):
                 outputs = decisive(outputs, rec["classes"], seed=i)
-            for name, hook, full in (("post_closed", closed, False), ("post_hierarchy", hier, False),
-                                     ("post_hierarchy_full", hier, True)):
-                model.inference_hook = hook
-                segment_cap.ENABLED = not full
+            for name, hook, full, this_scope in (
+                    ("post_closed", closed, False, scope), ("post_hierarchy", hier, False, scope),
+                    ("post_other_scope", hier, False, OTHER_SCOPE[scope]), ("post_hierarchy_full", hier, True, scope)):
+                pp.mining.hook = hook
+                hier.top_k_scope = this_scope
+                pp.low_resolution_cap = not full  # full: the cap on every candidate's full-resolution mask
                 t0 = time.perf_counter()
-                if name == "post_hierarchy":
-                    with peak_rss(mem["post_hierarchy"]), Timers(model) as timers:
+                if name in mem:
+                    with peak_rss(mem[name]):
                         model.inference([image], images, outputs)
-                    t.update(timers.totals)
                 else:
                     model.inference([image], images, outputs)
                 t[name] = time.perf_counter() - t0
-            segment_cap.ENABLED = True
-            model.inference_hook = hier
+            pp.mining.hook, hier.top_k_scope, pp.low_resolution_cap = hier, scope, True
+            parts, _ = staged(model, [image], images, outputs)  # the shipped route's parts
+            t.update(parts)
             if i > 0:
                 for k, v in t.items():
                     times[k].append(v)
     rec["ms"] = {k: 1e3 * statistics.median(v) for k, v in times.items()}
     rec["peak_mib"] = {k: max(v[1:]) if len(v) > 1 else math.nan for k, v in mem.items()}
     rec["ratio_parts"] = (rec["ms"]["forward"] + rec["ms"]["post_hierarchy"]) / (
+        rec["ms"]["forward"] + rec["ms"]["post_closed"])
+    rec["ratio_parts_other_scope"] = (rec["ms"]["forward"] + rec["ms"]["post_other_scope"]) / (
         rec["ms"]["forward"] + rec["ms"]["post_closed"])
     return rec
 
@@ -276,7 +274,8 @@ def plot(rows: list[dict], path: str) -> None:
         sub = sorted((r for r in rows if r["case"] == case and r["queries"] == q), key=lambda r: r["pixels"])
         px = [r["pixels"] / 1e6 for r in sub]
         for key, style in (("forward", "-o"), ("post_closed", "-s"), ("post_hierarchy", "-^"),
-                           ("post_hierarchy_full", "--^"), ("cap", ":x"), ("distances", ":.")):
+                           ("post_other_scope", "-.^"), ("post_hierarchy_full", "--^"), ("cap", ":x"),
+                           ("distances", ":.")):
             ax.loglog(px, [max(r["ms"][key], 1e-3) for r in sub], style, label=key, ms=4)
         ax.set_title(f"{case}, Q = {q}", fontsize=9)
         ax.set_xlabel("megapixels")
@@ -317,28 +316,31 @@ def main() -> int:
         el = time.perf_counter() - start
         ms = r["ms"]
         print(f"[{i}/{len(plan)}] {case} Q={r['queries']} {r['size']}: forward {ms['forward']:.0f} ms, post closed "
-              f"{ms['post_closed']:.1f}, hierarchy {ms['post_hierarchy']:.1f} (full-res cap "
-              f"{ms['post_hierarchy_full']:.1f}), ratio_parts {r['ratio_parts']:.3f} ({el:.0f} s, ETA "
-              f"{el / i * (len(plan) - i):.0f} s)", flush=True)
-    print(f"\n{'case':<22} {'Q':>4} {'size':>10} {'fwd ms':>8} {'closed':>8} {'hier':>8} {'full cap':>8} "
-          + " ".join(f"{p:>9}" for p in PARTS) + f" {'ratio':>6} {'fwd MiB':>8} {'post MiB':>8}")
+              f"{ms['post_closed']:.1f}, hierarchy ({r['scope']}, K {r['top_k']}) {ms['post_hierarchy']:.1f}, "
+              f"{r['other_scope']} {ms['post_other_scope']:.1f}, full-res cap {ms['post_hierarchy_full']:.1f}; "
+              f"ratio_parts {r['ratio_parts']:.3f} ({r['other_scope']} {r['ratio_parts_other_scope']:.3f}) "
+              f"({el:.0f} s, ETA {el / i * (len(plan) - i):.0f} s)", flush=True)
+    print(f"\n{'case':<22} {'Q':>4} {'size':>10} {'fwd ms':>8} {'closed':>8} {'hier':>8} {'other':>8} {'full cap':>8} "
+          + " ".join(f"{p:>9}" for p in PARTS) + f" {'ratio':>6} {'other':>6} {'fwd MiB':>8} {'closed MiB':>10} "
+          f"{'hier MiB':>8}")
     for r in rows:
-        ms = r["ms"]
+        ms, mib = r["ms"], r["peak_mib"]
         print(f"{r['case']:<22} {r['queries']:>4} {r['size']:>10} {ms['forward']:>8.0f} {ms['post_closed']:>8.1f} "
-              f"{ms['post_hierarchy']:>8.1f} {ms['post_hierarchy_full']:>8.1f} "
+              f"{ms['post_hierarchy']:>8.1f} {ms['post_other_scope']:>8.1f} {ms['post_hierarchy_full']:>8.1f} "
               + " ".join(f"{ms[p]:>9.2f}" for p in PARTS)
-              + f" {r['ratio_parts']:>6.3f} {r['peak_mib']['forward']:>8.0f} {r['peak_mib']['post_hierarchy']:>8.0f}")
+              + f" {r['ratio_parts']:>6.3f} {r['ratio_parts_other_scope']:>6.3f} {mib['forward']:>8.0f} "
+              f"{mib['post_closed']:>10.0f} {mib['post_hierarchy']:>8.0f}")
     fits = []
     print("\ngrowth with the pixel count (t ∝ pixels^e; ms per megapixel at the largest size)")
     for case, q in sorted({(r["case"], r["queries"]) for r in rows}):
         sub = [r for r in rows if r["case"] == case and r["queries"] == q]
         fit = {"case": case, "queries": q}
-        for key in ("forward", "post_closed", "post_hierarchy", "post_hierarchy_full", *PARTS):
+        for key in ("forward", "post_closed", "post_hierarchy", "post_other_scope", "post_hierarchy_full", *PARTS):
             fit[key] = dict(zip(("exponent", "ms_per_mpx"), growth(sub, key)))
         fits.append(fit)
         print(f"{case:<22} Q={q:<4} " + ", ".join(
             f"{k} e={fit[k]['exponent']:.2f} ({fit[k]['ms_per_mpx']:.1f} ms/Mpx)"
-            for k in ("forward", "post_closed", "post_hierarchy", "cap", "upsample", "merge")))
+            for k in ("forward", "post_closed", "post_hierarchy", "cap", "merge")))
     write_json(args.json, {"reps": args.reps, "rows": rows, "growth": fits})
     if args.figure:
         plot(rows, args.figure)

@@ -14,11 +14,14 @@
    slow drifts of this machine's speed).
    The difference includes the mask competition over the extra (unknown) segments. Because
    the whole-model times are noisy here, the same run is also split: the network forward
-   (identical in both modes) and, on each forward's outputs, the post-processing (hook +
-   panoptic merge) of each mode, interleaved 5 times;
-   ``ratio_parts = (forward + post_hierarchy) / (forward + post_closed)``, medians; and, beside
-   it, hierarchy mode with the segment cap decided on every candidate's full-resolution mask
-   (``segment_cap.ENABLED = False``), the same answer by the other route.
+   (identical in both modes) and, on each forward's outputs, the post-processing (the
+   pipeline: selections, hook, cap, merge) of each variant, interleaved 5 times;
+   ``ratio_parts = (forward + post_hierarchy) / (forward + post_closed)``, medians, for the
+   config's ``MINING.TOP_K_SCOPE`` and K; beside it the other scope at the same K, the
+   ``segments`` cap decided on every candidate's full-resolution mask
+   (``PostProcessor.low_resolution_cap = False``), and the competition's other routes
+   (``PostProcessor.competition_route``: ``bands`` never tries the tiles, ``whole`` upsamples
+   whole masks; closed mode and the config's scope): the same answers by other routes.
 """
 
 from __future__ import annotations
@@ -35,8 +38,7 @@ import hyp2former
 from benchmarks_common import register_coco133, write_json
 from hyp2former.data.coco_openworld import coco_categories
 from hyp2former.hyperbolic import HierarchicalProxies, load_hierarchy, lorentz
-from hyp2former.modeling import segment_cap
-from hyp2former.modeling.unknown_mining import ClosedWorld, HierarchyMining
+from hyp2former.modeling.postprocess import ClosedWorld, HierarchyMining
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -101,8 +103,11 @@ def bench_e2e(name: str, reps: int) -> dict:
     torch.manual_seed(0)
     model = build_model(cfg).eval()
     hyp2former.model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
-    hier = model.inference_hook
+    pp = model.postprocess
+    hier = pp.mining.hook
     closed = ClosedWorld()
+    scope = hier.top_k_scope
+    other = "queries" if scope == "segments" else "segments"
     image = {"image": torch.randint(0, 255, (3, side, side), dtype=torch.uint8)}
     if cfg_file.startswith("zoo://"):
         from detectron2.data import DatasetCatalog
@@ -121,7 +126,7 @@ def bench_e2e(name: str, reps: int) -> dict:
         for i in range(reps + 2):
             pair = ((closed, tc), (hier, th)) if i % 2 == 0 else ((hier, th), (closed, tc))  # ABBA
             for hook, store in pair:
-                model.inference_hook = hook
+                pp.mining.hook = hook
                 times = []
                 for _ in range(block):
                     t0 = time.perf_counter()
@@ -132,32 +137,37 @@ def bench_e2e(name: str, reps: int) -> dict:
         # The same, split: the network forward, then the post-processing of both modes
         # (interleaved, 5 each) on its outputs.
         images = model.preprocess([image])
-        fwd, pc, ph, pf = [], [], [], []
+        fwd = []
+        # name -> (hook, K scope, low-resolution cap, competition route)
+        variants = {"closed": (closed, scope, True, "auto"), "hierarchy": (hier, scope, True, "auto"),
+                    "other_scope": (hier, other, True, "auto"), "full_cap": (hier, "segments", False, "auto"),
+                    "closed_bands": (closed, scope, True, "bands"), "hierarchy_bands": (hier, scope, True, "bands"),
+                    "closed_whole": (closed, scope, True, "whole"), "hierarchy_whole": (hier, scope, True, "whole")}
+        post: dict[str, list[float]] = {k: [] for k in variants}
         for i in range(reps + 2):
             t0 = time.perf_counter()
-            outputs = model.sem_seg_head(model.backbone(images.tensor))
-            if model.hyperbolic is not None:
-                outputs = model.hyperbolic(outputs)
+            outputs = model.network_outputs(images)
             if i >= 2:
                 fwd.append(time.perf_counter() - t0)
             for _ in range(5):
-                for hook, store, lowres in ((closed, pc, True), (hier, ph, True), (hier, pf, False)):
-                    model.inference_hook = hook
-                    segment_cap.ENABLED = lowres  # False: the cap on every candidate's full-resolution mask
+                for variant, (hook, this_scope, lowres, route) in variants.items():
+                    pp.mining.hook, hier.top_k_scope = hook, this_scope
+                    pp.low_resolution_cap, pp.competition_route = lowres, route
                     t0 = time.perf_counter()
                     model.inference([image], images, outputs)
                     if i >= 2:
-                        store.append(time.perf_counter() - t0)
-        segment_cap.ENABLED = True
-    model.inference_hook = hier
+                        post[variant].append(time.perf_counter() - t0)
+        pp.mining.hook, hier.top_k_scope, pp.low_resolution_cap, pp.competition_route = hier, scope, True, "auto"
     mc, mh = statistics.median(tc), statistics.median(th)
-    f, c, hh, hf = statistics.median(fwd), statistics.median(pc), statistics.median(ph), statistics.median(pf)
+    f = statistics.median(fwd)
+    ms = {k: statistics.median(v) for k, v in post.items()}
+    c = ms["closed"]
     paired = statistics.median(h / c for h, c in zip(th, tc))  # each pair ran back to back
-    return {"name": f"e2e_{name}", "closed_s": round(mc, 4), "hierarchy_s": round(mh, 4), "ratio": round(mh / mc, 4),
-            "ratio_paired": round(paired, 4),
-            "forward_s": round(f, 4), "post_closed_ms": round(1e3 * c, 3), "post_hierarchy_ms": round(1e3 * hh, 3),
-            "ratio_parts": round((f + hh) / (f + c), 4), "post_hierarchy_full_cap_ms": round(1e3 * hf, 3),
-            "ratio_parts_full_cap": round((f + hf) / (f + c), 4)}
+    return {"name": f"e2e_{name}", "scope": scope, "top_k": hier.top_k, "closed_s": round(mc, 4),
+            "hierarchy_s": round(mh, 4), "ratio": round(mh / mc, 4), "ratio_paired": round(paired, 4),
+            "forward_s": round(f, 4), **{f"post_{k}_ms": round(1e3 * v, 3) for k, v in ms.items()},
+            **{f"ratio_parts{'' if k == 'hierarchy' else '_' + k}": round((f + v) / (f + c), 4)
+               for k, v in ms.items() if k in ("hierarchy", "other_scope", "full_cap")}}
 
 
 def main() -> int:
@@ -175,15 +185,20 @@ def main() -> int:
           f"{hook['median_ms']:.3f} ms / image (round medians {min(hook['round_medians_ms']):.3f} .. "
           f"{max(hook['round_medians_ms']):.3f}); "
           f"hook alone {hook['hook_only_median_ms']:.3f} ms")
-    print(f"{'case':<22} {'closed s':>9} {'hierarchy s':>12} {'ratio':>7} {'paired':>7} | {'forward s':>9} "
-          f"{'post closed ms':>15} "
-          f"{'post hier ms':>13} {'ratio_parts':>11} | {'full-res cap ms':>15} {'ratio_parts':>11}")
+    print("post-processing ms: closed; hierarchy (the config's scope and K); the other scope; the segments cap on "
+          "full-resolution masks; closed and hierarchy with the competition in bands only, and on whole masks")
+    print(f"{'case':<22} {'scope':>8} {'K':>3} {'closed s':>9} {'hier s':>8} {'ratio':>6} {'paired':>6} | "
+          f"{'forward s':>9} {'closed':>7} {'hier':>7} {'ratio_parts':>11} | {'other':>7} {'ratio':>6} | "
+          f"{'full cap':>8} {'ratio':>6} | {'closed bands':>12} {'hier bands':>10} {'closed whole':>12} "
+          f"{'hier whole':>10}")
     for r in rows:
-        print(f"{r['name']:<22} {r['closed_s']:>9.4f} {r['hierarchy_s']:>12.4f} {r['ratio']:>7.3f} "
-              f"{r['ratio_paired']:>7.3f} | "
-              f"{r['forward_s']:>9.4f} {r['post_closed_ms']:>15.2f} {r['post_hierarchy_ms']:>13.2f} "
-              f"{r['ratio_parts']:>11.3f} | {r['post_hierarchy_full_cap_ms']:>15.2f} "
-              f"{r['ratio_parts_full_cap']:>11.3f}")
+        print(f"{r['name']:<22} {r['scope']:>8} {r['top_k']:>3} {r['closed_s']:>9.4f} {r['hierarchy_s']:>8.4f} "
+              f"{r['ratio']:>6.3f} {r['ratio_paired']:>6.3f} | {r['forward_s']:>9.4f} {r['post_closed_ms']:>7.2f} "
+              f"{r['post_hierarchy_ms']:>7.2f} {r['ratio_parts']:>11.3f} | {r['post_other_scope_ms']:>7.2f} "
+              f"{r['ratio_parts_other_scope']:>6.3f} | {r['post_full_cap_ms']:>8.2f} "
+              f"{r['ratio_parts_full_cap']:>6.3f} | "
+              f"{r['post_closed_bands_ms']:>12.2f} {r['post_hierarchy_bands_ms']:>10.2f} "
+              f"{r['post_closed_whole_ms']:>12.2f} {r['post_hierarchy_whole_ms']:>10.2f}")
     write_json(args.json, {"hook": hook, "cases": rows})
     return 0
 

@@ -166,7 +166,7 @@ def add_hyp2former_config(cfg: CN) -> CN:
     # null (None) so that YAML and the command line may give a string or a number (yacs accepts
     # any type in place of None): null / 'objectness' = 1 - p(no-object); a number in [0, 1].
     d(mi, "UNKNOWN_SCORE", None, "competition score of unknowns: 'objectness' (default; null) or a number")
-    # Two opt-in extensions, NOT the paper's method (modeling/mining_extensions.py); off by default.
+    # Two opt-in extensions, NOT the paper's method (modeling/postprocess/extensions.py); off by default.
     mq = _subnode(mi, "MASK_QUALITY")
     d(mq, "POWER", 0.0, "extension: unknown competition score = objectness * mask quality^POWER; 0 = off")
     d(mq, "MIN_SCORE", 0.0, "extension: unknown candidates whose competition score is <= this are dropped; 0 = off")

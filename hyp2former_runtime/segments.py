@@ -1,7 +1,7 @@
 """The panoptic result's segment list, from per-query arrays (NumPy or PyTorch alike).
 
 The one place where the per-query outputs of the panoptic merge become ``segments_info``: the
-registered inference hook (:class:`hyp2former.modeling.PanopticInference`) and this runtime both
+post-processing pipeline (:class:`hyp2former.modeling.PostProcessor`) and this runtime both
 call :func:`segments_info`, so a segment means the same in both.
 """
 

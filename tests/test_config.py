@@ -172,10 +172,10 @@ def test_unknown_score_takes_a_number_from_yaml_and_the_command_line(tiny_root, 
     assert hyp2former.load_config(str(f)).MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE == 0.5
     cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "all_remaining", "MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE", "0.5"],
                    base="configs/shapes_ow/hyp2former_mnv2.yaml")
-    assert build_model(cfg).inference_hook.unknown_score == 0.5
+    assert build_model(cfg).postprocess.mining.hook.unknown_score == 0.5
     cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "all_remaining", "MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE",
                     "objectness"], base="configs/shapes_ow/hyp2former_mnv2.yaml")
-    assert build_model(cfg).inference_hook.unknown_score == "objectness"
+    assert build_model(cfg).postprocess.mining.hook.unknown_score == "objectness"
 
 
 @pytest.mark.parametrize("base", ["configs/shapes_ow/mask2former_mnv2.yaml", "configs/shapes_ow/hyp2former_mnv2.yaml"])

@@ -41,10 +41,14 @@ def test_upsampling_skips_only_an_identity_resize(tiny_root):
 def test_competition_on_all_masks_in_place_equals_the_gathered_copy():
     """All queries kept: the competition reads the masks as given (no gathered copy) and does
     not modify them; the result equals the path that gathers a subset."""
-    from hyp2former.modeling.panoptic_inference import PanopticInference
+    from hyp2former.modeling.postprocess import ImageMasks, PostProcessor
 
     g = torch.Generator().manual_seed(3)
-    inf = PanopticInference(4, thing_ids=[0, 1], object_mask_threshold=0.0, overlap_threshold=0.5)
+    pp = PostProcessor(num_classes=4, thing_ids=[0, 1], object_mask_threshold=0.0, overlap_threshold=0.5)
+
+    def inf(logits, masks):
+        return pp.panoptic(ImageMasks.at_output_resolution(masks), pp.select_known(logits), None)
+
     logits = torch.randn(6, 5, generator=g)
     logits[:, -1] = -10  # every query kept
     masks = torch.randn(6, 24, 32, generator=g) * 4
@@ -55,7 +59,7 @@ def test_competition_on_all_masks_in_place_equals_the_gathered_copy():
     stack = torch.cat([masks, torch.randn(1, 24, 32, generator=g)])
     logits7 = torch.cat([logits, torch.full((1, 5), -10.0)])
     logits7[-1, -1] = 10  # the extra query is "no object"
-    pan_sub, info_sub = inf(logits7, stack, mask_index=torch.arange(7))
+    pan_sub, info_sub = inf(logits7, stack)
     assert torch.equal(pan_all, pan_sub) and info_all == info_sub and info_all
 
 

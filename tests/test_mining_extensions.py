@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from conftest import tiny_cfg
 from hyp2former.config_check import ConfigValueError
 from hyp2former.modeling import KnownRejection, MaskQualityTerm, QuerySelection
-from hyp2former.modeling.mining_extensions import mask_quality
+from hyp2former.modeling.postprocess import mask_quality
 
 HYP = "configs/shapes_ow/hyp2former_mnv2.yaml"
 
@@ -110,11 +110,12 @@ def _run(model) -> tuple[torch.Tensor, list[dict]]:
 
 def test_config_turns_the_extensions_on_and_refuses_impossible_settings(tiny_root):
     _, off = _model([])
-    assert off.known_rejection is None and off.mask_quality is None
+    assert off.postprocess.mining.known_rejection is None and off.postprocess.mining.mask_quality is None
     _, on = _model(["MODEL.HYP2FORMER.MINING.MASK_QUALITY.POWER", "1.0",
                     "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.MEASURE", "leaf_distance",
                     "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.THRESHOLD", "2.0"])
-    assert on.mask_quality.power == 1.0 and on.known_rejection.measure == "leaf_distance"
+    mining = on.postprocess.mining
+    assert mining.mask_quality.power == 1.0 and mining.known_rejection.measure == "leaf_distance"
     with pytest.raises(ValueError, match="not 'closed'"):
         _model(["MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.MEASURE", "entropy"], mode="closed")
     with pytest.raises(ValueError, match="HYPERBOLIC_ON"):
@@ -129,7 +130,7 @@ def test_config_turns_the_extensions_on_and_refuses_impossible_settings(tiny_roo
 def test_rejecting_every_known_thing_turns_things_into_unknowns(tiny_root):
     cfg, base = _model([])
     meta = MetadataCatalog.get(cfg.DATASETS.TRAIN[0])
-    unknown = base.panoptic_inference.unknown_id
+    unknown = base.postprocess.unknown_id
     _, info = _run(base)
     assert any(s["isthing"] and s["category_id"] != unknown for s in info)  # known things without it
     _, everything = _model(["MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.MEASURE", "entropy",
@@ -137,7 +138,7 @@ def test_rejecting_every_known_thing_turns_things_into_unknowns(tiny_root):
     _, info = _run(everything)
     assert info and all(s["category_id"] == unknown for s in info if s["isthing"])
     assert all(not s["isthing"] for s in info if s["category_id"] != unknown)  # stuff is never rejected
-    assert len(meta.known_classes) == base.panoptic_inference.num_classes
+    assert len(meta.known_classes) == base.postprocess.num_classes
     _, never = _model(["MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.MEASURE", "entropy",
                        "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.THRESHOLD", "1.0"])
     pan_never, info_never = _run(never)
@@ -148,7 +149,7 @@ def test_rejecting_every_known_thing_turns_things_into_unknowns(tiny_root):
 def test_a_high_min_score_drops_every_unknown_and_zero_changes_nothing(tiny_root):
     # An untrained classifier keeps no query at this threshold; the mining picks some up.
     _, base = _model([], mode="hierarchy", threshold=0.99)
-    unknown = base.panoptic_inference.unknown_id
+    unknown = base.postprocess.unknown_id
     pan_base, info_base = _run(base)
     assert any(s["category_id"] == unknown for s in info_base)
     _, strict = _model(["MODEL.HYP2FORMER.MINING.MASK_QUALITY.MIN_SCORE", "0.999"], mode="hierarchy", threshold=0.99)
@@ -157,7 +158,7 @@ def test_a_high_min_score_drops_every_unknown_and_zero_changes_nothing(tiny_root
                          "MODEL.HYP2FORMER.MINING.MASK_QUALITY.MIN_SCORE", "0.0"], mode="hierarchy",
                          threshold=0.99)
     pan, info = _run(neutral)
-    assert neutral.mask_quality is None and torch.equal(pan, pan_base) and info == info_base
+    assert neutral.postprocess.mining.mask_quality is None and torch.equal(pan, pan_base) and info == info_base
 
 
 @pytest.mark.parametrize("fmt,measure", [("torchscript", "entropy"), ("onnx", "leaf_distance")])

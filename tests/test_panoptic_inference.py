@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from hyp2former.modeling.panoptic_inference import PanopticInference, QuerySelection
+from hyp2former.modeling.postprocess import ImageMasks, PostProcessor, QuerySelection
 
 K = 4  # classes 0, 1 things; 2, 3 stuff; no-object = 4
 BIG = 10.0
@@ -20,6 +20,22 @@ def _cls(*labels_scores):
     return torch.stack(rows)
 
 
+class _Merge:
+    """The pipeline's known selection, cap and merge on masks at output resolution."""
+
+    def __init__(self, num_classes, thing_ids, **kw):
+        self.pp = PostProcessor(num_classes=num_classes, thing_ids=thing_ids, **kw)
+
+    def select_known(self, cls):
+        return self.pp.select_known(cls)
+
+    def __call__(self, cls, masks, extra=None):
+        return self.pp.panoptic(ImageMasks.at_output_resolution(masks), self.pp.select_known(cls), extra)
+
+    def cap_extra(self, masks, extra, known):
+        return self.pp.cap(ImageMasks.at_output_resolution(masks), known, extra)[0]
+
+
 def _mask(h, w, box):
     m = torch.full((h, w), -BIG)
     y0, y1, x0, x1 = box
@@ -28,7 +44,7 @@ def _mask(h, w, box):
 
 
 def test_segments_ids_and_areas():
-    inf = PanopticInference(K, thing_ids=[0, 1], object_mask_threshold=0.5, overlap_threshold=0.8)
+    inf = _Merge(K, thing_ids=[0, 1], object_mask_threshold=0.5, overlap_threshold=0.8)
     cls = _cls((0, 0.9), (2, 0.95), (1, 0.3), (4, 0.99))  # q2 below threshold, q3 no-object
     masks = torch.stack([
         _mask(10, 10, (0, 4, 0, 4)),   # thing, 16 px
@@ -46,7 +62,7 @@ def test_segments_ids_and_areas():
 
 def test_thing_on_top_of_stuff():
     # The stuff query keeps 48 of its 64 px (0.75): kept at threshold 0.7.
-    inf = PanopticInference(K, thing_ids=[0, 1], object_mask_threshold=0.5, overlap_threshold=0.7)
+    inf = _Merge(K, thing_ids=[0, 1], object_mask_threshold=0.5, overlap_threshold=0.7)
     cls = _cls((0, 0.99), (3, 0.9))
     masks = torch.stack([_mask(8, 8, (2, 6, 2, 6)), _mask(8, 8, (0, 8, 0, 8))])
     pan, info = inf(cls, masks)
@@ -57,7 +73,7 @@ def test_thing_on_top_of_stuff():
 
 
 def test_stuff_of_one_class_merges_and_overlap_threshold_drops():
-    inf = PanopticInference(K, thing_ids=[0, 1], object_mask_threshold=0.5, overlap_threshold=0.8)
+    inf = _Merge(K, thing_ids=[0, 1], object_mask_threshold=0.5, overlap_threshold=0.8)
     cls = _cls((2, 0.9), (2, 0.8), (1, 0.95), (0, 0.99))
     masks = torch.stack([
         _mask(8, 8, (0, 4, 0, 8)),   # stuff 2, top
@@ -74,13 +90,13 @@ def test_stuff_of_one_class_merges_and_overlap_threshold_drops():
 
 
 def test_empty_predictions():
-    inf = PanopticInference(K, thing_ids=[0, 1])
+    inf = _Merge(K, thing_ids=[0, 1])
     pan, info = inf(_cls((4, 0.99), (1, 0.2)), torch.randn(2, 5, 6))
     assert info == [] and pan.shape == (5, 6) and (pan == 0).all()
 
 
 def test_extra_selection_adds_unknown_segments():
-    inf = PanopticInference(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.7, unknown_id=K + 1)
+    inf = _Merge(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.7, unknown_id=K + 1)
     cls = _cls((4, 0.99), (3, 0.9))
     masks = torch.stack([_mask(6, 6, (0, 3, 0, 3)), _mask(6, 6, (0, 6, 0, 6))])
     extra = QuerySelection(torch.tensor([True, False]), torch.tensor([K + 1, 0]), torch.tensor([1.0, 0.0]))
@@ -93,7 +109,7 @@ def test_extra_cap_keeps_the_best_ranked_survivors():
     # unknowns on free pixels. With max_segments = 1 the duplicate loses the competition, so
     # the slot goes to the best-ranked survivor (q3); q2 does not compete, its pixels stay void.
     U = K + 1
-    inf = PanopticInference(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
+    inf = _Merge(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
     cls = _cls((2, 0.99), (4, 0.99), (4, 0.99), (4, 0.99))
     masks = torch.stack([_mask(6, 6, (0, 6, 0, 3)), _mask(6, 6, (0, 6, 0, 3)),
                          _mask(6, 6, (0, 2, 3, 6)), _mask(6, 6, (3, 6, 3, 6))])
@@ -105,9 +121,8 @@ def test_extra_cap_keeps_the_best_ranked_survivors():
     pan, info = inf(cls, masks, capped)
     assert sorted((s["category_id"], s["query"], s["area"]) for s in info) == [(2, 0, 18), (U, 3, 9)]
     assert (pan[0:2, 3:6] == 0).all()  # q2 would survive the competition but is past the cap
-    # The cap on a subset of the masks (mask_index, as the model passes them) picks the same query.
-    idx = torch.tensor([0, 1, 2, 3])
-    sub = inf.cap_extra(masks[idx], capped, inf.select_known(cls), mask_index=idx)
+    # The cap stage alone picks the same query.
+    sub = inf.cap_extra(masks, capped, inf.select_known(cls))
     assert sub.keep.tolist() == [False, False, False, True] and sub.max_segments is None
     # Without the cap both free unknowns stay; the query-scope cap keeps only the duplicate.
     _, info = inf(cls, masks, QuerySelection(keep, labels, scores))
@@ -132,7 +147,7 @@ def test_capped_unknowns_do_not_take_pixels_from_known_segments():
     # objectness, q2 sits on free pixels and is ranked higher. With max_segments = 1 only q2
     # enters the real competition, so the known thing keeps all its pixels.
     U = K + 1
-    inf = PanopticInference(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
+    inf = _Merge(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
     cls = _cls((0, 0.85), (4, 0.99), (4, 0.99))
     masks = torch.stack([_mask(8, 8, (0, 4, 0, 4)), _mask(8, 8, (0, 4, 0, 5)), _mask(8, 8, (5, 8, 5, 8))])
     extra = QuerySelection(torch.tensor([False, True, True]), torch.full((3,), U), torch.tensor([0.0, 0.95, 0.9]),
@@ -149,7 +164,7 @@ def test_capped_unknowns_that_would_not_survive_are_dropped_even_below_the_cap()
     # fails the overlap threshold: uncapped, q0 loses its pixels to a segment that is then void;
     # with a cap (even one that does not bind) q1 never enters the real competition.
     U = K + 1
-    inf = PanopticInference(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
+    inf = _Merge(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
     cls = _cls((0, 0.85), (4, 0.99), (1, 0.99))
     masks = torch.stack([_mask(8, 8, (0, 4, 0, 4)), _mask(8, 8, (0, 4, 0, 8)), _mask(8, 8, (0, 4, 4, 8))])
     extra = QuerySelection(torch.tensor([False, True, False]), torch.full((3,), U), torch.tensor([0.0, 0.95, 0.0]))
@@ -161,23 +176,27 @@ def test_capped_unknowns_that_would_not_survive_are_dropped_even_below_the_cap()
 
 
 def test_masks_of_the_competing_queries_only():
-    inf = PanopticInference(K, thing_ids=[0, 1], object_mask_threshold=0.5, overlap_threshold=0.7)
+    inf = _Merge(K, thing_ids=[0, 1], object_mask_threshold=0.5, overlap_threshold=0.7)
     cls = _cls((4, 0.99), (0, 0.99), (4, 0.99), (3, 0.9))
     masks = torch.stack([torch.randn(8, 8), _mask(8, 8, (2, 6, 2, 6)), torch.randn(8, 8), _mask(8, 8, (0, 8, 0, 8))])
     full = inf(cls, masks)
-    part = inf(cls, masks[[1, 3]], mask_index=torch.tensor([1, 3]))
+    other = masks.clone()
+    other[[0, 2]] = BIG  # the masks of queries that do not compete are never read
+    part = inf(cls, other)
     assert torch.equal(full[0], part[0]) and full[1] == part[1] and [s["query"] for s in part[1]] == [1, 3]
-    with pytest.raises(ValueError, match="mask_index"):
-        inf(cls, masks[[1]], mask_index=torch.tensor([1]))
+    extra = QuerySelection(torch.tensor([True, False, False, False]), torch.full((4,), K), torch.ones(4),
+                           max_segments=1)
+    with pytest.raises(ValueError, match="cap"):  # the merge takes a selection whose cap is applied
+        inf.pp.merge(ImageMasks.at_output_resolution(masks), inf.select_known(cls), extra)
 
 
 def test_bad_arguments():
     with pytest.raises(ValueError, match="no-object"):
-        PanopticInference(K, [0], unknown_id=K)
+        _Merge(K, [0], unknown_id=K)
     with pytest.raises(ValueError, match="overlap_threshold"):
-        PanopticInference(K, [0], overlap_threshold=1.5)
+        _Merge(K, [0], overlap_threshold=1.5)
     with pytest.raises(ValueError, match="thing_ids"):
-        PanopticInference(K, [7])
+        _Merge(K, [7])
 
 
 def test_segment_cap_at_output_resolution_keeps_a_small_segment_that_quarter_scale_drops():
@@ -185,7 +204,7 @@ def test_segment_cap_at_output_resolution_keeps_a_small_segment_that_quarter_sca
     (what the pre-competition used before) it is averaged away and dropped. The cap runs on the
     output-resolution masks, so the capped result equals the uncapped one here."""
     U = K + 1
-    inf = PanopticInference(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
+    inf = _Merge(K, [0, 1], object_mask_threshold=0.5, overlap_threshold=0.8, unknown_id=U)
     cls = _cls((2, 0.99), (4, 0.99))
     full = torch.stack([_mask(16, 16, (0, 16, 0, 8)), _mask(16, 16, (0, 16, 9, 10))])
     sel = QuerySelection(torch.tensor([False, True]), torch.full((2,), U), torch.full((2,), 0.5),

@@ -12,7 +12,8 @@ import torch.nn.functional as F
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hyp2former.modeling.segment_cap import applies, compete, surviving_queries
+from hyp2former.modeling.postprocess.competition import compete
+from hyp2former.modeling.postprocess.segment_cap import applies, compete_tiles, surviving_queries
 
 THR = 0.8
 
@@ -60,6 +61,23 @@ def test_low_resolution_cap_equals_the_full_competition(kind, seed, n, hb, wb, c
     ref = _full(low, scores, hw)
     for share in (math.inf, 0.5):  # tiles always verified, and the default (full path when cheaper)
         assert torch.equal(surviving_queries(low, scores, hw, THR, max_share=share), ref), (kind, share)
+
+
+@settings(max_examples=60, deadline=None)
+@given(kind=st.sampled_from(["blobs", "thin", "ties"]), seed=st.integers(0, 10_000), n=st.integers(1, 24),
+       hb=st.integers(1, 5), wb=st.integers(1, 5), crop_h=st.integers(0, 31), crop_w=st.integers(0, 31))
+def test_the_competition_from_tiles_equals_the_full_competition(kind, seed, n, hb, wb, crop_h, crop_w):
+    """The panoptic merge's low-resolution route: the same valid queries and foreground, and the
+    same winner wherever a pixel is foreground (elsewhere it is void whoever wins it)."""
+    h, w = 8 * hb, 8 * wb
+    low, scores = _case(kind, seed, n, h, w)
+    hw = (max(4 * h - crop_h, 1), max(4 * w - crop_w, 1))
+    up = F.interpolate(low[None], size=(4 * h, 4 * w), mode="bilinear", align_corners=False)[0]
+    winner, won_fg, valid = compete(up[:, : hw[0], : hw[1]].clone(), scores, THR)
+    got = compete_tiles(low, scores, hw, THR, max_share=math.inf)
+    assert got is not None
+    assert torch.equal(got[2], valid) and torch.equal(got[1], won_fg), kind
+    assert torch.equal(got[0][won_fg], winner[won_fg]), kind
 
 
 def test_ties_and_zeros_are_recomputed_exactly_and_confident_masks_cost_less():
@@ -119,19 +137,18 @@ def test_the_model_gives_the_same_panoptic_result_by_both_routes_and_without_can
     from detectron2.modeling import build_model
 
     import hyp2former
-    from hyp2former.modeling import segment_cap
-    from hyp2former.modeling.panoptic_inference import QuerySelection
+    from hyp2former.modeling.postprocess import QuerySelection, segment_cap
 
     cfg = hyp2former.load_config("zoo://shapes_ow/hyp2former_mnv2")
     model = build_model(cfg).eval()
     hyp2former.model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
     image = hyp2former.build_mapper(cfg, False)(DatasetCatalog.get("shapes_ow_first32_val_open")[0])
     monkeypatch.setattr(segment_cap, "MIN_ELEMENTS", 0)
-    import hyp2former.modeling.panoptic_inference as pi
+    pp = model.postprocess
 
     calls = []
-    real = pi.surviving_queries
-    monkeypatch.setattr(pi, "surviving_queries", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = segment_cap.surviving_queries
+    monkeypatch.setattr(segment_cap, "surviving_queries", lambda *a, **k: calls.append(1) or real(*a, **k))
 
     class MinesNothing(torch.nn.Module):
         def forward(self, logits, keep, distances):
@@ -141,23 +158,23 @@ def test_the_model_gives_the_same_panoptic_result_by_both_routes_and_without_can
 
     with torch.no_grad():
         images = model.preprocess([image])
-        outputs = model.hyperbolic(model.sem_seg_head(model.backbone(images.tensor)))
+        outputs = model.network_outputs(images)
         low_route = model.inference([image], images, outputs)[0]["panoptic_seg"]
         assert calls  # the low-resolution route ran
-        monkeypatch.setattr(segment_cap, "ENABLED", False)
+        pp.low_resolution_cap = False
         full_route = model.inference([image], images, outputs)[0]["panoptic_seg"]
         assert len(calls) == 1
         assert torch.equal(low_route[0], full_route[0]) and low_route[1] == full_route[1]
         # the bounds call the full route cheaper: the model takes it, with the same result
-        monkeypatch.setattr(segment_cap, "ENABLED", True)
+        pp.low_resolution_cap = True
         monkeypatch.setattr(segment_cap, "FULL_PATH_SHARE", 0.0)
         by_cost = model.inference([image], images, outputs)[0]["panoptic_seg"]
         assert len(calls) == 2
         assert torch.equal(by_cost[0], full_route[0]) and by_cost[1] == full_route[1]
-        hook = model.inference_hook
-        model.inference_hook = MinesNothing()
+        hook = pp.mining.hook
+        pp.mining.hook = MinesNothing()
         mined_nothing = model.inference([image], images, outputs)[0]["panoptic_seg"]
-        model.inference_hook = None
+        pp.mining.hook = None
         closed = model.inference([image], images, outputs)[0]["panoptic_seg"]
-        model.inference_hook = hook
+        pp.mining.hook = hook
     assert torch.equal(mined_nothing[0], closed[0]) and mined_nothing[1] == closed[1]

@@ -60,6 +60,7 @@ def test_sweep_chooses_on_the_tuning_split_and_reports_intervals_and_pairs(monke
             class HYP2FORMER:
                 class MINING:
                     TOP_K = 2
+                    TOP_K_SCOPE = "segments"
 
     monkeypatch.setattr(protocol, "evaluate", fake)
     monkeypatch.setattr(protocol, "model_config", lambda name: Cfg)

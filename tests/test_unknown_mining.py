@@ -9,7 +9,7 @@ from detectron2.modeling import build_model
 
 from conftest import tiny_cfg
 from hyp2former.hyperbolic import load_hierarchy
-from hyp2former.modeling.unknown_mining import AllRemaining, HierarchyMining
+from hyp2former.modeling.postprocess import AllRemaining, HierarchyMining
 
 CLASSES = ["cat", "dog", "car", "bus", "sky", "road"]
 THINGS = ["cat", "dog", "car", "bus"]
@@ -133,10 +133,10 @@ def test_each_mode_end_to_end(tiny_root, mode):
     model = build_model(cfg).eval()
     with torch.no_grad():
         # An untrained classifier keeps no query at threshold 0.9; mining picks some up.
-        model.panoptic_inference.object_mask_threshold = 0.99
+        model.postprocess.object_mask_threshold = 0.99
         out = model([{"image": torch.randint(0, 255, (3, 64, 64), dtype=torch.uint8)}])[0]
     pan, info = out["panoptic_seg"]
-    k = model.panoptic_inference.num_classes  # shapes_ow: K known, no-object K, unknown K + 1
+    k = model.postprocess.num_classes  # shapes_ow: K known, no-object K, unknown K + 1
     assert k == len(MetadataCatalog.get(cfg.DATASETS.TRAIN[0]).known_classes)
     unknown = k + 1
     has_unknown = any(s["category_id"] == unknown for s in info)
@@ -152,7 +152,7 @@ def test_each_mode_end_to_end(tiny_root, mode):
         won = sorted(s["query"] for s in info if s["category_id"] == unknown)
         assert int((inst.pred_classes == unknown).sum()) == len(won) > 0
     if mode == "hierarchy":
-        assert len(won) <= model.inference_hook.top_k
+        assert len(won) <= model.postprocess.mining.hook.top_k
 
 
 @pytest.mark.parametrize("mode", ["closed", "hierarchy"])
@@ -165,7 +165,7 @@ def test_panoptic_alone_upsamples_only_competing_queries_with_the_same_result(ti
     model = build_model(cfg).eval()
     inputs = [{"image": torch.randint(0, 255, (3, 60, 52), dtype=torch.uint8), "height": 90, "width": 78}]
     with torch.no_grad():
-        model.panoptic_inference.object_mask_threshold = 0.1
+        model.postprocess.object_mask_threshold = 0.1
         alone = model(inputs)[0]["panoptic_seg"]
         model.semantic_on = True  # now every query's mask is upsampled
         full = model(inputs)[0]["panoptic_seg"]

@@ -22,7 +22,7 @@ from hyp2former.data.catalog_check import DatasetNotRegisteredError, MetadataMis
 from hyp2former.data.dataset_mapper import PanopticDatasetMapper, PanopticSizeError
 from hyp2former.data.panoptic import DatasetMissingError
 from hyp2former.evaluation.open_set_panoptic import OpenSetPanopticEvaluator
-from hyp2former.modeling.panoptic_inference import PanopticInference
+from hyp2former.modeling.postprocess import ImageMasks, PostProcessor
 from hyp2former.user_errors import UserInputError, run_tool
 from hyp2former_runtime.__main__ import draw
 
@@ -144,9 +144,10 @@ def test_the_missing_dataset_message_gives_the_advice_for_its_path(tmp_path, mon
 
 
 def test_model_segments_carry_the_unknown_flag():
-    from hyp2former.modeling.panoptic_inference import QuerySelection
+    from hyp2former.modeling.postprocess import QuerySelection
 
-    inf = PanopticInference(3, [0, 1], object_mask_threshold=0.0, overlap_threshold=0.0, unknown_id=4)
+    inf = PostProcessor(num_classes=3, thing_ids=[0, 1], object_mask_threshold=0.0, overlap_threshold=0.0,
+                        unknown_id=4)
     masks = torch.full((2, 8, 8), -10.0)
     masks[0, :, :4] = 10.0
     masks[1, :, 4:] = 10.0
@@ -155,9 +156,10 @@ def test_model_segments_carry_the_unknown_flag():
     known = inf.select_known(logits)
     known = QuerySelection(known.keep & torch.tensor([True, False]), known.labels, known.scores)
     extra = QuerySelection(torch.tensor([False, True]), torch.tensor([4, 4]), torch.tensor([0.0, 0.9]))
-    _, segs = inf(logits, masks, extra=extra, known=known)
+    _, segs = inf.panoptic(ImageMasks.at_output_resolution(masks), known, extra)
     assert {s["category_id"]: s["unknown"] for s in segs} == {0: False, 4: True}
-    _, closed = PanopticInference(3, [0, 1], object_mask_threshold=0.0, overlap_threshold=0.0)(logits, masks)
+    closed_pp = PostProcessor(num_classes=3, thing_ids=[0, 1], object_mask_threshold=0.0, overlap_threshold=0.0)
+    _, closed = closed_pp.panoptic(ImageMasks.at_output_resolution(masks), closed_pp.select_known(logits), None)
     assert closed and all("unknown" not in s for s in closed)  # no unknown class: detectron2's fields only
 
 

@@ -19,7 +19,7 @@ For every image of a split, with the model's own settings:
   more unknown);
 * **unknown PQ per K** with the mined candidates ranked by ``s``, at random (seeded), and
   perfectly (by IoU with the best GT unknown): the same panoptic merge as the model's
-  (:class:`~hyp2former.modeling.PanopticInference`, K counting segments), only the rank changed.
+  (:meth:`~hyp2former.modeling.PostProcessor.panoptic`, K counting segments), only the rank changed.
 
 :func:`classify_candidates` is the per-image core (NumPy, testable on hand-built masks);
 :func:`diagnose` runs a model over a registered dataset.
@@ -150,21 +150,19 @@ def diagnose(model: torch.nn.Module, cfg, dataset: str, limit: int | None = None
     each ranking.
     """
     from ..data import build_mapper
-    from ..modeling.mask_resize import masks_at_output
-    from ..modeling.panoptic_inference import QuerySelection
-    from ..modeling.unknown_mining import HierarchyMining
+    from ..modeling.postprocess import HierarchyMining, QuerySelection
 
     model.eval()
     meta = MetadataCatalog.get(dataset)
     spec = spec_from_metadata(meta)
     if spec.unknown is None:
         raise ValueError(f"{dataset} has no `unknown` category: the diagnostics need a split with unknowns")
-    pi = model.panoptic_inference
-    unknown_id = pi.unknown_id if pi.unknown_id is not None else int(meta.unknown_contiguous_id)
+    pp = model.postprocess
+    unknown_id = pp.unknown_id if pp.unknown_id is not None else int(meta.unknown_contiguous_id)
     to_dataset = contiguous_to_dataset(meta)
     scorer, leaves = None, None
     if model.hyperbolic is not None:
-        scorer = model.inference_hook if isinstance(model.inference_hook, HierarchyMining) else None
+        scorer = pp.mining.hook if isinstance(pp.mining.hook, HierarchyMining) else None
         if scorer is None:
             raise ValueError("a model with the hyperbolic branch needs MODEL.HYP2FORMER.MINING.MODE hierarchy here "
                              "(its scorer ranks the candidates)")
@@ -183,13 +181,15 @@ def diagnose(model: torch.nn.Module, cfg, dataset: str, limit: int | None = None
         inp = mapper(rec)
         images = model.preprocess([inp])
         outputs = model.network_outputs(images)
-        known, extra, distances = model.select_unknowns(outputs)
+        distances = model.query_distances(outputs)
+        known, extra = pp.select(outputs["pred_logits"], outputs["pred_masks"], distances)
         h, w = inp.get("height", images.image_sizes[0][0]), inp.get("width", images.image_sizes[0][1])
-        padded = tuple(images.tensor.shape[-2:])
-        masks = masks_at_output(outputs["pred_masks"][0], padded, images.image_sizes[0], (h, w))
+        image_masks = pp.image_masks(outputs["pred_masks"][0], tuple(images.tensor.shape[-2:]),
+                                     images.image_sizes[0], (h, w))
+        image_masks.full = masks = image_masks.at_output()  # every candidate's mask is read below
         mask_cls = outputs["pred_logits"][0]
         known_b = known.image(0)
-        pan, info = pi(mask_cls, masks, None if extra is None else extra.image(0), known_b)
+        pan, info = pp.panoptic(image_masks, known_b, None if extra is None else extra.image(0))
         pan = pan.numpy()
         kept = np.stack([pan == s["id"] for s in info]) if info else np.zeros((0, h, w), bool)
         kept_known = np.array([s["category_id"] != unknown_id for s in info], bool)
@@ -217,15 +217,15 @@ def diagnose(model: torch.nn.Module, cfg, dataset: str, limit: int | None = None
         for r in RANKINGS:
             for k in k_grid:
                 sel = QuerySelection(eligible, labels, objectness, rank=ranks[r].float(), max_segments=k)
-                p, segs = pi(mask_cls, masks, sel, known_b)
+                p, segs = pp.panoptic(image_masks, known_b, sel)
                 accs[r, k].add(gt_ids, ann["segments_info"], p.numpy(),
                                [{"id": s["id"], "category_id": to_dataset[s["category_id"]]} for s in segs])
         if progress is not None:
             progress(i, len(records))
     candidates = sum(kinds.values())
     return {
-        "dataset": dataset, "images": len(records), "object_mask_threshold": pi.object_mask_threshold,
-        "mining_mode": type(model.inference_hook).__name__ if model.inference_hook is not None else "ClosedWorld",
+        "dataset": dataset, "images": len(records), "object_mask_threshold": pp.object_mask_threshold,
+        "mining_mode": type(pp.mining.hook).__name__ if pp.mining.hook is not None else "ClosedWorld",
         "candidates": candidates, "kinds": {k: kinds.get(k, 0) for k in KINDS},
         "gt_unknowns": gt_unknowns, "claimed_by_kept_known": claimed,
         "true_unknown_candidates": kinds.get("unknown_within", 0) + kinds.get("unknown_outside", 0),

@@ -148,6 +148,8 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     from detectron2.evaluation import inference_on_dataset
     from detectron2.modeling import build_model
 
+    from .forward_memo import MemoizedModel
+
     cfg = _configure(model_config(model), mode, dataset, top_k, scope, beta, diagnostics, object_threshold,
                      mining_opts)
     net = build_model(cfg)
@@ -155,13 +157,13 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     net.eval()
     memo = memo_for(model, cfg.MODEL.WEIGHTS, dataset) if reuse_forward else None
     before = 0 if memo is None else len(memo)
-    net.head_outputs_memo = memo
+    runner = MemoizedModel(net, memo)
     loader = build_detection_test_loader(cfg, dataset, mapper=build_mapper(cfg, False),
                                          **({} if loader_workers is None else {"num_workers": loader_workers}))
     evaluator = build_evaluator(cfg, dataset, None if cache_dir is None else str(cache_dir / tag))
     start = time.perf_counter()
     with torch.inference_mode():
-        res = dict(inference_on_dataset(net, loader, evaluator)["panoptic_seg"])
+        res = dict(inference_on_dataset(runner, loader, evaluator)["panoptic_seg"])
     seconds = (time.perf_counter() - start) / len(DatasetCatalog.get(dataset))
     reused = memo is not None and before > 0 and len(memo) == before  # no image needed the network
     out = {"model": model, "mode": mode, "dataset": dataset, "images": len(DatasetCatalog.get(dataset)),

@@ -41,18 +41,26 @@ BASELINE, HYP2FORMER = "shapes_ow/mask2former_mnv2", "shapes_ow/hyp2former_mnv2"
 THRESHOLDS = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3)  # object-mask threshold: every row's first knob
 MIN_SCORES = (0.1, 0.2, 0.3, 0.4, 0.5)  # the mask-quality term's minimum score (power 1)
 LEVELS = (0.25, 0.5, 0.75)  # where in the overlap of two frontiers' known PQ they are compared
+# K of the paper's rule (TOP_K_SCOPE queries): the top K candidates enter the competition whatever
+# it then keeps, so it needs a larger K than the segments rule for the same number of segments.
+QUERY_K_GRID = (1, 2, 3, 4, 6, 8, 10, 14, 20)
+SCOPES = ("segments", "queries")
 
-# Table 5's rows and the opt-in extensions. ``knob``: the row's second knob besides the threshold.
+# Table 5's rows and the opt-in extensions. ``knob``: the row's second knob besides the threshold;
+# ``scope``: MINING.TOP_K_SCOPE of a hierarchy-mining row (the extensions run with K counting segments).
 ROWS = (
     {"row": "no hierarchy, all remaining", "model": "baseline", "mode": "all_remaining", "knob": None},
     {"row": "hierarchy, all remaining", "model": "hyp2former", "mode": "all_remaining", "knob": None},
-    {"row": "hierarchy, hierarchy mining", "model": "hyp2former", "mode": "hierarchy", "knob": "top_k"},
+    {"row": "hierarchy, hierarchy mining", "model": "hyp2former", "mode": "hierarchy", "knob": "top_k",
+     "scope": "segments"},
     {"row": "extension: no hierarchy, all remaining + known-side rejection (entropy)", "model": "baseline",
      "mode": "all_remaining", "knob": "entropy"},
     {"row": "extension: hierarchy mining + known-side rejection (leaf distance)", "model": "hyp2former",
-     "mode": "hierarchy", "knob": "leaf_distance"},
+     "mode": "hierarchy", "knob": "leaf_distance", "scope": "segments"},
     {"row": "extension: hierarchy mining + mask-quality term", "model": "hyp2former", "mode": "hierarchy",
-     "knob": "mask_quality"},
+     "knob": "mask_quality", "scope": "segments"},
+    {"row": "hierarchy, hierarchy mining, K counts queries (the paper's rule)", "model": "hyp2former",
+     "mode": "hierarchy", "knob": "top_k", "scope": "queries", "k_grid": QUERY_K_GRID},
 )
 
 
@@ -63,7 +71,7 @@ def sweep_grid(row: dict, model: str, log: Callable = print) -> list[dict]:
     if knob is None:
         second: list[dict] = [{}]
     elif knob == "top_k":
-        second = [{"top_k": k} for k in tuning.TOP_K_GRID]
+        second = [{"top_k": k} for k in row.get("k_grid", tuning.TOP_K_GRID)]
     elif knob == "entropy":
         second = [{"mining_opts": {"KNOWN_REJECTION.MEASURE": "entropy", "KNOWN_REJECTION.THRESHOLD": t}}
                   for t in tuning.ENTROPY_GRID]
@@ -117,7 +125,8 @@ def _setting_label(s: dict) -> str:
 def _shipped(model: str) -> dict:
     cfg = protocol.model_config(model)
     return {"object_threshold": float(cfg.MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD),
-            "top_k": int(cfg.MODEL.HYP2FORMER.MINING.TOP_K), "mining_opts": {}}
+            "top_k": int(cfg.MODEL.HYP2FORMER.MINING.TOP_K), "scope": str(cfg.MODEL.HYP2FORMER.MINING.TOP_K_SCOPE),
+            "mining_opts": {}}
 
 
 def run(out_dir: Path, models: dict[str, str] | None = None, rows: tuple[dict, ...] = ROWS, resamples: int = 1000,
@@ -144,7 +153,7 @@ def run(out_dir: Path, models: dict[str, str] | None = None, rows: tuple[dict, .
         trials = []
         for s in grid:
             t0 = time.perf_counter()
-            m = protocol.evaluate(model, row["mode"], TUNE, model_cache, top_k=s["top_k"],
+            m = protocol.evaluate(model, row["mode"], TUNE, model_cache, top_k=s["top_k"], scope=row.get("scope"),
                                   object_threshold=s["object_threshold"],
                                   mining_opts=s["mining_opts"] or None)["metrics"]
             trials.append({**s, "PQ_known": m["PQ"], "PQ_unk": m.get("PQ_unk", 0.0),
@@ -155,18 +164,19 @@ def run(out_dir: Path, models: dict[str, str] | None = None, rows: tuple[dict, .
                 f"{m.get('PQ_unk', 0.0):.2f} on {TUNE} ({elapsed:.0f} s, ETA {elapsed / done * (todo - done):.0f} s)")
         front = pareto(trials)
         shipped = _shipped(model)
+        ships = row.get("scope") in (None, shipped.pop("scope"))  # a row of another scope has no shipped point
         if row["mode"] != "hierarchy":
             shipped["top_k"] = None  # K plays no part outside hierarchy mining
         points = [dict(p, shipped=False) for p in front]
         match = next((p for p in points if p["object_threshold"] == shipped["object_threshold"]
                       and (p["top_k"] in (None, shipped["top_k"])) and not p["mining_opts"]), None)
-        if match is not None:
+        if match is not None and ships:
             match["shipped"] = True
-        else:
+        elif ships:
             points.append({**shipped, "shipped": True, "pareto": False})
         report_points = []
         for p in points:
-            s = {"top_k": p["top_k"], "object_threshold": p["object_threshold"],
+            s = {"top_k": p["top_k"], "object_threshold": p["object_threshold"], "scope": row.get("scope"),
                  "mining_opts": p["mining_opts"] or None}
             known = protocol.evaluate(model, row["mode"], CLOSED, model_cache, **s)
             unknown = protocol.evaluate(model, row["mode"], OPEN, model_cache, **s)
@@ -182,11 +192,64 @@ def run(out_dir: Path, models: dict[str, str] | None = None, rows: tuple[dict, .
             f"{CLOSED} / {OPEN}")
         result["rows"].append({**row, "model_name": model, "trials": trials, "points": report_points})
     _intervals(result, per_image, resamples, seed, ci)
+    result["scope_choice"] = scope_choice(result, models["hyp2former"], per_image, resamples, seed, ci,
+                                          cache / str(models["hyp2former"]).strip("/").replace("/", "__")
+                                          if cache is not None else None)
     result["seconds"] = round(time.perf_counter() - started, 1)
     with gzip.open(out_dir / "per_image.json.gz", "wt") as f:
         f.write(jsonio.dumps(per_image))
     _write(out_dir, result)
     return result
+
+
+def scope_choice(result: dict, model: str, per_image: dict[str, dict], resamples: int, seed: int, ci: float,
+                 cache: Path | None) -> dict | None:
+    """The K rule (``MINING.TOP_K_SCOPE``), decided on the tuning split: for each scope, K by the
+    zoo's rule (:func:`~.protocol.choose_mining`: the highest unknown PQ at the shipped object
+    threshold, ties the smaller K) from the scope's row of the sweep; then the paired interval
+    (images resampled) of segments − queries on the tuning split for unknown PQ, known PQ and
+    their mean. The rule: the paper's ``queries`` unless ``segments`` has the higher mean with
+    its whole interval above 0. The report splits get the same paired intervals (nothing is
+    chosen there). ``per_image`` receives the tuning passes' per-image sums."""
+    t0 = _shipped(model)["object_threshold"]
+    rows = {r.get("scope"): r for r in result["rows"] if r["mode"] == "hierarchy" and r["knob"] == "top_k"}
+    if any(scope not in rows for scope in SCOPES):
+        return None  # the run has not both scopes' rows
+    chosen, stats = {}, {}
+    for scope in SCOPES:
+        trials = [t for t in rows[scope]["trials"] if t["object_threshold"] == t0]
+        best = protocol.choose_mining(trials)
+        chosen[scope] = {"object_threshold": t0, "top_k": best["top_k"], "tune_PQ_known": best["PQ_known"],
+                         "tune_PQ_unk": best["PQ_unk"]}
+        for split in (TUNE, CLOSED, OPEN):
+            r = protocol.evaluate(model, "hierarchy", split, cache, top_k=best["top_k"], scope=scope,
+                                  object_threshold=t0)
+            per_image[f"scope {scope} | K {best['top_k']} | {split}"] = r["per_image"]
+            stats[scope, split] = ImageStats.from_report(r["per_image"])
+    out: dict = {"object_threshold": t0, "chosen": chosen, "tuning": {}, "report": {},
+                 "rule": "queries (the paper's) unless segments has the higher mean of known and unknown PQ on the "
+                         "tuning split with its whole paired interval above 0"}
+    for split, where, keys in ((TUNE, "tuning", ("PQ_known", "PQ_unk", "mean")), (CLOSED, "report", ("PQ_known",)),
+                               (OPEN, "report", ("PQ_unk",))):
+        a, b = stats["segments", split], stats["queries", split]
+        ids = [i for i in a.image_ids if i in set(b.image_ids)]
+        a, b = a.subset(ids), b.subset(ids)
+        w = resample_weights(len(ids), resamples, seed)
+        ta, tb, pa, pb = totals(a, w), totals(b, w), totals(a), totals(b)
+        for key in keys:
+            if key == "mean":
+                d = float((pa["PQ_known"][0] + pa["PQ_unk"][0] - pb["PQ_known"][0] - pb["PQ_unk"][0]) / 2)
+                diff = (ta["PQ_known"] + ta["PQ_unk"] - tb["PQ_known"] - tb["PQ_unk"]) / 2
+            else:
+                d, diff = float(pa[key][0] - pb[key][0]), ta[key] - tb[key]
+            lo, hi = percentile_interval(diff, ci)
+            out[where].setdefault(split, {})[key] = {
+                "segments": float((pa["PQ_known"][0] + pa["PQ_unk"][0]) / 2) if key == "mean" else float(pa[key][0]),
+                "queries": float((pb["PQ_known"][0] + pb["PQ_unk"][0]) / 2) if key == "mean" else float(pb[key][0]),
+                "difference": d, "low": lo, "high": hi, "sign_changes": sign_changes(d, diff)}
+    mean = out["tuning"][TUNE]["mean"]
+    out["decision"] = "segments" if mean["low"] > 0 else "queries"
+    return out
 
 
 def _write(out_dir: Path, result: dict) -> None:
@@ -311,7 +374,8 @@ def markdown(result: dict) -> str:
              f"Made by `python tools/tradeoff.py` ({models}; its log: `log.txt`). Every row's knobs — the "
              "object-mask threshold "
              f"{{{', '.join(f'{t:g}' for t in result['thresholds'])}}}, K {{{', '.join(map(str, tuning.TOP_K_GRID))}}} "
-             "for hierarchy mining, the known-side rejection's threshold (entropy "
+             f"for hierarchy mining ({{{', '.join(map(str, QUERY_K_GRID))}}} where K counts queries), the "
+             "known-side rejection's threshold (entropy "
              f"{{{', '.join(f'{t:g}' for t in tuning.ENTROPY_GRID)}}}; leaf distance: quantiles "
              f"{{{', '.join(f'{q:g}' for q in tuning.LEAF_QUANTILES)}}} of the kept known things' distances on "
              f"`{result['tuning_split']}`) or the mask-quality term's minimum score "
@@ -339,6 +403,21 @@ def markdown(result: dict) -> str:
         cells = [protocol.format_difference(lv["difference"], lv["low"], lv["high"]) for lv in pair["levels"]]
         levels = " / ".join(f"{lv['PQ_known']:.1f}" for lv in pair["levels"])
         lines.append(f"| {pair['rows'][0]} | {pair['rows'][1]} | {levels} | {' / '.join(cells)} |")
+    sc = result.get("scope_choice")
+    if sc:
+        lines += ["", "## The K rule (`MINING.TOP_K_SCOPE`), decided on the tuning split", "",
+                  f"K per scope by the zoo's rule (highest unknown PQ on `{result['tuning_split']}` at the shipped "
+                  f"object threshold {sc['object_threshold']:g}; ties: the smaller K): "
+                  + ", ".join(f"`{s}` K = {c['top_k']}" for s, c in sc["chosen"].items())
+                  + f". Rule: {sc['rule']}. Paired intervals (segments − queries, images resampled):", "",
+                  "| split | metric | segments | queries | difference [interval] |", "|---|---|---|---|---|"]
+        for where in ("tuning", "report"):
+            for split, metrics in sc[where].items():
+                for key, v in metrics.items():
+                    name = "mean of known and unknown PQ" if key == "mean" else key
+                    lines.append(f"| `{split}` ({where}) | {name} | {v['segments']:.1f} | {v['queries']:.1f} | "
+                                 f"{protocol.format_difference(v['difference'], v['low'], v['high'])} |")
+        lines += ["", f"**Decision: `{sc['decision']}`.**"]
     lines.append("")
     return "\n".join(lines)
 

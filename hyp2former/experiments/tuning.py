@@ -111,7 +111,7 @@ def tune_top_k(model: str, dataset: str = TUNING_SPLIT, grid=TOP_K_GRID, betas=(
             "trials": trials, "chosen": {"top_k": best["top_k"], "beta": best.get("beta")}}
 
 
-# The opt-in mining extensions (not the paper's; hyp2former.modeling.mining_extensions). Each
+# The opt-in mining extensions (not the paper's; hyp2former.modeling.postprocess.extensions). Each
 # sweep starts with the extension off, so that its record shows what the extension adds.
 MASK_QUALITY_GRID = tuple({"MASK_QUALITY.POWER": p, "MASK_QUALITY.MIN_SCORE": t}
                           for p in (1.0, 2.0) for t in (0.0, 0.1, 0.2, 0.3, 0.4, 0.5))
@@ -131,7 +131,8 @@ def leaf_distance_quantiles(model: str, dataset: str = TUNING_SPLIT, quantiles=L
 
     from .. import model_zoo
     from ..data import build_mapper
-    from ..modeling import KnownRejection, outputs_memo
+    from ..modeling import KnownRejection
+    from .forward_memo import MemoizedModel
 
     check_split(dataset)
     cfg = protocol._configure(protocol.model_config(model), "closed", dataset, None, None, None, False,
@@ -142,17 +143,15 @@ def leaf_distance_quantiles(model: str, dataset: str = TUNING_SPLIT, quantiles=L
     model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
     net.eval()
     # the measure of known-side rejection by leaf distance, on the kept known things
-    leaf = KnownRejection("leaf_distance", 0.0, net.panoptic_inference.is_thing[: net.panoptic_inference.num_classes])
+    pp = net.postprocess
+    leaf = KnownRejection("leaf_distance", 0.0, pp.is_thing[: pp.num_classes])
     values = []
-    memo = protocol.memo_for(model, cfg.MODEL.WEIGHTS, dataset)  # the sweep's passes reuse these outputs
+    runner = MemoizedModel(net, protocol.memo_for(model, cfg.MODEL.WEIGHTS, dataset))  # the sweep's passes reuse them
     with torch.inference_mode():
         for batch in build_detection_test_loader(cfg, dataset, mapper=build_mapper(cfg, False)):
-            images = net.preprocess(batch)
-            out = outputs_memo.recall(memo, batch, images)
-            if out is None:
-                out = net.network_outputs(images)
-                outputs_memo.store(memo, batch, images, out)
-            known, _, distances = net.select_unknowns(out)
+            _, out = runner.network_outputs(batch)
+            distances = net.query_distances(out)
+            known = pp.select_known(out["pred_logits"])
             labels = known.labels.clamp_max(leaf.is_thing.numel() - 1)
             values.append(leaf.uncertainty(out["pred_logits"], labels, distances)[known.keep & leaf.is_thing[labels]])
     flat = torch.cat(values).double()

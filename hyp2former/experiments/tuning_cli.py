@@ -18,7 +18,7 @@ the highest mean of known and unknown PQ there.
         [--object-threshold T] [--top-k K]
 
 tunes one of the two opt-in extensions (not the paper's method;
-:mod:`hyp2former.modeling.mining_extensions`) for mining ``--mode`` and picks the highest mean
+:mod:`hyp2former.modeling.postprocess.extensions`) for mining ``--mode`` and picks the highest mean
 of known and unknown PQ (ties: the earlier trial; the first is the extension off).
 Every trial, the choice and the rule go to the output JSON
 (:mod:`hyp2former.experiments.tuning`, which ``tools/paper_tables.py`` uses too); a report split

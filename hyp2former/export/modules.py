@@ -7,19 +7,15 @@ inference is written a second time here:
   outputs (class logits, mask logits and, with the hyperbolic branch, the query embeddings and
   the node proxies, which do not depend on the image and are stored as a constant).
 * :class:`ExportablePostprocess`: those outputs -> the panoptic map and per-query segment
-  arrays, through the model's own :class:`~hyp2former.modeling.PanopticInference` (its
-  fixed-shape :meth:`~hyp2former.modeling.PanopticInference.dense` merge) and its registered
-  inference hook (the unknown mining), on masks resized by the one resize rule of inference
-  (:func:`~hyp2former.modeling.mask_resize.masks_at_output`).
+  arrays, through the model's own post-processing pipeline at fixed shapes
+  (:meth:`~hyp2former.modeling.PostProcessor.dense`: known selection, unknown mining with its
+  options, cap and merge, on masks resized by the one resize rule of inference).
 """
 
 from __future__ import annotations
 
 import torch
 from torch import Tensor, nn
-
-from ..modeling.mask_resize import masks_at_output
-from ..modeling.mining_extensions import select_queries
 
 __all__ = ["ExportableNetwork", "ExportablePostprocess", "NETWORK_OUTPUTS", "POSTPROCESS_OUTPUTS",
            "postprocess_inputs"]
@@ -77,8 +73,8 @@ class ExportablePostprocess(nn.Module):
     """The panoptic inference of a ``Hyp2Former`` model, with its unknown mining.
 
     Args:
-        model: a built ``Hyp2Former`` (its ``panoptic_inference``, ``inference_hook`` and
-            ``hyperbolic`` branch are used as they are).
+        model: a built ``Hyp2Former`` (its ``postprocess`` pipeline and ``hyperbolic`` branch
+            are used as they are).
         mask_stride: padded input size / mask size (4).
 
     ``forward(pred_logits [1, Q, K+1], pred_masks [1, Q, h, w], image_hw [2] long, out_hw [2] long,
@@ -87,15 +83,12 @@ class ExportablePostprocess(nn.Module):
     (the original image's); for tracing, each may instead be an empty ``[H, W, 0]`` tensor
     (:func:`hyp2former_runtime.backends.size_carrier`). Returns ``panoptic [H_out, W_out]``
     int32 and per query ``[Q]``: ``first`` int32, ``category`` long, ``isthing`` bool, ``score``
-    float32, ``area`` long (see :meth:`~hyp2former.modeling.PanopticInference.dense`).
+    float32, ``area`` long (see :meth:`~hyp2former.modeling.PostProcessor.dense`).
     """
 
     def __init__(self, model: nn.Module, mask_stride: int = 4) -> None:
         super().__init__()
-        self.panoptic_inference = model.panoptic_inference
-        self.inference_hook = model.inference_hook
-        self.known_rejection = model.known_rejection
-        self.mask_quality = model.mask_quality
+        self.postprocess = model.postprocess
         self.hyperbolic = model.hyperbolic
         self.mask_stride = mask_stride
 
@@ -114,12 +107,8 @@ class ExportablePostprocess(nn.Module):
                 torch._check(size <= bound)
             torch._check(oh >= 1)
             torch._check(ow >= 1)
-        masks = masks_at_output(pred_masks[0], (self.mask_stride * h, self.mask_stride * w), (ih, iw), (oh, ow),
-                                always_resize=True)
         distances = None
         if self.hyperbolic is not None and hyp_embed is not None and hyp_proxies is not None:
             distances = self.hyperbolic.distances(hyp_embed, hyp_proxies, dense=True)  # [1, Q, P]
-        known, extra = select_queries(self.panoptic_inference, self.inference_hook, self.known_rejection,
-                                      self.mask_quality, pred_logits, pred_masks, distances)  # [1, Q]
-        return self.panoptic_inference.dense(pred_logits[0], masks, None if extra is None else extra.image(0),
-                                             known.image(0))
+        return self.postprocess.dense(pred_logits, pred_masks, distances, (self.mask_stride * h, self.mask_stride * w),
+                                      (ih, iw), (oh, ow))

@@ -15,17 +15,18 @@ __all__ = ["SPEC_VERSION", "runtime_spec"]
 
 def _mining(cfg, model: nn.Module) -> dict:
     m = cfg.MODEL.HYP2FORMER.MINING
-    hook = model.inference_hook
+    mining = model.postprocess.mining
+    hook = mining.hook
     out = {"mode": m.MODE, "unknown_score": getattr(hook, "unknown_score", None)}
     if hasattr(hook, "top_k"):  # hierarchy mining: the settings it was built with
         out.update(top_k=hook.top_k, top_k_scope=hook.top_k_scope, beta=hook.beta,
                    level_scores=[float(v) for v in m.LEVEL_SCORES], div_weights=[float(v) for v in m.DIV_WEIGHTS])
     # The opt-in extensions (not the paper's), when on.
-    if model.mask_quality is not None:
-        out["mask_quality"] = {"power": model.mask_quality.power, "min_score": model.mask_quality.min_score}
-    if model.known_rejection is not None:
-        out["known_rejection"] = {"measure": model.known_rejection.measure,
-                                  "threshold": model.known_rejection.threshold}
+    if mining.mask_quality is not None:
+        out["mask_quality"] = {"power": mining.mask_quality.power, "min_score": mining.mask_quality.min_score}
+    if mining.known_rejection is not None:
+        out["known_rejection"] = {"measure": mining.known_rejection.measure,
+                                  "threshold": mining.known_rejection.threshold}
     return out
 
 
@@ -40,7 +41,7 @@ def runtime_spec(cfg, model: nn.Module, meta, files: dict[str, str], fmt: str, m
         fmt: ``onnx`` or ``torchscript``.
         mask_stride: padded input size / mask size.
     """
-    pi = model.panoptic_inference
+    pi = model.postprocess
     num_classes = pi.num_classes
     to_dataset = contiguous_to_dataset(meta)
     colors = list(getattr(meta, "stuff_colors", []) or [])

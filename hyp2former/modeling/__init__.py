@@ -5,12 +5,18 @@ from .criterion import SetCriterion
 from .head import Hyp2FormerHead
 from .matcher import HungarianMatcher
 from .meta_arch import Hyp2Former
-from .mining_extensions import KnownRejection, MaskQualityTerm
-from .panoptic_inference import PanopticInference, QuerySelection
 from .pixel_decoder.ms_deform_attn import MSDeformAttn
 from .pixel_decoder.msdeform_pixel_decoder import (
     HYP2FORMER_PIXEL_DECODER_REGISTRY,
     H2FMSDeformAttnPixelDecoder,
+)
+from .postprocess import (
+    HYP2FORMER_INFERENCE_HOOK_REGISTRY,
+    KnownRejection,
+    MaskQualityTerm,
+    PostProcessor,
+    QuerySelection,
+    UnknownMining,
 )
 from .transformer_decoder.masked_decoder import (
     HYP2FORMER_TRANSFORMER_DECODER_REGISTRY,
@@ -29,8 +35,10 @@ __all__ = [
     "MSDeformAttn",
     "MobileNetV2Backbone",
     "build_mobilenet_v2_backbone",
-    "PanopticInference",
+    "HYP2FORMER_INFERENCE_HOOK_REGISTRY",
+    "PostProcessor",
     "QuerySelection",
+    "UnknownMining",
     "KnownRejection",
     "MaskQualityTerm",
 ]

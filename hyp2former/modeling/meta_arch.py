@@ -6,8 +6,6 @@ pixel decoder, masked-attention decoder, set criterion, and panoptic inference.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import torch
 from detectron2.config import configurable
 from detectron2.data import MetadataCatalog
@@ -19,13 +17,9 @@ from torch import Tensor, nn
 from ..config_check import ConfigValueError, check_num_classes, validate_config
 from ..data.catalog_check import require_metadata
 from ..hyperbolic import HyperbolicBranch, build_hyperbolic_branch
-from . import outputs_memo, segment_cap
 from .criterion import SetCriterion
-from .mask_resize import masks_at_output
 from .matcher import HungarianMatcher
-from .mining_extensions import KnownRejection, MaskQualityTerm, build_mining_extensions, select_queries
-from .panoptic_inference import PanopticInference, QuerySelection
-from .unknown_mining import HierarchyMining, build_inference_hook
+from .postprocess import PostProcessor
 
 __all__ = ["Hyp2Former", "build_criterion"]
 
@@ -69,25 +63,13 @@ class Hyp2Former(nn.Module):
         backbone: detectron2 backbone.
         sem_seg_head: ``Hyp2FormerHead`` (or any head returning the decoder dict).
         criterion: training losses.
-        panoptic_inference: merges queries into a panoptic map.
+        postprocess: inference after the network (:class:`~.postprocess.PostProcessor`: known
+            selection, unknown mining, cap, merge and outputs).
         num_queries: ``Q``.
         size_divisibility: pad inputs to a multiple of this (``<= 0``: the backbone's).
         pixel_mean, pixel_std: per-channel normalisation (BGR/RGB as the config says).
         deep_supervision: whether aux stages enter the loss.
         hyperbolic: Hyp2Former's hyperbolic branch (``None``: the Mask2Former baseline).
-        inference_hook: unknown mining (``None`` or ``ClosedWorld``: no unknowns).
-        mining_scorer: a ``HierarchyMining`` whose ``scores`` rank the candidates in the
-            diagnostics (any mining mode; ``None``: no score, e.g. the baseline).
-        mining_diagnostics: inference also returns ``mining_candidates`` per image (see
-            :meth:`inference`), for the open-set evaluator's AUROC of ``s``.
-        known_rejection / mask_quality: the two opt-in extensions of the mining, not the
-            paper's (:mod:`.mining_extensions`; ``None``: off).
-        semantic_on, panoptic_on, instance_on: which outputs inference returns.
-        test_topk_per_image: instances kept per image by instance inference.
-
-    Attribute ``head_outputs_memo`` (inference only, default ``None``): a dict that memoises the
-    network's outputs per input image (:mod:`.outputs_memo`), so that passes over one split that
-    differ only after the network run the backbone and the head once per image.
     """
 
     @configurable
@@ -97,50 +79,27 @@ class Hyp2Former(nn.Module):
         backbone: Backbone,
         sem_seg_head: nn.Module,
         criterion: SetCriterion,
-        panoptic_inference: PanopticInference,
+        postprocess: PostProcessor,
         num_queries: int,
         size_divisibility: int,
         pixel_mean: tuple[float, ...],
         pixel_std: tuple[float, ...],
         deep_supervision: bool = True,
-        semantic_on: bool = False,
-        panoptic_on: bool = True,
-        instance_on: bool = False,
-        test_topk_per_image: int = 100,
         hyperbolic: HyperbolicBranch | None = None,
-        inference_hook: nn.Module | None = None,
-        mining_scorer: nn.Module | None = None,
-        mining_diagnostics: bool = False,
-        known_rejection: KnownRejection | None = None,
-        mask_quality: MaskQualityTerm | None = None,
     ) -> None:
         super().__init__()
         self.backbone = backbone
         self.sem_seg_head = sem_seg_head
         self.criterion = criterion
-        self.panoptic_inference = panoptic_inference
+        self.postprocess = postprocess
         self.num_queries = num_queries
         self.size_divisibility = (
             size_divisibility if size_divisibility > 0 else backbone.size_divisibility
         )
         self.deep_supervision = deep_supervision
-        self.semantic_on, self.panoptic_on, self.instance_on = semantic_on, panoptic_on, instance_on
-        self.test_topk_per_image = test_topk_per_image
         self.hyperbolic = hyperbolic
-        self.inference_hook = inference_hook
-        self.mining_scorer = mining_scorer
-        self.mining_diagnostics = mining_diagnostics
-        self.known_rejection = known_rejection
-        self.mask_quality = mask_quality
-        self.head_outputs_memo: dict | None = None
-        if getattr(inference_hook, "needs_distances", False) and hyperbolic is None:
+        if postprocess.mining.needs_distances and hyperbolic is None:
             raise ValueError("this inference hook needs the hyperbolic branch (MODEL.HYP2FORMER.HYPERBOLIC_ON)")
-        if (known_rejection is not None or mask_quality is not None) and (
-                inference_hook is None or type(inference_hook).__name__ == "ClosedWorld"):
-            raise ValueError("the mining extensions (known rejection, mask-quality term) need an inference hook "
-                             "that finds unknowns")
-        if known_rejection is not None and known_rejection.needs_distances and hyperbolic is None:
-            raise ValueError("known rejection by leaf distance needs the hyperbolic branch")
         self.register_buffer("pixel_mean", torch.tensor(pixel_mean).view(-1, 1, 1), False)
         self.register_buffer("pixel_std", torch.tensor(pixel_std).view(-1, 1, 1), False)
 
@@ -177,37 +136,19 @@ class Hyp2Former(nn.Module):
             unknown_id = getattr(meta, "unknown_contiguous_id", None) if meta else None
             if unknown_id is None and cfg.DATASETS.TEST:
                 unknown_id = getattr(MetadataCatalog.get(cfg.DATASETS.TEST[0]), "unknown_contiguous_id", None)
-        hook = build_inference_hook(cfg, hyperbolic.hierarchy if hyperbolic is not None else None, unknown_id)
-        rejection, mask_term = build_mining_extensions(cfg, thing_ids, num_classes, hyperbolic is not None)
-        scorer = None
-        if cfg.MODEL.HYP2FORMER.MINING.DIAGNOSTICS and hyperbolic is not None:
-            scorer = hook if isinstance(hook, HierarchyMining) else HierarchyMining.from_config(
-                cfg, hyperbolic.hierarchy, num_classes + 1 if unknown_id is None else unknown_id)
+        postprocess = PostProcessor(cfg, hierarchy=None if hyperbolic is None else hyperbolic.hierarchy,
+                                    thing_ids=thing_ids, unknown_id=unknown_id)
         return {
-            "inference_hook": hook,
-            "mining_scorer": scorer,
-            "mining_diagnostics": bool(cfg.MODEL.HYP2FORMER.MINING.DIAGNOSTICS),
-            "known_rejection": rejection,
-            "mask_quality": mask_term,
+            "postprocess": postprocess,
             "backbone": backbone,
             "sem_seg_head": head,
             "hyperbolic": hyperbolic,
             "criterion": build_criterion(cfg, num_classes, extra),
-            "panoptic_inference": PanopticInference(
-                num_classes, thing_ids,
-                object_mask_threshold=mf.TEST.OBJECT_MASK_THRESHOLD,
-                overlap_threshold=mf.TEST.OVERLAP_THRESHOLD,
-                unknown_id=unknown_id,
-            ),
             "num_queries": mf.NUM_OBJECT_QUERIES,
             "size_divisibility": mf.SIZE_DIVISIBILITY,
             "pixel_mean": tuple(cfg.MODEL.PIXEL_MEAN),
             "pixel_std": tuple(cfg.MODEL.PIXEL_STD),
             "deep_supervision": mf.DEEP_SUPERVISION,
-            "semantic_on": mf.TEST.SEMANTIC_ON,
-            "panoptic_on": mf.TEST.PANOPTIC_ON,
-            "instance_on": mf.TEST.INSTANCE_ON,
-            "test_topk_per_image": cfg.TEST.DETECTIONS_PER_IMAGE,
         }
 
     @property
@@ -250,11 +191,7 @@ class Hyp2Former(nn.Module):
             ``sem_seg`` ``[K, H, W]`` and ``instances``.
         """
         images = self.preprocess(batched_inputs)
-        outputs = None if self.training else outputs_memo.recall(self.head_outputs_memo, batched_inputs, images)
-        if outputs is None:
-            outputs = self.network_outputs(images)
-            if not self.training:
-                outputs_memo.store(self.head_outputs_memo, batched_inputs, images, outputs)
+        outputs = self.network_outputs(images)
         if self.training:
             if "instances" not in batched_inputs[0]:
                 raise ValueError("training inputs need 'instances' (use the training mapper)")
@@ -277,136 +214,18 @@ class Hyp2Former(nn.Module):
         outputs = self.sem_seg_head(self.backbone(images.tensor))
         return outputs if self.hyperbolic is None else self.hyperbolic(outputs)
 
-    def select_unknowns(self, outputs: dict) -> tuple[QuerySelection, QuerySelection | None, Tensor | None]:
-        """Known selection and the inference hook on the whole batch.
-
-        Returns the known selection ``[B, Q]``, the hook's ``[B, Q]`` selection (or ``None``)
-        and the query-proxy distances ``[B, Q, P]`` when the hyperbolic branch is on (else ``None``).
-        """
-        distances = None
-        if self.hyperbolic is not None:
-            distances = self.hyperbolic.distances(outputs["hyp_embed"], outputs["hyp_proxies"])
-        known, extra = select_queries(self.panoptic_inference, self.inference_hook, self.known_rejection,
-                                      self.mask_quality, outputs["pred_logits"], outputs["pred_masks"], distances)
-        return known, extra, distances
+    def query_distances(self, outputs: dict) -> Tensor | None:
+        """``[B, Q, P]`` distances of the query embeddings to the node proxies (``None`` without
+        the hyperbolic branch): what the unknown mining ranks queries by."""
+        if self.hyperbolic is None:
+            return None
+        return self.hyperbolic.distances(outputs["hyp_embed"], outputs["hyp_proxies"])
 
     def inference(self, batched_inputs: list[dict], images: ImageList, outputs: dict) -> list[dict]:
-        """Per-image outputs from the decoder's ``outputs``. Masks are upsampled to the input
-        size for all queries only when semantic or instance outputs are on; panoptic alone
-        upsamples just the queries in its competition (bilinear upsampling is per query, so the
-        result is the same)."""
-        mask_cls, low_masks = outputs["pred_logits"], outputs["pred_masks"]  # [B, Q, K+1], [B, Q, h, w]
-        padded = images.tensor.shape[-2:]
-        all_masks = self.semantic_on or self.instance_on
-
-        def upsample(b: int, queries: Tensor | None, image_size, height: int, width: int) -> Tensor:
-            low = low_masks[b] if queries is None else low_masks[b, queries]
-            return masks_at_output(low, padded, image_size, (height, width))
-
-        known, unknowns, distances = self.select_unknowns(outputs)
-        results = []
-        for b, (inp, image_size) in enumerate(zip(batched_inputs, images.image_sizes)):
-            height = inp.get("height", image_size[0])
-            width = inp.get("width", image_size[1])
-            masks = upsample(b, None, image_size, height, width) if all_masks else None
-            extra = None if unknowns is None else unknowns.image(b)
-            known_b = known.image(b)
-            res: dict = {}
-            if self.panoptic_on:
-                if masks is not None:  # the merge caps the extra selection on these masks itself
-                    res["panoptic_seg"] = self.panoptic_inference(mask_cls[b], masks, extra, known_b)
-                else:
-                    part = known_b.keep if extra is None else known_b.keep | extra.keep
-                    idx = part.nonzero().squeeze(1)
-                    capped = extra is not None and extra.max_segments is not None
-                    if capped and not bool(extra.keep.any()):  # no candidate: nothing to cap
-                        extra, capped = replace(extra, max_segments=None), False
-                    if (capped and idx.numel() * height * width >= segment_cap.MIN_ELEMENTS
-                            and segment_cap.applies(low_masks.shape[-2:], padded, image_size, (height, width))):
-                        # K counts segments: which candidates would win one at output resolution,
-                        # decided from the low-resolution masks (the same answer, segment_cap.py);
-                        # then only the known queries and the K survivors are upsampled.
-                        # None: the masks' bounds show the full-resolution route below to be cheaper.
-                        lowres = self.panoptic_inference.cap_extra_lowres(low_masks[b, idx], extra, known_b, idx,
-                                                                          (height, width))
-                        if lowres is not None:
-                            extra, capped = lowres, False
-                            idx = (known_b.keep | extra.keep).nonzero().squeeze(1)
-                    if idx.numel() == 0:
-                        pan, info = torch.zeros((height, width), dtype=torch.int32, device=self.device), []
-                    else:
-                        sub = upsample(b, idx, image_size, height, width)
-                        first = None
-                        if capped:  # the cap on these masks; when every candidate survives it,
-                            # its competition is the real one
-                            extra, first = self.panoptic_inference.cap_extra_with_competition(
-                                sub, extra, known_b, mask_index=idx)
-                        pan, info = self.panoptic_inference(mask_cls[b], sub, extra, known_b, mask_index=idx,
-                                                            competition=first)
-                    res["panoptic_seg"] = (pan, info)
-                if extra is not None:
-                    # Semantic and instance outputs show the extra (unknown) queries that won a segment.
-                    segs = torch.tensor([s["query"] for s in res["panoptic_seg"][1]], dtype=torch.long,
-                                        device=extra.keep.device)
-                    extra = extra.only(segs[extra.keep[segs]])
-            if self.semantic_on:
-                res["sem_seg"] = self.semantic_inference(mask_cls[b], masks, extra)
-            if self.instance_on:
-                res["instances"] = self.instance_inference(mask_cls[b], masks, extra)
-            if distances is not None:
-                res["proxy_distances"] = distances[b]  # [Q, P]; segments_info's "query" indexes it
-            if self.mining_diagnostics:
-                res["mining_candidates"] = self._candidates(
-                    known_b, None if distances is None else distances[b],
-                    lambda q, b=b, s=image_size, h=height, w=width: upsample(b, q, s, h, w))
-            results.append(res)
-        return results
-
-    def _candidates(self, known: QuerySelection, distances: Tensor | None, upsample) -> dict:
-        """The queries not kept as known (every mining mode's candidates) of one image:
-        ``queries [N]``, binary ``masks [N, H, W]`` (output resolution), ``s [N]`` and
-        ``consistent [N]`` from the mining scorer (``None`` without one)."""
-        q = (~known.keep).nonzero().squeeze(1)
-        masks = upsample(q) > 0 if q.numel() else torch.zeros((0, 1, 1), dtype=torch.bool, device=self.device)
-        s = consistent = None
-        if self.mining_scorer is not None and distances is not None:
-            s_all, cons_all, _, _ = self.mining_scorer.scores(distances)
-            s, consistent = s_all[q], cons_all[q]
-        return {"queries": q, "masks": masks, "s": s, "consistent": consistent}
-
-    def semantic_inference(self, mask_cls: Tensor, masks: Tensor, extra: QuerySelection | None) -> Tensor:
-        """``[K, H, W]`` class scores; with unknowns ``[K + 2, H, W]`` (slot ``K`` is no-object,
-        always 0; slot ``K + 1`` is ``unknown``: the mined queries' score x mask prob)."""
-        prob = masks.sigmoid()
-        cls = mask_cls.softmax(-1)[:, :-1]  # [Q, K]
-        if extra is not None:
-            # One product for all channels: K known, no-object (0), unknown.
-            unk = (extra.scores * extra.keep).to(cls)[:, None]
-            cls = torch.cat([cls, torch.zeros_like(unk), unk], 1)  # [Q, K + 2]
-        return torch.einsum("qc,qhw->chw", cls, prob)
-
-    def instance_inference(self, mask_cls: Tensor, mask_pred: Tensor, extra: QuerySelection | None = None) -> Instances:
-        """Top-k (query, class) pairs over thing classes, scored by class prob x mean foreground
-        mask prob; mined unknown queries are appended with the unknown label and score."""
-        num_classes = mask_cls.shape[-1] - 1
-        scores = mask_cls.softmax(-1)[:, :-1]  # [Q, K]
-        k = min(self.test_topk_per_image, scores.numel())
-        top_scores, top_idx = scores.flatten().topk(k, sorted=False)
-        labels = top_idx % num_classes
-        query = torch.div(top_idx, num_classes, rounding_mode="floor")
-        thing = self.panoptic_inference.is_thing[labels]
-        top_scores, labels, query = top_scores[thing], labels[thing], query[thing]
-        if extra is not None and bool(extra.keep.any()):
-            uq = extra.keep.nonzero().squeeze(1)
-            top_scores = torch.cat([top_scores, extra.scores[uq].to(top_scores)])
-            labels = torch.cat([labels, extra.labels[uq]])
-            query = torch.cat([query, uq])
-        masks = mask_pred[query]
-        binary = (masks > 0).float()
-        mask_score = (masks.sigmoid() * binary).flatten(1).sum(1) / (binary.flatten(1).sum(1) + 1e-6)
-        result = Instances(mask_pred.shape[-2:])
-        result.pred_masks = binary
-        result.pred_boxes = BitMasks(binary > 0).get_bounding_boxes()
-        result.scores = top_scores * mask_score
-        result.pred_classes = labels
-        return result
+        """Per-image outputs from the decoder's ``outputs``: the post-processing pipeline
+        (:class:`~.postprocess.PostProcessor`) at each image's output size (``height`` /
+        ``width`` of its input dict, else its size in the batch)."""
+        out_sizes = [(inp.get("height", s[0]), inp.get("width", s[1]))
+                     for inp, s in zip(batched_inputs, images.image_sizes)]
+        return self.postprocess(outputs["pred_logits"], outputs["pred_masks"], self.query_distances(outputs),
+                                tuple(images.tensor.shape[-2:]), [tuple(s) for s in images.image_sizes], out_sizes)

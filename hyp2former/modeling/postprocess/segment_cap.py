@@ -2,7 +2,7 @@
 
 The segment cap of hierarchy mining (``TOP_K_SCOPE segments``) needs to know which of the known
 and candidate queries would survive the mask competition at output resolution
-(:meth:`~.panoptic_inference.PanopticInference._compete`). Upsampling every candidate's mask to
+(:func:`~.competition.compete`). Upsampling every candidate's mask to
 the output size costs ``N × H × W`` work, most of it on pixels whose outcome the low-resolution
 masks already settle. :func:`surviving_queries` gives the same answer at a cost that grows with
 the undecided boundary, not with pixels × candidates:
@@ -35,13 +35,14 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-__all__ = ["MIN_ELEMENTS", "STRIDE", "TILE", "applies", "compete", "surviving_queries"]
+from .competition import STRIDE, compete
 
-STRIDE = 4  # output pixels per low-resolution mask pixel
+__all__ = ["FULL_PATH_SHARE", "MIN_ELEMENTS", "TILE", "applies", "compete_tiles", "surviving_queries"]
+
+
 TILE = 16  # output pixels per tile side (4 low-resolution cells)
 WINDOW = TILE // STRIDE + 2  # low-resolution rows / columns a tile's pixels interpolate from
 MIN_ELEMENTS = 2**23  # candidates x output pixels below which the full competition is cheaper outright
-ENABLED = True  # False: callers take the full-resolution path (benchmarks compare the two)
 # The route by cost: verifying one (query, tile) pair costs about 16.5 us on a 2-core x86 CPU,
 # the bounds about 1.05 us per (query, tile) and the full route (upsample every candidate,
 # compete) about 2.74 us per (query, tile) of 16 x 16 output pixels (benchmarks/bench_cap_route.py),
@@ -51,61 +52,12 @@ FULL_PATH_SHARE = 0.1
 REL_MARGIN = 1e-6  # |tile upsampling - full upsampling| <= a few ulps << this x (1 + |logit|)
 
 
-def compete(logits: Tensor, scores: Tensor, overlap_threshold: float,
-            overwrite: bool = False, keep: Tensor | None = None, onehot: bool = False) -> tuple[Tensor, Tensor, Tensor]:
-    """The mask competition of ``N`` queries on full-resolution masks.
-
-    Args:
-        logits: ``[N, H, W]`` mask logits.
-        scores: ``[N]`` competition scores.
-        overlap_threshold: min won area / own mask area of a segment.
-        overwrite: ``logits`` is a float32 copy the caller no longer needs (saves a buffer).
-        keep: ``[N]`` bool, the rows that compete (``None``: all). The others get the value
-            -1 on every pixel, below any competing value (those are ``>= 0``), so the result
-            is the competition of the kept rows alone, at fixed shapes (the exported
-            post-processing runs it on every query); ``valid`` is ``False`` for them.
-        onehot: count areas by comparing ``winner`` with every row (``N × H × W``) instead of
-            a scatter-add: the same counts, as an exported graph must compute them (ONNX
-            Runtime's multi-threaded ``ScatterElements`` add loses updates to races).
-
-    Returns:
-        ``winner`` ``[H, W]`` (index of the largest ``score * mask prob``, first on ties),
-        ``won_fg`` ``[H, W]`` (the winner's own mask prob is >= 0.5) and ``valid`` ``[N]``
-        (won area non-empty and >= ``overlap_threshold`` of the query's mask).
-    """
-    n = logits.shape[0]
-    fg = logits >= 0  # mask prob >= 0.5
-    # max(0) is several times faster than argmax(0) on CPU; the product is made in place.
-    if overwrite and logits.dtype == torch.float32:
-        weighted = logits.sigmoid_()
-    else:
-        weighted = logits.float().sigmoid()
-    weighted = weighted.mul_(scores.to(weighted)[:, None, None])
-    if keep is not None:
-        weighted = torch.where(keep[:, None, None], weighted, -1.0)
-    winner = weighted.max(0).indices
-    won_fg = torch.gather(fg, 0, winner[None])[0]
-    if onehot:
-        won = winner[None] == torch.arange(n, device=winner.device)[:, None, None]  # [N, H, W]
-        won_area = won.flatten(1).sum(1, dtype=torch.int32)
-        final_area = (won & won_fg[None]).flatten(1).sum(1, dtype=torch.int32)
-    else:
-        flat = winner.flatten()
-        won_area = torch.zeros(n, dtype=torch.int32, device=flat.device).index_add_(
-            0, flat, torch.ones((), dtype=torch.int32, device=flat.device).expand(flat.numel()))
-        final_area = torch.zeros_like(won_area).index_add_(0, flat, won_fg.flatten().to(torch.int32))
-    orig_area = fg.flatten(1).sum(1, dtype=torch.int32)  # no int64 copy of the masks
-    # final > 0 implies won > 0 and orig > 0.
-    valid = (final_area > 0) & (won_area >= orig_area * overlap_threshold)
-    return winner, won_fg, valid if keep is None else valid & keep
-
-
 def applies(low_hw: tuple[int, int], padded_hw: tuple[int, int], image_hw: tuple[int, int],
             out_hw: tuple[int, int]) -> bool:
     """Whether :func:`surviving_queries` answers for masks ``low_hw`` upsampled to ``padded_hw``,
     cropped to ``image_hw`` and shown at ``out_hw``."""
     h, w = low_hw
-    return ENABLED and (tuple(padded_hw) == (STRIDE * h, STRIDE * w) and tuple(image_hw) == tuple(out_hw)
+    return (tuple(padded_hw) == (STRIDE * h, STRIDE * w) and tuple(image_hw) == tuple(out_hw)
             and h >= WINDOW and w >= WINDOW)
 
 
@@ -235,9 +187,44 @@ def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], over
         fallback: where the full competition is cheaper, run it here (``True``) or return
             ``None`` so that the caller takes its own full-resolution route.
     """
+    out = _decide(low, scores, out_hw, overlap_threshold, stats, max_share, with_map=False)
+    if out is not None:
+        return out[0]
+    if not fallback:
+        return None
+    h, w = low.shape[-2:]
+    up = F.interpolate(low.float()[None], size=(STRIDE * h, STRIDE * w), mode="bilinear", align_corners=False)[0]
+    return compete(up[:, : out_hw[0], : out_hw[1]], scores, overlap_threshold, overwrite=True)[2]
+
+
+def compete_tiles(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_threshold: float,
+                  stats: dict | None = None, max_share: float | None = None) -> tuple[Tensor, Tensor, Tensor] | None:
+    """The mask competition itself from the low-resolution masks: ``winner [H, W]``, ``won_fg
+    [H, W]`` and ``valid [N]`` of :func:`compete` on the masks upsampled ×4 and cropped to
+    ``out_hw``, with ``won_fg`` and ``valid`` equal to it and ``winner`` equal wherever
+    ``won_fg`` holds (elsewhere the pixel is void in every panoptic map, whoever wins it). Pixels
+    are computed only in tiles the bounds leave undecided (module docstring); ``None`` where that
+    would cost more than the full competition (the caller runs it). Arguments as
+    :func:`surviving_queries`."""
+    out = _decide(low, scores, out_hw, overlap_threshold, stats, max_share, with_map=True)
+    return None if out is None else (out[1], out[2], out[0])
+
+
+def _paste(canvas: Tensor, ty: Tensor, tx: Tensor, blocks: Tensor) -> None:
+    """Write ``blocks [P, TILE, TILE]`` into tiles ``(ty, tx)`` of ``canvas [nty·TILE, ntx·TILE]``."""
+    nty, ntx = canvas.shape[0] // TILE, canvas.shape[1] // TILE
+    canvas.view(nty, TILE, ntx, TILE).permute(0, 2, 1, 3)[ty, tx] = blocks
+
+
+def _decide(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_threshold: float, stats: dict | None,
+            max_share: float | None, with_map: bool):
+    """``(valid, winner, won_fg)`` (the last two ``None`` without ``with_map``), or ``None``
+    where the bounds leave too many pairs to verify."""
     n, h, w = low.shape
     if n == 0:
-        return torch.zeros(0, dtype=torch.bool, device=low.device)
+        empty = torch.zeros(tuple(out_hw), device=low.device)
+        return (torch.zeros(0, dtype=torch.bool, device=low.device),
+                empty.long() if with_map else None, empty.bool() if with_map else None)
     low = low.float()
     t = _Tiles(low, scores, out_hw)
     lo, hi = _tile_bounds(t.lp, t.nty, t.ntx)
@@ -272,10 +259,13 @@ def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], over
         # tiles would cost more than the full competition.
         if stats is not None:
             stats["full"] = True
-        if not fallback:
-            return None
-        up = F.interpolate(low[None], size=(STRIDE * h, STRIDE * w), mode="bilinear", align_corners=False)[0]
-        return compete(up[:, : t.oh, : t.ow], scores, overlap_threshold, overwrite=True)[2]
+        return None
+    winner = won_fg = None
+    if with_map:  # tile by tile: the one possible winner, foreground where its mask covers the tile
+        one = single.any(0)
+        winner = torch.where(one, single.to(torch.int8).argmax(0), 0).repeat_interleave(TILE, 0).repeat_interleave(
+            TILE, 1)
+        won_fg = (single & fg_all).any(0).repeat_interleave(TILE, 0).repeat_interleave(TILE, 1)
     if q.numel():
         competing = active[q, ty, tx] & contested[ty, tx]
         vals = t.logits(q, ty, tx, margin[q, ty, tx], competing)
@@ -288,6 +278,18 @@ def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], over
         wins = t.wins(vals[c], q[c], ty[c], tx[c])
         won.index_add_(0, q[c], wins.flatten(1).sum(1, dtype=torch.int32))
         final.index_add_(0, q[c], (wins & fg[c]).flatten(1).sum(1, dtype=torch.int32))
+        if with_map:
+            # a single possible winner whose border crosses the tile: its verified foreground
+            _paste(won_fg, ty[unc_single], tx[unc_single], fg[unc_single])
+            # contested tiles: each pixel's winner among the tile's competing pairs (one per pixel)
+            g = ty[c] * t.ntx + tx[c]
+            tiles, first = torch.unique(g, return_inverse=True)
+            block_q = torch.zeros((tiles.numel(), TILE, TILE), dtype=torch.long, device=low.device)
+            block_q.index_add_(0, first, wins.long() * q[c][:, None, None])
+            block_fg = torch.zeros((tiles.numel(), TILE, TILE), dtype=torch.int32, device=low.device)
+            block_fg.index_add_(0, first, (wins & fg[c]).to(torch.int32))
+            _paste(winner, tiles // t.ntx, tiles % t.ntx, block_q)
+            _paste(won_fg, tiles // t.ntx, tiles % t.ntx, block_fg > 0)
 
     # Background tiles add between 0 and all their pixels to each possible winner's won area;
     # only a query whose validity depends on them gets them counted, tile by tile.
@@ -306,4 +308,6 @@ def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], over
             stats["background_pairs"] = int(q2.numel())
     if stats is not None:
         stats["exact_tiles"] = t.exact_tiles
-    return valid
+    if with_map:
+        return valid, winner[: t.oh, : t.ow], won_fg[: t.oh, : t.ow]
+    return valid, None, None

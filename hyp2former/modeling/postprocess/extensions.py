@@ -15,8 +15,8 @@ mode that finds unknowns, without changing its hook.
   divided by ``log(K + 1)`` (in ``[0, 1]``), or ``leaf_distance``, the Lorentz distance of the
   query's embedding to the leaf proxy of its predicted class (needs the hyperbolic branch).
 
-:func:`select_queries` is the one place where the known selection, the rejection, the hook and
-the mask-quality term are composed (the model's inference and the exported post-processing).
+Both are options of the pipeline's unknown-mining stage (:class:`~.mining.UnknownMining`), which
+composes them with the hook.
 """
 
 from __future__ import annotations
@@ -26,9 +26,9 @@ import math
 import torch
 from torch import Tensor, nn
 
-from .panoptic_inference import PanopticInference, QuerySelection
+from .selection import QuerySelection
 
-__all__ = ["KnownRejection", "MaskQualityTerm", "build_mining_extensions", "mask_quality", "select_queries"]
+__all__ = ["KnownRejection", "MaskQualityTerm", "build_mining_extensions", "mask_quality"]
 
 
 def mask_quality(mask_logits: Tensor) -> Tensor:
@@ -111,26 +111,6 @@ class KnownRejection(nn.Module):
         rejected = known.keep & self.is_thing[labels] & (self.uncertainty(mask_cls, labels, distances)
                                                           > self.threshold)
         return QuerySelection(known.keep & ~rejected, known.labels, known.scores, known.rank, known.max_segments)
-
-
-def select_queries(panoptic_inference: PanopticInference, hook: nn.Module | None, rejection: KnownRejection | None,
-                   mask_term: MaskQualityTerm | None, pred_logits: Tensor, pred_masks: Tensor,
-                   distances: Tensor | None) -> tuple[QuerySelection, QuerySelection | None]:
-    """The known selection and the unknown selection of a batch (``[B, Q]`` each).
-
-    Args:
-        pred_logits: ``[B, Q, K+1]``; pred_masks: ``[B, Q, h, w]`` low-resolution mask logits;
-        distances: ``[B, Q, P]`` query-proxy distances, or ``None`` without the hyperbolic branch.
-    """
-    known = panoptic_inference.select_known(pred_logits)
-    if rejection is not None:
-        known = rejection(pred_logits, known, distances)
-    if hook is None:
-        return known, None
-    extra = hook(pred_logits, known.keep, distances)
-    if extra is not None and mask_term is not None:
-        extra = mask_term(extra, pred_masks)
-    return known, extra
 
 
 def build_mining_extensions(cfg, thing_ids: list[int], num_classes: int, hyperbolic_on: bool

@@ -1,9 +1,10 @@
-"""Unknown mining: panoptic inference hooks that add ``unknown`` segments (paper §3.2,
-supplementary "Semantic Unknown Mining").
+"""The inference hooks of the unknown-mining stage: which queries become ``unknown`` segments
+(paper §3.2, supplementary "Semantic Unknown Mining").
 
 A hook sees every query of a batch and returns the queries that enter the mask competition as
-``unknown``, with their competition scores (:class:`QuerySelection`, batched ``[B, Q]``). All
-hooks are vectorised over images, queries and proxies.
+``unknown``, with their competition scores (:class:`~.selection.QuerySelection`, batched
+``[B, Q]``); the registry's docstring states the call. All hooks are vectorised over images,
+queries and proxies.
 
 * ``closed``: plain Mask2Former, no unknowns.
 * ``all_remaining`` (the paper's ablation row 1): every query not kept as known is unknown.
@@ -31,8 +32,8 @@ import torch
 from detectron2.utils.registry import Registry
 from torch import Tensor, nn
 
-from ..hyperbolic.hierarchy import Hierarchy
-from .panoptic_inference import QuerySelection
+from ...hyperbolic.hierarchy import Hierarchy
+from .selection import QuerySelection
 
 __all__ = [
     "HYP2FORMER_INFERENCE_HOOK_REGISTRY",
@@ -46,9 +47,20 @@ __all__ = [
 HYP2FORMER_INFERENCE_HOOK_REGISTRY = Registry("HYP2FORMER_INFERENCE_HOOK")
 HYP2FORMER_INFERENCE_HOOK_REGISTRY.__doc__ = """
 Panoptic inference hooks, selected by ``MODEL.HYP2FORMER.MINING.MODE`` (the registered name).
-A hook is built as ``cls.from_config(cfg, hierarchy, unknown_id)`` and called as
-``hook(mask_cls [B, Q, K+1], known_keep [B, Q] bool, distances [B, Q, P] or None)``; it returns
-``None`` (no unknowns) or a :class:`QuerySelection` with ``[B, Q]`` fields.
+
+A hook is an ``nn.Module`` built as ``cls.from_config(cfg, hierarchy, unknown_id)`` (``hierarchy``:
+the hyperbolic branch's :class:`~hyp2former.hyperbolic.Hierarchy` or ``None``; ``unknown_id``:
+the contiguous id of ``unknown``) with a class attribute ``needs_distances`` (bool). It is called
+once per batch, after the known selection, as
+
+    hook(mask_cls [B, Q, K+1] logits, known_keep [B, Q] bool, distances [B, Q, P] or None)
+
+and returns ``None`` (no unknowns) or a :class:`~hyp2former.modeling.postprocess.QuerySelection`
+with ``[B, Q]`` fields: ``keep`` (the queries that enter the mask competition as unknown; they
+override the known selection where both keep a query), ``labels`` (``unknown_id``), ``scores``
+(their competition scores, in ``[0, 1]``) and, to have the pipeline's cap stage keep only the
+``max_segments`` of them with the highest ``rank`` among those that win a segment, ``rank`` and
+``max_segments``. The hook computes on the batch; it never sees masks at output resolution.
 """
 
 DIV_EPS = 1e-6  # ε of D_i = (d2 - d1) / (σ_i + ε)

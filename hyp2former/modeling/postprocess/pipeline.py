@@ -1,0 +1,245 @@
+"""The post-processing pipeline: one object from the decoder's outputs to the panoptic,
+semantic and instance outputs, with the unknown-mining hook at its centre.
+
+Stages, in order (each a public method, so that experiments, diagnostics and benchmarks run or
+time them one by one):
+
+1. :meth:`PostProcessor.select_known` — the known selection: queries whose best class is not
+   no-object and whose score exceeds ``object_mask_threshold`` (Mask2Former).
+2. :meth:`PostProcessor.select` — the unknown-mining stage (:class:`~.mining.UnknownMining`):
+   the registered inference hook (``closed``, ``all_remaining``, ``hierarchy``) with its two
+   opt-in options (known-side rejection before it, the mask-quality term after it), on the batch.
+3. :meth:`PostProcessor.cap` — ``TOP_K_SCOPE segments`` only: of the unknown queries that would
+   win a segment, the ``K`` of highest ``s`` (:mod:`.cap`).
+4. :meth:`PostProcessor.panoptic` — the mask competition and merge at output resolution
+   (:mod:`.merge`, :mod:`.competition`).
+5. :meth:`PostProcessor.forward` — per image, the panoptic output and, when on, the semantic and
+   instance outputs (:mod:`.outputs`), the query-proxy distances and the mining diagnostics.
+
+:meth:`PostProcessor.dense` is the same computation at fixed shapes for one image (the exported
+post-processing graph). Nothing here calls back into the meta-architecture: the network's
+outputs and the query-proxy distances come in as tensors.
+"""
+
+from __future__ import annotations
+
+import torch
+from detectron2.config import configurable
+from torch import Tensor, nn
+
+from .cap import cap_unknowns
+from .hooks import HierarchyMining
+from .masks import ROUTES, ImageMasks
+from .merge import merge_dense, merge_segments
+from .mining import UnknownMining
+from .outputs import instance_output, semantic_output
+from .resize import masks_at_output
+from .selection import QuerySelection
+
+__all__ = ["PostProcessor"]
+
+
+class PostProcessor(nn.Module):
+    """Hyp2Former's inference after the network.
+
+    Args:
+        num_classes: ``K`` known classes; logits have ``K + 1`` entries (no-object last).
+        thing_ids: contiguous ids of thing classes (``unknown_id``, if set, is a thing too).
+        object_mask_threshold: min known-class score of a kept query.
+        overlap_threshold: min won area / original area of a segment.
+        unknown_id: contiguous id of the ``unknown`` class, ``None`` in closed mode.
+        mining: the unknown-mining stage (``None``: no hook, closed mode).
+        diagnostics_scorer: a ``HierarchyMining`` whose ``scores`` rank the candidates in the
+            mining diagnostics (any mining mode; ``None``: no score).
+        mining_diagnostics: :meth:`forward` also returns ``mining_candidates`` per image.
+        semantic_on, panoptic_on, instance_on: which outputs :meth:`forward` returns.
+        test_topk_per_image: instances kept per image by the instance output.
+        low_resolution_cap: let the cap stage decide from the low-resolution masks where that
+            is exact and cheaper (``False``: always at output resolution; the same answer).
+        competition_route: how the mask competition reaches output resolution
+            (:class:`~.masks.ImageMasks`: ``auto``, ``bands`` or ``whole``; the same answer).
+    """
+
+    @configurable
+    def __init__(self, *, num_classes: int, thing_ids: list[int], object_mask_threshold: float = 0.8,
+                 overlap_threshold: float = 0.8, unknown_id: int | None = None, mining: UnknownMining | None = None,
+                 diagnostics_scorer: HierarchyMining | None = None, mining_diagnostics: bool = False,
+                 semantic_on: bool = False, panoptic_on: bool = True, instance_on: bool = False,
+                 test_topk_per_image: int = 100, low_resolution_cap: bool = True,
+                 competition_route: str = "auto") -> None:
+        super().__init__()
+        if not 0.0 <= object_mask_threshold <= 1.0:
+            raise ValueError(f"object_mask_threshold must be in [0, 1], got {object_mask_threshold}")
+        if not 0.0 <= overlap_threshold <= 1.0:
+            raise ValueError(f"overlap_threshold must be in [0, 1], got {overlap_threshold}")
+        if unknown_id is not None and unknown_id == num_classes:
+            raise ValueError(f"unknown_id must differ from the no-object index {num_classes}")
+        bad = [t for t in thing_ids if not 0 <= t < num_classes]
+        if bad:
+            raise ValueError(f"thing_ids {bad} outside [0, {num_classes})")
+        self.num_classes = num_classes
+        self.object_mask_threshold = object_mask_threshold
+        self.overlap_threshold = overlap_threshold
+        self.unknown_id = unknown_id
+        n_ids = max(num_classes, (unknown_id or 0)) + 1
+        is_thing = torch.zeros(n_ids, dtype=torch.bool)
+        is_thing[list(thing_ids)] = True
+        if unknown_id is not None:
+            is_thing[unknown_id] = True
+        self.register_buffer("is_thing", is_thing, persistent=False)
+        self.mining = mining if mining is not None else UnknownMining()
+        self.diagnostics_scorer = diagnostics_scorer
+        self.mining_diagnostics = mining_diagnostics
+        self.semantic_on, self.panoptic_on, self.instance_on = semantic_on, panoptic_on, instance_on
+        self.test_topk_per_image = test_topk_per_image
+        self.low_resolution_cap = low_resolution_cap
+        if competition_route not in ROUTES:
+            raise ValueError(f"competition_route must be one of {ROUTES}, got {competition_route!r}")
+        self.competition_route = competition_route
+
+    @classmethod
+    def from_config(cls, cfg, hierarchy=None, thing_ids: list[int] | None = None,
+                    unknown_id: int | None = None) -> dict:
+        """From ``MODEL.MASK_FORMER.TEST.*`` and ``MODEL.HYP2FORMER.MINING.*``; ``hierarchy``:
+        the hyperbolic branch's (``None`` without it); ``thing_ids``: default every class;
+        ``unknown_id``: ``None`` in closed mode."""
+        mf, mi = cfg.MODEL.MASK_FORMER, cfg.MODEL.HYP2FORMER.MINING
+        num_classes = cfg.MODEL.SEM_SEG_HEAD.NUM_CLASSES
+        thing_ids = list(range(num_classes)) if thing_ids is None else list(thing_ids)
+        mining = UnknownMining.from_config(cfg, hierarchy, unknown_id, thing_ids)
+        scorer = None
+        if mi.DIAGNOSTICS and hierarchy is not None:
+            scorer = mining.hook if isinstance(mining.hook, HierarchyMining) else HierarchyMining.from_config(
+                cfg, hierarchy, num_classes + 1 if unknown_id is None else unknown_id)
+        return {
+            "num_classes": num_classes, "thing_ids": thing_ids,
+            "object_mask_threshold": mf.TEST.OBJECT_MASK_THRESHOLD, "overlap_threshold": mf.TEST.OVERLAP_THRESHOLD,
+            "unknown_id": unknown_id, "mining": mining, "diagnostics_scorer": scorer,
+            "mining_diagnostics": bool(mi.DIAGNOSTICS), "semantic_on": mf.TEST.SEMANTIC_ON,
+            "panoptic_on": mf.TEST.PANOPTIC_ON, "instance_on": mf.TEST.INSTANCE_ON,
+            "test_topk_per_image": cfg.TEST.DETECTIONS_PER_IMAGE,
+        }
+
+    # -- stage 1 and 2: selections, on a batch ---------------------------------------------------
+
+    def select_known(self, mask_cls: Tensor) -> QuerySelection:
+        """``mask_cls`` ``[..., Q, K+1]`` logits -> the known queries kept by the threshold."""
+        scores, labels = mask_cls.float().softmax(-1).max(-1)
+        keep = labels.ne(self.num_classes) & (scores > self.object_mask_threshold)
+        return QuerySelection(keep, labels, scores)
+
+    def select(self, pred_logits: Tensor, pred_masks: Tensor,
+               distances: Tensor | None) -> tuple[QuerySelection, QuerySelection | None]:
+        """The known and the unknown selection of a batch (``[B, Q]`` each; unknown ``None``
+        without unknowns): :meth:`select_known`, then the unknown-mining stage.
+
+        Args:
+            pred_logits: ``[B, Q, K+1]``; pred_masks: ``[B, Q, h, w]`` low-resolution mask logits;
+            distances: ``[B, Q, P]`` query-proxy distances, or ``None`` without the hyperbolic branch.
+        """
+        return self.mining(pred_logits, self.select_known(pred_logits), pred_masks, distances)
+
+    # -- stage 3 and 4: one image ------------------------------------------------------------------
+
+    def image_masks(self, low: Tensor, padded_hw: tuple[int, int], image_hw: tuple[int, int],
+                    out_hw: tuple[int, int]) -> ImageMasks:
+        """One image's masks ``low [Q, h, w]`` with the sizes that take them to the output."""
+        return ImageMasks(low, tuple(padded_hw), tuple(image_hw), tuple(out_hw), route=self.competition_route)
+
+    def cap(self, masks: ImageMasks, known: QuerySelection, unknown: QuerySelection, stats: dict | None = None
+            ) -> tuple[QuerySelection, tuple[Tensor, Tensor, Tensor] | None]:
+        """Stage 3: the unknown selection with its ``max_segments`` applied (:func:`~.cap.cap_unknowns`)."""
+        return cap_unknowns(masks, known, unknown, self.overlap_threshold, self.low_resolution_cap, stats)
+
+    def merge(self, masks: ImageMasks, known: QuerySelection, unknown: QuerySelection | None,
+              competition: tuple[Tensor, Tensor, Tensor] | None = None) -> tuple[Tensor, list[dict]]:
+        """Stage 4: the mask competition and merge (:func:`~.merge.merge_segments`)."""
+        return merge_segments(masks, known, unknown, self.is_thing, self.overlap_threshold, self.unknown_id,
+                              competition)
+
+    def panoptic(self, masks: ImageMasks, known: QuerySelection,
+                 unknown: QuerySelection | None) -> tuple[Tensor, list[dict]]:
+        """Stages 3 and 4 of one image: ``panoptic_seg [H, W]`` int32 and ``segments_info``
+        (:func:`~.merge.merge_segments`)."""
+        competition = None
+        if unknown is not None and unknown.max_segments is not None:
+            unknown, competition = self.cap(masks, known, unknown)
+        return self.merge(masks, known, unknown, competition)
+
+    # -- stage 5: the outputs ------------------------------------------------------------------
+
+    def forward(self, pred_logits: Tensor, pred_masks: Tensor, distances: Tensor | None,
+                padded_hw: tuple[int, int], image_sizes: list[tuple[int, int]],
+                out_sizes: list[tuple[int, int]]) -> list[dict]:
+        """Per-image outputs of a batch.
+
+        Args:
+            pred_logits: ``[B, Q, K+1]`` class logits; pred_masks: ``[B, Q, h, w]`` mask logits.
+            distances: ``[B, Q, P]`` query-proxy distances, or ``None``.
+            padded_hw: the padded batch's size; image_sizes: each image's size inside it;
+            out_sizes: each image's output size.
+
+        Returns:
+            Per image a dict with ``panoptic_seg`` ``(Tensor[H, W] int32, segments_info)`` and,
+            when on, ``sem_seg`` ``[K(+2), H, W]``, ``instances``, ``proxy_distances [Q, P]``
+            (``segments_info``'s ``query`` indexes it) and ``mining_candidates``
+            (:meth:`candidates`). Masks are upsampled for all queries only when the semantic or
+            instance output is on; the panoptic output alone upsamples the competing queries.
+        """
+        known, unknown = self.select(pred_logits, pred_masks, distances)
+        all_masks = self.semantic_on or self.instance_on
+        results = []
+        for b, (image_hw, out_hw) in enumerate(zip(image_sizes, out_sizes)):
+            masks = self.image_masks(pred_masks[b], padded_hw, image_hw, out_hw)
+            if all_masks:
+                masks.full = masks.at_output()
+            known_b = known.image(b)
+            unknown_b = None if unknown is None else unknown.image(b)
+            res: dict = {}
+            if self.panoptic_on:
+                res["panoptic_seg"] = self.panoptic(masks, known_b, unknown_b)
+                if unknown_b is not None:
+                    # Semantic and instance outputs show the unknown queries that won a segment.
+                    segs = torch.tensor([s["query"] for s in res["panoptic_seg"][1]], dtype=torch.long,
+                                        device=unknown_b.keep.device)
+                    unknown_b = unknown_b.only(segs[unknown_b.keep[segs]])
+            if self.semantic_on:
+                res["sem_seg"] = semantic_output(pred_logits[b], masks.full, unknown_b)
+            if self.instance_on:
+                res["instances"] = instance_output(pred_logits[b], masks.full, self.is_thing,
+                                                   self.test_topk_per_image, unknown_b)
+            if distances is not None:
+                res["proxy_distances"] = distances[b]  # [Q, P]; segments_info's "query" indexes it
+            if self.mining_diagnostics:
+                res["mining_candidates"] = self.candidates(masks, known_b, None if distances is None else distances[b])
+            results.append(res)
+        return results
+
+    def candidates(self, masks: ImageMasks, known: QuerySelection, distances: Tensor | None) -> dict:
+        """The queries not kept as known (every mining mode's candidates) of one image:
+        ``queries [N]``, binary ``masks [N, H, W]`` (output resolution), ``s [N]`` and
+        ``consistent [N]`` from the diagnostics scorer (``None`` without one)."""
+        q = (~known.keep).nonzero().squeeze(1)
+        if q.numel():
+            binary = masks.at_output(q) > 0
+        else:
+            binary = torch.zeros((0, 1, 1), dtype=torch.bool, device=masks.low.device)
+        s = consistent = None
+        if self.diagnostics_scorer is not None and distances is not None:
+            s_all, cons_all, _, _ = self.diagnostics_scorer.scores(distances)
+            s, consistent = s_all[q], cons_all[q]
+        return {"queries": q, "masks": binary, "s": s, "consistent": consistent}
+
+    # -- the exported post-processing ----------------------------------------------------------
+
+    def dense(self, pred_logits: Tensor, pred_masks: Tensor, distances: Tensor | None, padded_hw: tuple[int, int],
+              image_hw: tuple[int, int], out_hw: tuple[int, int]) -> tuple[Tensor, ...]:
+        """The panoptic output of one image at fixed shapes (no data-dependent shapes or branches):
+        ``pred_logits [1, Q, K+1]``, ``pred_masks [1, Q, h, w]``, ``distances [1, Q, P]`` or
+        ``None`` -> ``panoptic [H_out, W_out]`` int32 and per query ``[Q]`` ``first``,
+        ``category``, ``isthing``, ``score``, ``area`` (:func:`~.merge.merge_dense`). The same
+        segments as :meth:`forward`."""
+        masks = masks_at_output(pred_masks[0], padded_hw, image_hw, out_hw, always_resize=True)
+        known, unknown = self.select(pred_logits, pred_masks, distances)  # [1, Q]
+        return merge_dense(masks, known.image(0), None if unknown is None else unknown.image(0), self.is_thing,
+                           self.overlap_threshold)
