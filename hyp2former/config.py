@@ -156,8 +156,9 @@ def add_hyp2former_config(cfg: CN) -> CN:
     mi = _subnode(h, "MINING")
     d(mi, "MODE", "closed", "panoptic inference hook: closed | all_remaining | hierarchy")
     d(mi, "TOP_K", 0, "unknowns per image at most (hierarchy mode); 0 = ceil(Q / 10)")
-    d(mi, "TOP_K_SCOPE", "segments", "what K counts: 'segments' (top-K of the candidates that win a segment "
-      "in the mask competition) or 'queries' (top-K candidates enter the competition)")
+    # The paper's rule by default: chosen on shapes_ow val_open_tune against 'segments' (docs/tradeoff/).
+    d(mi, "TOP_K_SCOPE", "queries", "what K counts: 'queries' (the top-K candidates enter the mask competition, "
+      "the paper's rule) or 'segments' (top-K of the candidates that win a segment in it)")
     d(mi, "BETA", 4.0, "weight of S_hier in s = S_div + beta * S_hier (COCO 4, Cityscapes 1)")
     d(mi, "LEVEL_SCORES", [2.0, 4.0, 2.0], "a_l of S_hier for levels 0..L-2 (H4: 2, 4, 2)")
     d(mi, "DIV_WEIGHTS", [2.0, 3.0, 3.0, 0.5], "w_i of S_div: object subtree, then levels 0..L-2")

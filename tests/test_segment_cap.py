@@ -139,7 +139,8 @@ def test_the_model_gives_the_same_panoptic_result_by_both_routes_and_without_can
     import hyp2former
     from hyp2former.modeling.postprocess import QuerySelection, segment_cap
 
-    cfg = hyp2former.load_config("zoo://shapes_ow/hyp2former_mnv2")
+    cfg = hyp2former.load_config("zoo://shapes_ow/hyp2former_mnv2",
+                                 ["MODEL.HYP2FORMER.MINING.TOP_K_SCOPE", "segments"])  # the cap runs
     model = build_model(cfg).eval()
     hyp2former.model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
     image = hyp2former.build_mapper(cfg, False)(DatasetCatalog.get("shapes_ow_first32_val_open")[0])

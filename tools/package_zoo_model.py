@@ -4,7 +4,8 @@
     python tools/package_zoo_model.py --run output/shapes_ow/mask2former_mnv2 \
         --name shapes_ow/mask2former_mnv2 --command "python tools/train_net.py --config-file ..." \
         --mode all_remaining --threshold-record docs/paper_tables/tuning/zoo_..._object_threshold.json \
-        [--top-k-record docs/paper_tables/tuning/zoo_..._top_k.json] [--threads 1 --concurrent-runs 2] \
+        [--top-k-record docs/paper_tables/tuning/zoo_..._top_k.json | --scope-record docs/tradeoff/scope_choice.json]
+        [--threads 1 --concurrent-runs 2] \
         [--test-datasets shapes_ow_val_closed]
     python tools/package_zoo_model.py --name NAME --settings-only --mode ... --threshold-record ...
 
@@ -55,6 +56,8 @@ def main() -> int:
                     help="the mining mode the model ships with")
     ap.add_argument("--threshold-record", help="tools/tune_mining.py record of the object threshold")
     ap.add_argument("--top-k-record", help="tools/tune_mining.py record of K (hierarchy mode)")
+    ap.add_argument("--scope-record", help="tools/tradeoff.py's scope_choice.json: MINING.TOP_K_SCOPE and its K "
+                                           "(hierarchy mode; instead of --top-k-record)")
     ap.add_argument("--hardware", default="",
                     help="the training machine (default: this machine's cores and CPU model, for packaging "
                          "on the machine that trained)")
@@ -69,7 +72,7 @@ def main() -> int:
     from hyp2former.model_zoo.settings import settings_from_records, write_zoo_config
 
     dest = ZOO / args.name.replace("/", "__")
-    settings = settings_from_records(args.mode, args.threshold_record, args.top_k_record)
+    settings = settings_from_records(args.mode, args.threshold_record, args.top_k_record, args.scope_record)
     if args.settings_only:
         cfg = hyp2former.load_config(str(dest / "config.yaml"))
         write_zoo_config(cfg, dest / "config.yaml", args.name, settings)

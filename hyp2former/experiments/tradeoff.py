@@ -253,8 +253,19 @@ def scope_choice(result: dict, model: str, per_image: dict[str, dict], resamples
 
 
 def _write(out_dir: Path, result: dict) -> None:
-    """``tradeoff.json``, ``frontier.png`` and ``tradeoff.md`` of ``result``."""
+    """``tradeoff.json``, ``frontier.png``, ``tradeoff.md`` and, with both scopes' rows,
+    ``scope_choice.json`` (the K rule's record, which ``tools/package_zoo_model.py
+    --scope-record`` ships) of ``result``."""
     (out_dir / "tradeoff.json").write_text(jsonio.dumps(result, indent=2))
+    sc = result.get("scope_choice")
+    if sc:
+        chosen = sc["chosen"][sc["decision"]]
+        record = {"dataset": result["tuning_split"], "model": result["models"]["hyp2former"],
+                  "chosen": {"top_k_scope": sc["decision"], "top_k": chosen["top_k"],
+                             "object_mask_threshold": chosen["object_threshold"]},
+                  "rule": sc["rule"], "per_scope": sc["chosen"], "tuning": sc["tuning"], "report": sc["report"],
+                  "made_by": "python tools/tradeoff.py (docs/tradeoff/tradeoff.md)"}
+        (out_dir / "scope_choice.json").write_text(jsonio.dumps(record, indent=2))
     plot(result, out_dir / "frontier.png")
     (out_dir / "tradeoff.md").write_text(markdown(result))
 

@@ -45,14 +45,27 @@ TABLE5 = (
 STORED_TABLES = REPO / "docs" / "paper_tables" / "tables.json"
 
 
-def table5_rows(hyp_model: str) -> list[dict]:
-    """Table 5's rows: the paper's three, and hierarchy mining with the K of the model's config
-    when it is not the paper's (a zoo config's K was chosen on val_open_tune)."""
-    rows = [dict(r) for r in TABLE5]
-    k = int(owp.model_config(hyp_model).MODEL.HYP2FORMER.MINING.TOP_K)
+SCOPE_RECORD = REPO / "docs" / "tradeoff" / "scope_choice.json"
+
+
+def table5_rows(hyp_model: str, scope_record: Path = SCOPE_RECORD) -> list[dict]:
+    """Table 5's rows: the paper's three (hierarchy mining with the config's K scope), hierarchy
+    mining with the K of the model's config when it is not the paper's (a zoo config's K was
+    chosen on val_open_tune), and the other K scope at its own K chosen there (``scope_record``,
+    ``tools/tradeoff.py``'s, when it exists)."""
+    mining = owp.model_config(hyp_model).MODEL.HYP2FORMER.MINING
+    k, scope = int(mining.TOP_K), str(mining.TOP_K_SCOPE)
+    rows = [dict(r, scope=scope) if r["mining"] == "hierarchy" else dict(r) for r in TABLE5]
     if k != PAPER_K:
         rows.append({"row": f"hierarchy, hierarchy mining, K = {k} (the config's)", "model": "hyp2former",
-                     "hierarchy": True, "mining": "hierarchy", "top_k": k})
+                     "hierarchy": True, "mining": "hierarchy", "top_k": k, "scope": scope})
+    if Path(scope_record).is_file():
+        per_scope = json.loads(Path(scope_record).read_text())["per_scope"]
+        for other, chosen in per_scope.items():
+            if other != scope:
+                rows.append({"row": f"hierarchy, hierarchy mining, K counts {other}, K = {chosen['top_k']} (chosen "
+                                    "for it on val_open_tune)", "model": "hyp2former", "hierarchy": True,
+                             "mining": "hierarchy", "top_k": int(chosen["top_k"]), "scope": other})
     return rows
 
 
@@ -132,10 +145,11 @@ def split_task(role: str, name: str, split: str, specs: list[dict], threads: int
         print(f"[demo] {name}: val_closed PQ {closed['metrics']['PQ']:.1f}, PQ_th {closed['metrics']['PQ_th']:.1f}, "
               f"PQ_st {closed['metrics']['PQ_st']:.1f}", flush=True)
     for spec in specs:
-        k = spec.get("top_k")
-        what = f"{role}, {spec['mining']}{'' if k is None else f' K={k}'}, {short}"
-        out["passes"].append(stages.run(what, n, lambda m=spec["mining"], k=k: owp.evaluate(
-            name, m, split, top_k=k, diagnostics=split == OPEN, loader_workers=workers)))
+        k, scope = spec.get("top_k"), spec.get("scope")
+        what = f"{role}, {spec['mining']}{'' if k is None else f' K={k}'}{'' if scope is None else f' ({scope})'}, " \
+               f"{short}"
+        out["passes"].append(stages.run(what, n, lambda m=spec["mining"], k=k, sc=scope: owp.evaluate(
+            name, m, split, top_k=k, scope=sc, diagnostics=split == OPEN, loader_workers=workers)))
     if pictures_dir:
         out["pictures"] = stages.run(f"pictures ({role}, hierarchy mining, val_open)", num_vis,
                                      lambda: pictures(Path(pictures_dir), name, num_vis))
@@ -236,6 +250,8 @@ def markdown(s: dict) -> str:
     for r in s["table5"]:
         k = r.get("top_k")
         mining = r["mining"] if k is None else f"{r['mining']}, K = {'ceil(Q/10)' if k == PAPER_K else k}"
+        if r.get("scope"):
+            mining += f" ({r['scope']})"
         iv = r.get("intervals") or {}
         cell = {k: owp.format_interval(r[k], iv.get(k), 2 if k == "delta_PQ" else 1)
                 for k in ("PQ_unk", "PQ_unk_within", "PQ_unk_outside", "SQ_unk", "RQ_unk", "PQ_known",

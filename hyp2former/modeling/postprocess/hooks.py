@@ -10,13 +10,13 @@ queries and proxies.
 * ``all_remaining`` (the paper's ablation row 1): every query not kept as known is unknown.
 * ``hierarchy`` (the full method): among the queries not kept as known, those whose nearest
   proxy (root excluded) lies in the ``object`` subtree are scored
-  ``s(e) = S_div(e) + β·S_hier(e)``; the top ``K`` per image become unknown. ``K`` counts
-  segments by default (``MINING.TOP_K_SCOPE = segments``): all object-consistent candidates
-  enter the mask competition and the ``K`` survivors with the highest ``s`` stay, because a
-  Mask2Former decoder spends many unmatched queries on duplicates of one object (on
-  ``shapes_ow`` val_closed, a training-distribution split, 47 % of the candidates have half of
-  their mask on a kept known segment); ``queries`` sends only the top ``K`` queries into the
-  competition.
+  ``s(e) = S_div(e) + β·S_hier(e)``; the top ``K`` per image become unknown. By default
+  (``MINING.TOP_K_SCOPE = queries``, the paper's rule) the top ``K`` candidates enter the mask
+  competition, whatever it then keeps; ``segments`` makes ``K`` count segments instead: all
+  object-consistent candidates enter a first competition and the ``K`` survivors with the
+  highest ``s`` stay, so that duplicate queries of one object (a Mask2Former decoder spends many
+  unmatched queries on them) do not use up the slots. ``docs/tradeoff/`` compares the two on
+  ``shapes_ow``, each at its own K chosen on ``val_open_tune``.
 
 Competition score of an unknown query (``MINING.UNKNOWN_SCORE``): ``"objectness"`` (default)
 = ``1 - p(no-object)``, the classifier's belief that the query is a real segment of *some*
@@ -137,11 +137,11 @@ class HierarchyMining(nn.Module):
         beta: weight of ``S_hier`` (COCO 4, Cityscapes 1).
         top_k: unknowns per image at most.
         unknown_score: competition score, see the module docstring.
-        top_k_scope: ``"segments"`` (default): every object-consistent candidate enters the
-            mask competition and, of those that win a segment, the ``top_k`` with the highest
-            ``s`` stay (duplicate queries of one object, or of a known segment, do not use up
-            the K slots); ``"queries"``: the ``top_k`` candidates by ``s`` enter the
-            competition (the paper's wording, whatever the competition then keeps).
+        top_k_scope: ``"queries"`` (default, the paper's rule): the ``top_k`` candidates by
+            ``s`` enter the competition, whatever it then keeps; ``"segments"``: every
+            object-consistent candidate enters the mask competition and, of those that win a
+            segment, the ``top_k`` with the highest ``s`` stay (duplicate queries of one object,
+            or of a known segment, do not use up the K slots).
     """
 
     needs_distances = True
@@ -156,7 +156,7 @@ class HierarchyMining(nn.Module):
         beta: float,
         top_k: int,
         unknown_score: str | float = "objectness",
-        top_k_scope: str = "segments",
+        top_k_scope: str = "queries",
     ) -> None:
         super().__init__()
         n_levels = hierarchy.depth - 1  # the root level is excluded

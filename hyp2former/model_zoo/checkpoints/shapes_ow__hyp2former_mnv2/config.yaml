@@ -2,7 +2,8 @@
 # val_open_tune (never on val_open or val_closed):
 #   MODEL.HYP2FORMER.MINING.MODE: 'hierarchy' (the model's open-set mode)
 #   MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD: 0.7 (docs/paper_tables_long/tuning/zoo_hyp2former_mnv2_object_threshold.json)
-#   MODEL.HYP2FORMER.MINING.TOP_K: 6 (docs/paper_tables_long/tuning/zoo_hyp2former_mnv2_top_k.json)
+#   MODEL.HYP2FORMER.MINING.TOP_K_SCOPE: 'queries' (docs/tradeoff/scope_choice.json)
+#   MODEL.HYP2FORMER.MINING.TOP_K: 10 (docs/tradeoff/scope_choice.json)
 CUDNN_BENCHMARK: false
 DATALOADER:
   ASPECT_RATIO_GROUPING: true
@@ -15,6 +16,7 @@ DATASETS:
   PRECOMPUTED_PROPOSAL_TOPK_TRAIN: 2000
   PROPOSAL_FILES_TEST: []
   PROPOSAL_FILES_TRAIN: []
+  REGISTER: []
   TEST:
   - shapes_ow_val_closed
   TRAIN:
@@ -109,8 +111,8 @@ MODEL:
         MIN_SCORE: 0.0
         POWER: 0.0
       MODE: hierarchy
-      TOP_K: 6
-      TOP_K_SCOPE: segments
+      TOP_K: 10
+      TOP_K_SCOPE: queries
       UNKNOWN_SCORE: null
     PARAM_GROUP:
       LR_MULTIPLIER: 100.0
@@ -405,6 +407,10 @@ TEST:
     - 1000
     - 1100
     - 1200
+  BOOTSTRAP:
+    CI: 0.95
+    RESAMPLES: 0
+    SEED: 0
   DETECTIONS_PER_IMAGE: 100
   EVAL_PERIOD: 2500
   EXPECTED_RESULTS: []
