@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 import torch
+from bench_cost_curves import PARTS, staged
 from detectron2.modeling import build_model
 
 import hyp2former
@@ -144,6 +145,8 @@ def bench_e2e(name: str, reps: int) -> dict:
                     "closed_bands": (closed, scope, True, "bands"), "hierarchy_bands": (hier, scope, True, "bands"),
                     "closed_whole": (closed, scope, True, "whole"), "hierarchy_whole": (hier, scope, True, "whole")}
         post: dict[str, list[float]] = {k: [] for k in variants}
+        parts_closed: list[dict] = []
+        parts_hier: list[dict] = []
         for i in range(reps + 2):
             t0 = time.perf_counter()
             outputs = model.network_outputs(images)
@@ -157,6 +160,12 @@ def bench_e2e(name: str, reps: int) -> dict:
                     model.inference([image], images, outputs)
                     if i >= 2:
                         post[variant].append(time.perf_counter() - t0)
+                pp.low_resolution_cap, pp.competition_route = True, "auto"
+                for hook, store in ((closed, parts_closed), (hier, parts_hier)):  # the shipped route by stages
+                    pp.mining.hook, hier.top_k_scope = hook, scope
+                    t, _ = staged(model, [image], images, outputs)
+                    if i >= 2:
+                        store.append(t)
         pp.mining.hook, hier.top_k_scope, pp.low_resolution_cap, pp.competition_route = hier, scope, True, "auto"
     mc, mh = statistics.median(tc), statistics.median(th)
     f = statistics.median(fwd)
@@ -167,7 +176,10 @@ def bench_e2e(name: str, reps: int) -> dict:
             "hierarchy_s": round(mh, 4), "ratio": round(mh / mc, 4), "ratio_paired": round(paired, 4),
             "forward_s": round(f, 4), **{f"post_{k}_ms": round(1e3 * v, 3) for k, v in ms.items()},
             **{f"ratio_parts{'' if k == 'hierarchy' else '_' + k}": round((f + v) / (f + c), 4)
-               for k, v in ms.items() if k in ("hierarchy", "other_scope", "full_cap")}}
+               for k, v in ms.items() if k in ("hierarchy", "other_scope", "full_cap")},
+            # the shipped route's stages (ms): closed mode and hierarchy mining
+            "parts_closed_ms": {k: round(1e3 * statistics.median(t[k] for t in parts_closed), 3) for k in PARTS},
+            "parts_hierarchy_ms": {k: round(1e3 * statistics.median(t[k] for t in parts_hier), 3) for k in PARTS}}
 
 
 def main() -> int:
@@ -199,6 +211,9 @@ def main() -> int:
               f"{r['ratio_parts_full_cap']:>6.3f} | "
               f"{r['post_closed_bands_ms']:>12.2f} {r['post_hierarchy_bands_ms']:>10.2f} "
               f"{r['post_closed_whole_ms']:>12.2f} {r['post_hierarchy_whole_ms']:>10.2f}")
+    print("the shipped route by stages, ms (closed -> hierarchy): " + "; ".join(
+        f"{r['name']}: " + ", ".join(f"{p} {r['parts_closed_ms'][p]:.2f} -> {r['parts_hierarchy_ms'][p]:.2f}"
+                                     for p in PARTS) for r in rows))
     write_json(args.json, {"hook": hook, "cases": rows})
     return 0
 

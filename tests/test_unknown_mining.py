@@ -167,7 +167,7 @@ def test_panoptic_alone_upsamples_only_competing_queries_with_the_same_result(ti
     with torch.no_grad():
         model.postprocess.object_mask_threshold = 0.1
         alone = model(inputs)[0]["panoptic_seg"]
-        model.semantic_on = True  # now every query's mask is upsampled
+        model.postprocess.semantic_on = True  # now every query's mask is upsampled
         full = model(inputs)[0]["panoptic_seg"]
     assert len(full[1]) > 0 and alone[0].shape == (90, 78)
     assert torch.equal(alone[0], full[0])

@@ -49,23 +49,23 @@ SCOPE_RECORD = REPO / "docs" / "tradeoff" / "scope_choice.json"
 
 
 def table5_rows(hyp_model: str, scope_record: Path = SCOPE_RECORD) -> list[dict]:
-    """Table 5's rows: the paper's three (hierarchy mining with the config's K scope), hierarchy
-    mining with the K of the model's config when it is not the paper's (a zoo config's K was
-    chosen on val_open_tune), and the other K scope at its own K chosen there (``scope_record``,
-    ``tools/tradeoff.py``'s, when it exists)."""
+    """Table 5's rows: the paper's three (hierarchy mining with the config's K scope), the other
+    K scope at its own K chosen on val_open_tune (``scope_record``, ``tools/tradeoff.py``'s, when
+    it was made for this model), and last hierarchy mining with the K of the model's config when
+    it is not the paper's (a zoo config's K was chosen on val_open_tune)."""
     mining = owp.model_config(hyp_model).MODEL.HYP2FORMER.MINING
     k, scope = int(mining.TOP_K), str(mining.TOP_K_SCOPE)
     rows = [dict(r, scope=scope) if r["mining"] == "hierarchy" else dict(r) for r in TABLE5]
-    if k != PAPER_K:
-        rows.append({"row": f"hierarchy, hierarchy mining, K = {k} (the config's)", "model": "hyp2former",
-                     "hierarchy": True, "mining": "hierarchy", "top_k": k, "scope": scope})
-    if Path(scope_record).is_file():
-        per_scope = json.loads(Path(scope_record).read_text())["per_scope"]
-        for other, chosen in per_scope.items():
+    record = json.loads(Path(scope_record).read_text()) if Path(scope_record).is_file() else {}
+    if record.get("model") == hyp_model:  # the record's K per scope was chosen for this model
+        for other, chosen in record["per_scope"].items():
             if other != scope:
                 rows.append({"row": f"hierarchy, hierarchy mining, K counts {other}, K = {chosen['top_k']} (chosen "
                                     "for it on val_open_tune)", "model": "hyp2former", "hierarchy": True,
                              "mining": "hierarchy", "top_k": int(chosen["top_k"]), "scope": other})
+    if k != PAPER_K:
+        rows.append({"row": f"hierarchy, hierarchy mining, K = {k} (the config's)", "model": "hyp2former",
+                     "hierarchy": True, "mining": "hierarchy", "top_k": k, "scope": scope})
     return rows
 
 

@@ -27,6 +27,9 @@ STRIDE = 4  # padded input pixels per low-resolution mask pixel
 # Upsampled values per band (N masks x band rows x width): the band's logits, foreground and
 # weighted values stay in the cache (4 MiB of float32); measured in benchmarks/bench_mining.py.
 BAND_ELEMENTS = 2**20
+# Pixels per band from which the winner is found row by row (below, one reduction over the rows
+# costs fewer operator calls than N element-wise passes).
+ROW_BY_ROW_PIXELS = 2**15
 
 
 def compete(logits: Tensor, scores: Tensor, overlap_threshold: float,
@@ -90,12 +93,16 @@ def _first_max(values: Tensor) -> Tensor:
     """``values.max(0).indices`` of ``[N, R, W]`` (the first row on ties), one row at a time: on a
     band that fits in the cache, ``N`` element-wise passes are cheaper than the reduction over
     the outer dimension."""
+    n = values.shape[0]
     best = values[0].clone()
-    index = torch.zeros(values.shape[1:], dtype=torch.long, device=values.device)
-    for i in range(1, values.shape[0]):
-        index.masked_fill_(values[i] > best, i)  # strictly greater: an earlier row keeps a tie
+    # the narrowest integer type that holds the row index (1-2 bytes written per pixel and row)
+    index = torch.zeros(values.shape[1:], dtype=torch.uint8 if n <= 256 else torch.int32, device=values.device)
+    better = torch.empty(values.shape[1:], dtype=torch.bool, device=values.device)
+    for i in range(1, n):
+        torch.gt(values[i], best, out=better)  # strictly greater: an earlier row keeps a tie
+        index.masked_fill_(better, i)
         torch.maximum(best, values[i], out=best)
-    return index
+    return index.long()
 
 
 def _compete_banded(low: Tensor, scores: Tensor, overlap_threshold: float,
@@ -123,7 +130,8 @@ def _compete_banded(low: Tensor, scores: Tensor, overlap_threshold: float,
         band = up[:, off:off + r1 - r0, :iw]
         fg = band >= 0
         orig_area += fg.flatten(1).sum(1, dtype=torch.int32)
-        idx = _first_max(band.sigmoid_().mul_(s))
+        values = band.sigmoid_().mul_(s)
+        idx = _first_max(values) if values[0].numel() >= ROW_BY_ROW_PIXELS else values.max(0).indices
         winner[r0:r1] = idx
         won_fg[r0:r1] = torch.gather(fg, 0, idx[None])[0]
     flat = winner.flatten()

@@ -1,0 +1,187 @@
+"""The post-processing pipeline: its routes to output resolution give one answer, its stages
+compose to its forward, and it stands alone (nothing in it reaches back into the model)."""
+
+from __future__ import annotations
+
+import ast
+
+import pytest
+import torch
+import torch.nn.functional as F
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import REPO
+from hyp2former.modeling.postprocess import ImageMasks, PostProcessor, QuerySelection, masks, segment_cap
+from hyp2former.modeling.postprocess.competition import _first_max, compete, compete_at_output
+
+K = 5  # classes 0-2 things, 3-4 stuff; no-object 5; unknown 6
+
+
+def _blobs(g: torch.Generator, n: int, h: int, w: int) -> torch.Tensor:
+    yy, xx = torch.meshgrid(torch.arange(h).float(), torch.arange(w).float(), indexing="ij")
+    cy, cx = torch.rand(n, generator=g) * h, torch.rand(n, generator=g) * w
+    r = torch.rand(n, generator=g) * min(h, w) / 3 + 0.5
+    d = ((yy - cy[:, None, None]) ** 2 + (xx - cx[:, None, None]) ** 2).sqrt()
+    return ((r[:, None, None] - d) * 3.0).clamp(-30.0, 30.0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 20), hb=st.integers(1, 6), wb=st.integers(1, 6),
+       crop_h=st.integers(0, 40), crop_w=st.integers(0, 40), band=st.sampled_from([2**10, 2**14, 2**20]))
+def test_the_banded_competition_equals_the_whole_masks_bit_for_bit(seed, n, hb, wb, crop_h, crop_w, band):
+    import hyp2former.modeling.postprocess.competition as comp
+
+    g = torch.Generator().manual_seed(seed)
+    h, w = 8 * hb, 8 * wb
+    low = torch.randn(n, h, w, generator=g) * 4 if seed % 3 == 0 else _blobs(g, n, h, w)
+    scores = torch.rand(n, generator=g)
+    padded = (4 * h, 4 * w)
+    image = (max(padded[0] - crop_h, 1), max(padded[1] - crop_w, 1))
+    whole = compete_at_output(low, scores, 0.8, padded, image, image, banded=False)
+    saved = comp.BAND_ELEMENTS
+    comp.BAND_ELEMENTS = band  # a few rows per band, or the whole image in one
+    try:
+        banded = compete_at_output(low, scores, 0.8, padded, image, image)
+    finally:
+        comp.BAND_ELEMENTS = saved
+    for a, b in zip(whole, banded):
+        assert torch.equal(a, b)
+
+
+def test_the_first_row_wins_a_tie_as_max_does():
+    v = torch.tensor([[[0.5, 0.2]], [[0.5, 0.7]], [[0.1, 0.7]]])
+    assert _first_max(v).tolist() == v.max(0).indices.tolist() == [[0, 1]]
+
+
+def _selections(g: torch.Generator, q: int, capped: bool) -> tuple[torch.Tensor, QuerySelection | None]:
+    logits = torch.randn(q, K + 1, generator=g) * 3
+    keep = torch.rand(q, generator=g) < 0.5
+    unknown = QuerySelection(keep, torch.full((q,), K + 1), torch.rand(q, generator=g), rank=torch.rand(q, generator=g),
+                             max_segments=3 if capped else None)
+    return logits, unknown
+
+
+@pytest.mark.parametrize("capped", [False, True])
+def test_every_route_of_the_cap_and_the_competition_gives_one_answer(monkeypatch, capped):
+    """Tiles (forced from any size), bands and whole masks, with the cap decided on the
+    low-resolution masks or at output resolution: the same panoptic map and segments."""
+    monkeypatch.setattr(masks, "TILE_MIN_ELEMENTS", 0)
+    monkeypatch.setattr(segment_cap, "MIN_ELEMENTS", 0)
+    monkeypatch.setattr(segment_cap, "FULL_PATH_SHARE", float("inf"))  # the tiles never decline
+    g = torch.Generator().manual_seed(4)
+    q, h, w = 14, 24, 40
+    low = _blobs(g, q, h, w)
+    logits, unknown = _selections(g, q, capped)
+    pp = PostProcessor(num_classes=K, thing_ids=[0, 1, 2], object_mask_threshold=0.4, unknown_id=K + 1)
+    known = pp.select_known(logits)
+    answers = []
+    for route in ("auto", "bands", "whole"):
+        for low_resolution in (True, False):
+            pp.competition_route, pp.low_resolution_cap = route, low_resolution
+            m = pp.image_masks(low, (4 * h, 4 * w), (4 * h - 5, 4 * w - 3), (4 * h - 5, 4 * w - 3))
+            answers.append(pp.panoptic(m, known, unknown))
+    full = F.interpolate(low[None], size=(4 * h, 4 * w), mode="bilinear", align_corners=False)[0][:, :-5, :-3]
+    answers.append(pp.panoptic(ImageMasks.at_output_resolution(full.contiguous()), known, unknown))
+    assert answers[0][1], "the case makes segments"
+    for pan, info in answers[1:]:
+        assert torch.equal(pan, answers[0][0]) and info == answers[0][1]
+
+
+def test_the_stages_compose_to_the_forward():
+    """select -> image_masks -> cap -> merge, called one by one, give forward's panoptic output."""
+    g = torch.Generator().manual_seed(2)
+    b, q, h, w = 2, 10, 16, 16
+    pred_masks = torch.stack([_blobs(g, q, h, w) for _ in range(b)])
+    pred_logits = torch.randn(b, q, K + 1, generator=g) * 3
+    pp = PostProcessor(num_classes=K, thing_ids=[0, 1, 2], object_mask_threshold=0.3)
+    outs = pp(pred_logits, pred_masks, None, (64, 64), [(64, 64), (60, 50)], [(64, 64), (60, 50)])
+    known, unknown = pp.select(pred_logits, pred_masks, None)
+    assert unknown is None
+    for i, size in enumerate([(64, 64), (60, 50)]):
+        m = pp.image_masks(pred_masks[i], (64, 64), size, size)
+        pan, info = pp.merge(m, known.image(i), None)
+        assert torch.equal(pan, outs[i]["panoptic_seg"][0]) and info == outs[i]["panoptic_seg"][1]
+
+
+def test_bad_routes_are_refused():
+    with pytest.raises(ValueError, match="competition_route"):
+        PostProcessor(num_classes=K, thing_ids=[0], competition_route="tiles")
+    with pytest.raises(ValueError, match="route"):
+        ImageMasks(torch.zeros(1, 4, 4), (16, 16), (16, 16), (16, 16), route="fast")
+
+
+def test_nothing_in_the_pipeline_imports_the_meta_architecture_or_the_package():
+    """The pipeline stands alone: its modules import only each other, the hyperbolic hierarchy
+    type, the runtime's segment list and libraries (a planted upward import is caught)."""
+    folder = REPO / "hyp2former" / "modeling" / "postprocess"
+
+    def upward(source: str) -> list[str]:
+        bad = []
+        for node in ast.walk(ast.parse(source)):
+            if isinstance(node, ast.ImportFrom) and node.level >= 2 and (node.module or "") not in (
+                    "hyperbolic.hierarchy",):
+                bad.append(f"{'.' * node.level}{node.module}")
+            package = (node.module or "") if isinstance(node, ast.ImportFrom) and node.level == 0 else ""
+            if package == "hyp2former" or package.startswith("hyp2former."):
+                bad.append(package)
+            if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "hyp2former" for a in node.names):
+                bad.append("import hyp2former")
+        return bad
+
+    for path in sorted(folder.glob("*.py")):
+        assert not upward(path.read_text()), (path.name, upward(path.read_text()))
+    assert upward("from ..meta_arch import Hyp2Former\n") == ["..meta_arch"]
+    assert upward("import hyp2former\n") == ["import hyp2former"]
+
+
+def test_compete_at_output_resizes_when_the_output_is_another_size():
+    """A second resize to the original image's size: the whole-mask route, as masks_at_output."""
+    g = torch.Generator().manual_seed(1)
+    low = _blobs(g, 4, 8, 8)
+    scores = torch.rand(4, generator=g)
+    got = compete_at_output(low, scores, 0.8, (32, 32), (30, 28), (45, 42))
+    up = F.interpolate(low[None], size=(32, 32), mode="bilinear", align_corners=False)[0][:, :30, :28]
+    ref = compete(F.interpolate(up[None], size=(45, 42), mode="bilinear", align_corners=False)[0], scores, 0.8)
+    assert all(torch.equal(a, b) for a, b in zip(got, ref))
+
+
+class _FirstQueryIsUnknown(torch.nn.Module):
+    """A user's hook: query 0 of every image is unknown, with competition score 1."""
+
+    needs_distances = False
+
+    def __init__(self, unknown_id: int) -> None:
+        super().__init__()
+        self.unknown_id = unknown_id
+
+    @classmethod
+    def from_config(cls, cfg, hierarchy, unknown_id):
+        return cls(unknown_id)
+
+    def forward(self, mask_cls, known_keep, distances):
+        keep = torch.zeros_like(known_keep)
+        keep[:, 0] = True
+        return QuerySelection(keep, torch.full_like(known_keep, self.unknown_id, dtype=torch.long),
+                              torch.ones(known_keep.shape))
+
+
+def test_a_registered_hook_is_the_mining_stage_of_the_pipeline(tiny_root):
+    """What the registry's docstring promises a user: a hook registered by name and named in
+    ``MINING.MODE`` is built into the model's pipeline, and its selection becomes segments."""
+    from detectron2.modeling import build_model
+
+    from conftest import tiny_cfg
+    from hyp2former.modeling import HYP2FORMER_INFERENCE_HOOK_REGISTRY, UnknownMining
+
+    if "_FirstQueryIsUnknown" not in HYP2FORMER_INFERENCE_HOOK_REGISTRY:
+        HYP2FORMER_INFERENCE_HOOK_REGISTRY.register(_FirstQueryIsUnknown)
+    model = build_model(tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "_FirstQueryIsUnknown"]))
+    assert isinstance(model.postprocess.mining.hook, _FirstQueryIsUnknown)
+    g = torch.Generator().manual_seed(3)
+    pred_masks = _blobs(g, 6, 16, 16)[None]
+    pred_logits = torch.randn(1, 6, K + 1, generator=g)
+    pp = PostProcessor(num_classes=K, thing_ids=[0, 1, 2], object_mask_threshold=0.99, overlap_threshold=0.0,
+                       unknown_id=K + 1, mining=UnknownMining(_FirstQueryIsUnknown(K + 1)))
+    (out,) = pp(pred_logits, pred_masks, None, (64, 64), [(64, 64)], [(64, 64)])
+    assert [(s["query"], s["category_id"], s["unknown"]) for s in out["panoptic_seg"][1]] == [(0, K + 1, True)]
