@@ -76,7 +76,7 @@ def test_every_route_of_the_cap_and_the_competition_gives_one_answer(monkeypatch
     pp = PostProcessor(num_classes=K, thing_ids=[0, 1, 2], object_mask_threshold=0.4, unknown_id=K + 1)
     known = pp.select_known(logits)
     answers = []
-    for route in ("auto", "bands", "whole"):
+    for route in ("tiles", "bands", "whole"):
         for low_resolution in (True, False):
             pp.competition_route, pp.low_resolution_cap = route, low_resolution
             m = pp.image_masks(low, (4 * h, 4 * w), (4 * h - 5, 4 * w - 3), (4 * h - 5, 4 * w - 3))
@@ -106,7 +106,7 @@ def test_the_stages_compose_to_the_forward():
 
 def test_bad_routes_are_refused():
     with pytest.raises(ValueError, match="competition_route"):
-        PostProcessor(num_classes=K, thing_ids=[0], competition_route="tiles")
+        PostProcessor(num_classes=K, thing_ids=[0], competition_route="auto")
     with pytest.raises(ValueError, match="route"):
         ImageMasks(torch.zeros(1, 4, 4), (16, 16), (16, 16), (16, 16), route="fast")
 

@@ -1,7 +1,9 @@
 """One image's masks on their way to output resolution, and the route its mask competition
-takes (:meth:`ImageMasks.compete`): from tiles of the low-resolution masks where their bounds
-settle most of the image (:func:`~.segment_cap.compete_tiles`), else band by band
-(:func:`~.competition.compete_at_output`), else on whole masks — the same result by each."""
+takes (:meth:`ImageMasks.compete`): band by band where the output is the ×4 upsampling
+(:func:`~.competition.compete_at_output`, the default), on whole masks, or from tiles of the
+low-resolution masks (:func:`~.segment_cap.compete_tiles`, where their bounds settle most of the
+image) — the same result by each. The bands are the default because they were the fastest in
+every measured case (``benchmarks/bench_mining.py``, ``docs/BENCHMARKS.md``)."""
 
 from __future__ import annotations
 
@@ -15,8 +17,8 @@ from .resize import masks_at_output
 
 __all__ = ["ROUTES", "TILE_MIN_ELEMENTS", "ImageMasks"]
 
-ROUTES = ("auto", "bands", "whole")
-# competing queries x output pixels from which the tile route is tried (benchmarks/bench_mining.py)
+ROUTES = ("bands", "whole", "tiles")
+# competing queries x output pixels from which the tile route is tried (route "tiles")
 TILE_MIN_ELEMENTS = 2**20
 
 
@@ -30,9 +32,10 @@ class ImageMasks:
         full: ``[Q, H_out, W_out]`` every query's mask at output resolution, when already made
             (semantic or instance outputs need them); ``None``: made only for the queries that
             compete, and band by band where possible (:meth:`compete`).
-        route: ``auto`` (tiles where the bounds settle enough of the image and the masks are
-            large enough, else bands where the output is the ×4 upsampling, else whole masks),
-            ``bands`` (never tiles) or ``whole`` (whole masks always); the same result.
+        route: ``bands`` (band by band where the output is the ×4 upsampling, else whole
+            masks), ``whole`` (whole masks always) or ``tiles`` (from the tiles where the bounds
+            settle enough of the image and the masks are large enough, else as ``bands``); the
+            same result.
     """
 
     low: Tensor
@@ -40,7 +43,7 @@ class ImageMasks:
     image_hw: tuple[int, int]
     out_hw: tuple[int, int]
     full: Tensor | None = None
-    route: str = "auto"
+    route: str = "bands"
 
     def __post_init__(self) -> None:
         if self.route not in ROUTES:
@@ -66,10 +69,10 @@ class ImageMasks:
         if self.full is not None:
             return compete(self.full[queries], scores, overlap_threshold, overwrite=True)
         low = self.low[queries]
-        if (self.route == "auto" and queries.numel() * self.out_hw[0] * self.out_hw[1] >= TILE_MIN_ELEMENTS
+        if (self.route == "tiles" and queries.numel() * self.out_hw[0] * self.out_hw[1] >= TILE_MIN_ELEMENTS
                 and segment_cap.applies(low.shape[-2:], self.padded_hw, self.image_hw, self.out_hw)):
             tiles = segment_cap.compete_tiles(low, scores, self.out_hw, overlap_threshold)
-            if tiles is not None:  # None: the bounds leave too much undecided; the bands are cheaper
+            if tiles is not None:  # None: the bounds leave too much undecided
                 return tiles
         return compete_at_output(low, scores, overlap_threshold, self.padded_hw, self.image_hw, self.out_hw,
                                  banded=self.route != "whole")

@@ -57,7 +57,7 @@ class PostProcessor(nn.Module):
         low_resolution_cap: let the cap stage decide from the low-resolution masks where that
             is exact and cheaper (``False``: always at output resolution; the same answer).
         competition_route: how the mask competition reaches output resolution
-            (:class:`~.masks.ImageMasks`: ``auto``, ``bands`` or ``whole``; the same answer).
+            (:class:`~.masks.ImageMasks`: ``bands``, ``whole`` or ``tiles``; the same answer).
     """
 
     @configurable
@@ -66,7 +66,7 @@ class PostProcessor(nn.Module):
                  diagnostics_scorer: HierarchyMining | None = None, mining_diagnostics: bool = False,
                  semantic_on: bool = False, panoptic_on: bool = True, instance_on: bool = False,
                  test_topk_per_image: int = 100, low_resolution_cap: bool = True,
-                 competition_route: str = "auto") -> None:
+                 competition_route: str = "bands") -> None:
         super().__init__()
         if not 0.0 <= object_mask_threshold <= 1.0:
             raise ValueError(f"object_mask_threshold must be in [0, 1], got {object_mask_threshold}")

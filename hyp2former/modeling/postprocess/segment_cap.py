@@ -43,11 +43,13 @@ __all__ = ["FULL_PATH_SHARE", "MIN_ELEMENTS", "TILE", "applies", "compete_tiles"
 TILE = 16  # output pixels per tile side (4 low-resolution cells)
 WINDOW = TILE // STRIDE + 2  # low-resolution rows / columns a tile's pixels interpolate from
 MIN_ELEMENTS = 2**23  # candidates x output pixels below which the full competition is cheaper outright
-# The route by cost: verifying one (query, tile) pair costs about 16.5 us on a 2-core x86 CPU,
-# the bounds about 1.05 us per (query, tile) and the full route (upsample every candidate,
-# compete) about 2.74 us per (query, tile) of 16 x 16 output pixels (benchmarks/bench_cap_route.py),
-# so the tiles are cheaper while fewer than about (2.74 - 1.05) / 16.5 = 0.1 of the (query, tile)
-# pairs need verifying. Untrained masks need most of them, a trained model's decisive masks a few per cent.
+# The route by cost (benchmarks/bench_cap_route.py on a 2-core x86 CPU, 7 mask sets): verifying
+# one (query, tile) pair costs about 20 us, the bounds about 0.7 us per (query, tile) and the
+# competition at output resolution (masks upsampled band by band) about 1.7 us per (query, tile)
+# of 16 x 16 output pixels; the least-squares break-even share is then about 0.05, but the measured
+# sets fall on either side of 0.1 with a clear winner (0.02-0.05: tiles, 0.7-0.9: the other
+# route), and 0.1 picks the faster route in each. Untrained masks leave most pairs undecided, a
+# trained model's decisive masks a few per cent.
 FULL_PATH_SHARE = 0.1
 REL_MARGIN = 1e-6  # |tile upsampling - full upsampling| <= a few ulps << this x (1 + |logit|)
 
