@@ -20,49 +20,39 @@ __all__ = ["cap_unknowns"]
 
 
 def cap_unknowns(masks: ImageMasks, known: QuerySelection, unknown: QuerySelection, overlap_threshold: float,
-                 low_resolution: bool = True, stats: dict | None = None,
-                 ) -> tuple[QuerySelection, tuple[Tensor, Tensor, Tensor] | None]:
+                 low_resolution: bool = True) -> tuple[QuerySelection, tuple[Tensor, Tensor, Tensor] | None]:
     """Apply ``unknown.max_segments`` on one image.
 
     Args:
         masks: the image's masks; known, unknown: its ``[Q]`` selections.
         low_resolution: allow the low-resolution route (``False``: always the competition at
             output resolution; the same answer).
-        stats: if given, ``route`` is set to ``none`` (no cap or no candidate), ``low_resolution``
-            or ``output``.
 
     Returns:
         The unknown selection without a cap, and the output-resolution competition of the kept
         known and unknown queries when it is also the merge's (every candidate survived), else
         ``None``.
     """
-    route = "none"
-    try:
-        if unknown.max_segments is None:
-            return unknown, None
-        if not bool(unknown.keep.any()):  # no candidate: nothing to cap
-            return unknown.uncapped(), None
-        keep, _, scores = merged(known, unknown)
-        idx = keep.nonzero().squeeze(1)
-        h, w = masks.out_hw
-        if (low_resolution and masks.full is None and idx.numel() * h * w >= segment_cap.MIN_ELEMENTS
-                and segment_cap.applies(masks.low.shape[-2:], masks.padded_hw, masks.image_hw, masks.out_hw)):
-            # K counts segments: which candidates would win one at output resolution, decided from
-            # the low-resolution masks (the same answer, segment_cap.py). None: the masks' bounds
-            # show the output-resolution competition below to be cheaper.
-            survivors = segment_cap.surviving_queries(masks.low[idx], scores[idx], masks.out_hw, overlap_threshold,
-                                                      fallback=False)
-            if survivors is not None:
-                route = "low_resolution"
-                valid = torch.zeros_like(keep)
-                valid[idx] = survivors
-                return unknown.survivors(valid), None
-        route = "output"
-        first = masks.compete(idx, scores[idx], overlap_threshold)
-        valid = torch.zeros_like(keep)
-        valid[idx] = first[2]
-        capped = unknown.survivors(valid)
-        return capped, first if torch.equal(capped.keep, unknown.keep) else None
-    finally:
-        if stats is not None:
-            stats["route"] = route
+    if unknown.max_segments is None:
+        return unknown, None
+    if not bool(unknown.keep.any()):  # no candidate: nothing to cap
+        return unknown.uncapped(), None
+    keep, _, scores = merged(known, unknown)
+    idx = keep.nonzero().squeeze(1)
+    h, w = masks.out_hw
+    if (low_resolution and masks.full is None and idx.numel() * h * w >= segment_cap.MIN_ELEMENTS
+            and segment_cap.applies(masks.low.shape[-2:], masks.padded_hw, masks.image_hw, masks.out_hw)):
+        # K counts segments: which candidates would win one at output resolution, decided from
+        # the low-resolution masks (the same answer, segment_cap.py). None: the masks' bounds
+        # show the output-resolution competition below to be cheaper.
+        survivors = segment_cap.surviving_queries(masks.low[idx], scores[idx], masks.out_hw, overlap_threshold,
+                                                  fallback=False)
+        if survivors is not None:
+            valid = torch.zeros_like(keep)
+            valid[idx] = survivors
+            return unknown.survivors(valid), None
+    first = masks.compete(idx, scores[idx], overlap_threshold)
+    valid = torch.zeros_like(keep)
+    valid[idx] = first[2]
+    capped = unknown.survivors(valid)
+    return capped, first if torch.equal(capped.keep, unknown.keep) else None

@@ -66,19 +66,26 @@ def compete(logits: Tensor, scores: Tensor, overlap_threshold: float,
         weighted = torch.where(keep[:, None, None], weighted, -1.0)
     winner = weighted.max(0).indices
     won_fg = torch.gather(fg, 0, winner[None])[0]
+    orig_area = fg.flatten(1).sum(1, dtype=torch.int32)  # no int64 copy of the masks
     if onehot:
         won = winner[None] == torch.arange(n, device=winner.device)[:, None, None]  # [N, H, W]
         won_area = won.flatten(1).sum(1, dtype=torch.int32)
         final_area = (won & won_fg[None]).flatten(1).sum(1, dtype=torch.int32)
+        valid = (final_area > 0) & (won_area >= orig_area * overlap_threshold)
     else:
-        flat = winner.flatten()
-        won_area = torch.zeros(n, dtype=torch.int32, device=flat.device).index_add_(
-            0, flat, torch.ones((), dtype=torch.int32, device=flat.device).expand(flat.numel()))
-        final_area = torch.zeros_like(won_area).index_add_(0, flat, won_fg.flatten().to(torch.int32))
-    orig_area = fg.flatten(1).sum(1, dtype=torch.int32)  # no int64 copy of the masks
-    # final > 0 implies won > 0 and orig > 0.
-    valid = (final_area > 0) & (won_area >= orig_area * overlap_threshold)
+        valid = _valid(winner, won_fg, orig_area, overlap_threshold)
     return winner, won_fg, valid if keep is None else valid & keep
+
+
+def _valid(winner: Tensor, won_fg: Tensor, orig_area: Tensor, overlap_threshold: float) -> Tensor:
+    """``[N]``: the rows whose won area is non-empty where their own mask is on and at least
+    ``overlap_threshold`` of ``orig_area``, counted by scatter-adds over ``winner [H, W]``."""
+    flat = winner.flatten()
+    won_area = torch.zeros_like(orig_area).index_add_(
+        0, flat, torch.ones((), dtype=torch.int32, device=flat.device).expand(flat.numel()))
+    final_area = torch.zeros_like(orig_area).index_add_(0, flat, won_fg.flatten().to(torch.int32))
+    # final > 0 implies won > 0 and orig > 0.
+    return (final_area > 0) & (won_area >= orig_area * overlap_threshold)
 
 
 def banded_applies(low_hw: tuple[int, int], padded_hw: tuple[int, int], image_hw: tuple[int, int],
@@ -134,12 +141,7 @@ def _compete_banded(low: Tensor, scores: Tensor, overlap_threshold: float,
         idx = _first_max(values) if values[0].numel() >= ROW_BY_ROW_PIXELS else values.max(0).indices
         winner[r0:r1] = idx
         won_fg[r0:r1] = torch.gather(fg, 0, idx[None])[0]
-    flat = winner.flatten()
-    won_area = torch.zeros(n, dtype=torch.int32, device=flat.device).index_add_(
-        0, flat, torch.ones((), dtype=torch.int32, device=flat.device).expand(flat.numel()))
-    final_area = torch.zeros_like(won_area).index_add_(0, flat, won_fg.flatten().to(torch.int32))
-    valid = (final_area > 0) & (won_area >= orig_area * overlap_threshold)
-    return winner, won_fg, valid
+    return winner, won_fg, _valid(winner, won_fg, orig_area, overlap_threshold)
 
 
 def compete_at_output(low: Tensor, scores: Tensor, overlap_threshold: float, padded_hw: tuple[int, int],

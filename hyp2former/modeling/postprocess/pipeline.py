@@ -146,10 +146,10 @@ class PostProcessor(nn.Module):
         """One image's masks ``low [Q, h, w]`` with the sizes that take them to the output."""
         return ImageMasks(low, tuple(padded_hw), tuple(image_hw), tuple(out_hw), route=self.competition_route)
 
-    def cap(self, masks: ImageMasks, known: QuerySelection, unknown: QuerySelection, stats: dict | None = None
+    def cap(self, masks: ImageMasks, known: QuerySelection, unknown: QuerySelection
             ) -> tuple[QuerySelection, tuple[Tensor, Tensor, Tensor] | None]:
         """Stage 3: the unknown selection with its ``max_segments`` applied (:func:`~.cap.cap_unknowns`)."""
-        return cap_unknowns(masks, known, unknown, self.overlap_threshold, self.low_resolution_cap, stats)
+        return cap_unknowns(masks, known, unknown, self.overlap_threshold, self.low_resolution_cap)
 
     def merge(self, masks: ImageMasks, known: QuerySelection, unknown: QuerySelection | None,
               competition: tuple[Tensor, Tensor, Tensor] | None = None) -> tuple[Tensor, list[dict]]:
