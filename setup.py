@@ -28,7 +28,9 @@ setup(
     "(a detectron2 plugin)",
     license="Apache-2.0",
     python_requires=">=3.9",
-    packages=find_packages(include=("hyp2former", "hyp2former.*", "hyp2former_runtime", "hyp2former_runtime.*")),
+    # hyp2former_eval: the evaluation core (NumPy + OpenCV); hyp2former_runtime: the deployment runtime
+    packages=find_packages(include=("hyp2former", "hyp2former.*", "hyp2former_eval", "hyp2former_eval.*",
+                                    "hyp2former_runtime", "hyp2former_runtime.*")),
     include_package_data=True,
     package_data={
         "hyp2former": [
@@ -49,7 +51,7 @@ setup(
         "PyYAML",
     ],
     extras_require={
-        "test": ["pytest", "hypothesis", "ruff", "geoopt", "scikit-image"],
+        "test": ["pytest", "hypothesis", "ruff", "geoopt", "scikit-image", "hotcoco"],
         "cityscapes": ["cityscapesscripts"],
         # benchmarks/bench_inference_hf.py: the Hugging Face Mask2Former it is compared with
         "bench": ["transformers>=4.40,<5"],

@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
 from benchmarks_common import write_json  # noqa: E402
-from hyp2former.evaluation.bootstrap import ImageStats, intervals, paired  # noqa: E402
+from hyp2former_eval.bootstrap import ImageStats, intervals, paired  # noqa: E402
 
 
 def synthetic_block(images: int, categories: int, seed: int) -> dict:

@@ -38,7 +38,7 @@ from detectron2.modeling import build_model
 
 import hyp2former
 from benchmarks_common import register_coco133, write_json
-from hyp2former.data.coco_openworld import coco_categories
+from hyp2former.data.datasets.coco_openworld import coco_categories
 from hyp2former.hyperbolic import HierarchicalProxies, load_hierarchy, lorentz
 from hyp2former.modeling.postprocess import ClosedWorld, HierarchyMining
 

@@ -37,7 +37,7 @@ import json, statistics, sys, time
 import hyp2former, numpy as np
 from detectron2.data import DatasetCatalog
 from hyp2former.predictor import Predictor
-from hyp2former.data.dataset_mapper import read_image_checked
+from hyp2former.data.dataset_mappers.dataset_mapper import read_image_checked
 cfg = hyp2former.load_config("zoo://shapes_ow/hyp2former_mnv2", ["MODEL.DEVICE", "cpu"])
 p = Predictor(cfg)
 recs = DatasetCatalog.get("shapes_ow_first32_val_open")[:7]

@@ -11,7 +11,7 @@ from detectron2.data import DatasetCatalog, MetadataCatalog
 
 from hyp2former import jsonio
 from hyp2former.data import panoptic_metadata
-from hyp2former.data.coco_openworld import coco_categories
+from hyp2former.data.datasets.coco_openworld import coco_categories
 
 __all__ = ["register_coco133", "write_json"]
 

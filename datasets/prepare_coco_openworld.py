@@ -1,14 +1,14 @@
 #!/usr/bin/env python
 """Build the open-world COCO panoptic split (Hyp2Former paper, Table 3) from the official data.
 
-The options: ``--help``; the code: :mod:`hyp2former.data.prepare_coco_openworld`.
+The options: ``--help``; the code: :mod:`hyp2former.data.tools.prepare_coco_cli`.
 """
 
 from __future__ import annotations
 
 import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
-from hyp2former.data.prepare_coco_openworld import main
+from hyp2former.data.tools.prepare_coco_cli import main
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -13,11 +13,12 @@ Loading a file (and ``zoo://`` names) is :func:`hyp2former.model_zoo.load_config
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from detectron2.config import CfgNode as CN
 
-from .user_errors import UserInputError
+from .user_errors import MissingInputError, UserInputError
 
 __all__ = ["ConfigTypeError", "add_hyp2former_config", "config_file_path", "merge_into", "UnknownConfigKeyError"]
 
@@ -55,7 +56,7 @@ def add_hyp2former_config(cfg: CN) -> CN:
 
     # ---------------------------------------------------------------- DATASETS
     d(cfg.DATASETS, "REGISTER", [], "dataset description files (.yaml/.json, docs/CUSTOM_DATASET.md) or importable "
-      "modules; every tool registers them when it loads the config (hyp2former.data.description)")
+      "modules; every tool registers them when it loads the config (hyp2former.data.core.description)")
 
     # ---------------------------------------------------------------- INPUT
     inp = cfg.INPUT
@@ -194,9 +195,13 @@ def config_file_path(config_file: str) -> str:
 
 
 def merge_into(cfg: CN, config_file: str | None, opts: list[str]) -> None:
-    """Merge a file (a path or ``zoo://NAME``) and overrides into ``cfg``, explaining unknown keys, then
-    register the datasets that ``DATASETS.REGISTER`` describes."""
+    """Merge a file (a path or ``zoo://NAME``) and overrides into ``cfg``, explaining unknown keys
+    (the loaders then register what ``DATASETS.REGISTER`` describes:
+    :func:`hyp2former.data.core.description.register_datasets_from_cfg`)."""
     where = config_file or "opts"
+    if config_file and not config_file.startswith(ZOO_PREFIX) and "://" not in config_file \
+            and not Path(config_file).is_file():
+        raise MissingInputError(f"the config file {config_file} does not exist (looked in {Path.cwd()})")
     try:
         if config_file:
             cfg.merge_from_file(config_file_path(config_file))
@@ -215,7 +220,3 @@ def merge_into(cfg: CN, config_file: str | None, opts: list[str]) -> None:
             "`hyp2former.add_hyp2former_config(get_cfg())` or `hyp2former.load_config(...)`, "
             "and check the key's spelling."
         ) from e
-    if cfg.DATASETS.get("REGISTER"):
-        from .data.description import register_datasets_from_cfg  # the data package imports detectron2's catalogs
-
-        register_datasets_from_cfg(cfg, config_file_path(config_file) if config_file else None)

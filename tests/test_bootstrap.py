@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_open_set_evaluator import CATS, _perturb, _random_image
 
-from hyp2former.evaluation.bootstrap import (
+from hyp2former_eval.bootstrap import (
     BootstrapInputError,
     ImageStats,
     intervals,
@@ -16,7 +16,7 @@ from hyp2former.evaluation.bootstrap import (
     significant_drops,
     totals,
 )
-from hyp2former.evaluation.open_set_report import OpenSetAccumulator, OpenSetSpec
+from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec
 
 SPEC = OpenSetSpec.from_categories(CATS, unknown="unknown")
 

@@ -12,6 +12,7 @@ from detectron2.data import DatasetCatalog, MetadataCatalog
 
 from conftest import COCO_CATEGORIES, REPO, TEST_DATA, TINY_PREFIX, TINY_SPEC, tiny_cfg
 from hyp2former.data import (
+    DatasetFiles,
     DatasetMissingError,
     ImageDecodeError,
     PanopticDatasetMapper,
@@ -19,8 +20,8 @@ from hyp2former.data import (
     panoptic_metadata,
     register_panoptic_dataset,
 )
-from hyp2former.data.dataset_mapper import read_panoptic_ids
-from hyp2former.data.shapes_ow.generator import load_categories
+from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
+from hyp2former.data.datasets.shapes_ow.generator import load_categories
 
 COCO_SAMPLE = TEST_DATA / "coco_panoptic_sample"
 
@@ -45,11 +46,11 @@ def test_concurrent_generation_waits_for_the_lock_and_reuses_the_copy(tmp_path):
     """Two training runs started together on a fresh machine used to write into the same
     ``.tmp`` folder and one of them crashed; now the second waits on ``<root>.lock`` and then
     finds the first one's copy instead of generating again."""
-    from hyp2former.data.shapes_ow.generator import _exclusive
+    from hyp2former.data.datasets.shapes_ow.generator import _exclusive
 
     root = tmp_path / "shapes_ow"
     code = ("import sys; sys.path.insert(0, sys.argv[1]); "
-            "from hyp2former.data.shapes_ow.generator import ShapesOWSpec, generate_shapes_ow; "
+            "from hyp2former.data.datasets.shapes_ow.generator import ShapesOWSpec, generate_shapes_ow; "
             f"print('imported', flush=True); generate_shapes_ow(sys.argv[2], {TINY_SPEC!r})")
     single = generate_shapes_ow(tmp_path / "single", TINY_SPEC)
     with _exclusive(root.with_name("shapes_ow.lock")):  # this test plays the first generator
@@ -151,8 +152,8 @@ def test_real_coco_sample_through_registration_and_mapper():
 def test_missing_dataset_names_path_and_variable(tmp_path):
     name = "test_missing_dataset"
     register_panoptic_dataset(
-        name, _coco_sample_meta(), tmp_path / "nowhere" / "val2017", tmp_path / "nowhere" / "pan",
-        tmp_path / "nowhere" / "x.json", layout="  coco/val2017/*.jpg",
+        name, _coco_sample_meta(), files=DatasetFiles(tmp_path / "nowhere" / "val2017", tmp_path / "nowhere" / "pan",
+                                                      tmp_path / "nowhere" / "x.json", layout="  coco/val2017/*.jpg"),
     )
     with pytest.raises(DatasetMissingError) as e:
         DatasetCatalog.get(name)

@@ -13,8 +13,8 @@ from test_open_set_evaluator import CATS, _perturb, _random_image, _write
 
 from conftest import REPO
 from hyp2former.evaluate import main as evaluate_main
-from hyp2former.evaluation.open_set_report import OpenSetAccumulator, OpenSetSpec, auroc
-from hyp2former.evaluation.panoptic_files import PanopticFilesError, evaluate_files
+from hyp2former_eval.files import PanopticFilesError, evaluate_files
+from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc
 
 UNKNOWN = 100
 
@@ -280,17 +280,18 @@ def test_every_bad_input_exits_2_with_one_line_naming_it(tmp_path, capsys):
 
 def test_gt_area_check_accepts_the_real_coco_annotations():
     from conftest import TEST_DATA
-    from hyp2former.evaluation.panoptic_files import check_gt_areas, read_id_png
+    from hyp2former_eval.files import read_id_png
+    from hyp2former_eval.ground_truth import check_ground_truth
 
     coco = TEST_DATA / "coco_panoptic_sample"
     gt = json.loads((coco / "annotations" / "panoptic_val2017.json").read_text())
     assert gt["annotations"]
     for ann in gt["annotations"]:
         ids = read_id_png(coco / "panoptic_val2017" / ann["file_name"])
-        check_gt_areas(ids, ann["segments_info"], ann["file_name"])  # raises on a mismatch
+        check_ground_truth(ids.shape, ann["segments_info"], png=ann["file_name"], pixels=ids)  # raises on a mismatch
         seg = dict(ann["segments_info"][0], area=ann["segments_info"][0]["area"] + 1)
         with pytest.raises(PanopticFilesError, match="area"):
-            check_gt_areas(ids, [seg], ann["file_name"])
+            check_ground_truth(ids.shape, [seg], png=ann["file_name"], pixels=ids)
 
 
 def test_cli_bootstrap_intervals_paired_compare_and_interval_gate(tmp_path, capsys):
@@ -340,3 +341,31 @@ def test_cli_bootstrap_intervals_paired_compare_and_interval_gate(tmp_path, caps
     assert "per-image statistics" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         evaluate_main([*base, "--pred-json", pj, "--pred-folder", pf, "--gate-by-interval"])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_known_pq_and_every_category_count_equal_hotcoco(tmp_path, seed):
+    """hotcoco (an independent Rust PQ, a test dependency) on the same files: every category's
+    TP / FP / FN and IoU sum equal, and our known-class PQ equal to the mean of its per-class PQ
+    over the known categories that occur."""
+    import contextlib
+    import io
+
+    from hotcoco import panoptic
+
+    _, _, (gj, gf, pj, pf) = _case(tmp_path, seed)
+    ev = panoptic.PanopticEval(gj, pj, gt_folder=gf, pred_folder=pf)
+    with contextlib.redirect_stdout(io.StringIO()):
+        ev.run()
+    ref = ev.results()
+    rep = evaluate_files(gj, gf, pj, pf, workers=2, chunk=3)
+    ours = {v["id"]: v for v in rep["per_class_percent"].values()}
+    theirs = {c: v for c, v in ref["per_class"].items() if v["tp"] + v["fp"] + v["fn"] > 0}
+    assert set(ours) == set(theirs)
+    for c, v in theirs.items():
+        assert (ours[c]["TP"], ours[c]["FP"], ours[c]["FN"]) == (v["tp"], v["fp"], v["fn"]), c
+        assert ours[c]["PQ"] / 100 == pytest.approx(v["pq"], abs=1e-12), c
+    known = [v["pq"] for c, v in theirs.items() if c != UNKNOWN]
+    assert rep["fraction"]["PQ_known"] == pytest.approx(np.mean(known) if known else 0.0, abs=1e-12)
+    for name, flat in (("All", "all"), ("Things", "things"), ("Stuff", "stuff")):
+        assert rep["fraction"][f"PQ_{flat}"] == pytest.approx(ref[name]["pq"], abs=1e-12), name

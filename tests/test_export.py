@@ -201,7 +201,7 @@ def test_runtime_equals_default_predictor(zoo_exports, name):
 
 def _score(preds: tuple[Path, Path], meta, work: Path, open_world: bool) -> dict:
     """The open-set report (percent) of prediction files (``runtime_predictions``' JSON and PNG folder)."""
-    from hyp2former.evaluation.panoptic_files import evaluate_files
+    from hyp2former_eval.files import evaluate_files
 
     gt = open_world_gt(meta, work / "gt.json") if open_world else meta.panoptic_json
     return evaluate_files(gt, meta.panoptic_root, *preds, unknown="unknown" if open_world else None, workers=0,

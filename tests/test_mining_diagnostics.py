@@ -10,8 +10,8 @@ import sys
 import numpy as np
 
 from conftest import REPO
-from hyp2former.evaluation.open_set_report import OpenSetSpec
 from hyp2former.experiments.mining_diagnostics import FEATURES, KINDS, classify_candidates
+from hyp2former_eval.report import OpenSetSpec
 
 U = 99  # the unknown category
 

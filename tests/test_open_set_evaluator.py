@@ -9,7 +9,7 @@ import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
 from conftest import TINY_PREFIX
-from hyp2former.data.panoptic_codec import id2rgb
+from hyp2former.data.dataset_mappers.panoptic_codec import id2rgb
 from hyp2former.evaluation import OpenSetPanopticEvaluator, PQStat, pq_image
 
 CATS = [{"id": 1, "name": "a", "isthing": 1}, {"id": 2, "name": "b", "isthing": 1},
@@ -115,7 +115,7 @@ def test_evaluator_on_val_open_gt_as_prediction(tiny_root, monkeypatch):
     meta = MetadataCatalog.get(name)
     ev = OpenSetPanopticEvaluator(name)
     ev.reset()
-    from hyp2former.data.dataset_mapper import read_panoptic_ids
+    from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
 
     # A handler on the logger itself: detectron2's setup_logger stops propagation to the root.
     seen: list[str] = []
@@ -149,7 +149,7 @@ def test_evaluator_bootstrap_intervals_from_the_config(tiny_root, tmp_path):
     from detectron2.config import get_cfg
 
     import hyp2former
-    from hyp2former.data.dataset_mapper import read_panoptic_ids
+    from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
     from hyp2former.evaluation import build_evaluator
 
     name = f"{TINY_PREFIX}_val_open"

@@ -8,20 +8,23 @@ import pytest
 from detectron2.data import DatasetCatalog
 from PIL import Image
 
-from conftest import TEST_DATA
+from conftest import REPO, TEST_DATA
 from hyp2former.data import DatasetMissingError, register_panoptic_dataset
-from hyp2former.data.cityscapes import register_lostandfound
-from hyp2former.data.coco_openworld import coco_openworld_metadata
-from hyp2former.data.dataset_mapper import read_panoptic_ids
+from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
+from hyp2former.data.datasets.cityscapes import register_lostandfound
+from hyp2former.data.datasets.coco_openworld import coco_openworld_metadata
 
 SAMPLE = TEST_DATA / "coco_panoptic_sample"
 
 
 def _script(name):
-    """The module behind ``datasets/<name>.py`` (the script is its thin command line)."""
-    import importlib
+    """The command ``datasets/<name>.py`` (a thin shim over its library module's ``main``)."""
+    import importlib.util
 
-    return importlib.import_module(f"hyp2former.data.{name}")
+    spec = importlib.util.spec_from_file_location(name, REPO / "datasets" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 @pytest.fixture
@@ -160,7 +163,7 @@ def test_lostandfound_missing_tree_explains(tmp_path, capsys):
 def test_lostandfound_obstacles_stored_without_instances_stay_apart():
     """Two crates of one class, stored with the plain labelId in instanceIds (cityscapesscripts'
     rule for classes without instances), are two segments; coded instances stay one each."""
-    from hyp2former.data.prepare_lostandfound import convert_frame
+    from hyp2former.data.tools.prepare_lostandfound import convert_frame
 
     lab = np.ones((20, 30), np.int64)
     inst = np.ones((20, 30), np.int64)

@@ -1,7 +1,7 @@
 """The paper's real benchmarks end to end, on replicas of the downloads (``tests/replicas.py``):
 the preparation commands of ``datasets/README.md`` run verbatim, every registered real name loads,
 every Cityscapes and COCO config trains and evaluates, the demo and the export name ``unknown``
-segments, and ``python -m hyp2former.data.check`` finds planted defects.
+segments, and ``python tools/check_data.py`` finds planted defects.
 
 The replicas live under a folder whose name has a ``.`` (detectron2's own Cityscapes loader
 breaks there; ours must not).
@@ -225,11 +225,11 @@ def test_demo_and_export_name_unknown_segments(trained, replica, tmp_path, confi
     assert unknown, preds
 
 
-# --------------------------------------------------------------------------- hyp2former.data.check
+# --------------------------------------------------------------------------- tools/check_data.py
 
 
 def check(root: Path, *names: str) -> subprocess.CompletedProcess:
-    return run([sys.executable, "-m", "hyp2former.data.check", *names], root)
+    return run([sys.executable, str(REPO / "tools" / "check_data.py"), *names], root)
 
 
 @pytest.fixture

@@ -12,8 +12,8 @@ import yaml
 from detectron2.data import DatasetCatalog
 
 from conftest import TINY_PREFIX
-from hyp2former.data.shapes_ow.backgrounds import warped_voronoi
-from hyp2former.data.shapes_ow.generator import (
+from hyp2former.data.datasets.shapes_ow.backgrounds import warped_voronoi
+from hyp2former.data.datasets.shapes_ow.generator import (
     DISTINCTNESS_BOUND,
     GENERATOR_VERSION,
     OPEN_SPLITS,

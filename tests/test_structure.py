@@ -137,3 +137,84 @@ def test_the_folder_check_finds_a_planted_loop(tmp_path):
     (pkg / "beta" / "b.py").write_text("def g():\n    from hyp2former.alpha.a import f\n")
     graph = {k: set(v) for k, v in folder_graph(pkg).items()}
     assert _cycle(graph) is not None
+
+
+# --------------------------------------------------------------------------- the data package by kind
+
+DATA_KINDS = ("core", "datasets", "tools", "dataset_mappers")
+# What each kind of hyp2former.data may import of the others: the core nothing (no family, no tool).
+DATA_ALLOWED = {"core": set(), "dataset_mappers": {"core"}, "datasets": {"core"}, "tools": {"core", "datasets"}}
+
+
+def data_edges(root: Path = PKG) -> dict[str, dict[str, list[str]]]:
+    """``{kind: {kind it imports: [module -> module, ...]}}`` between the subpackages of
+    ``hyp2former.data`` (function-level imports included)."""
+    files = {_module_name(p, root.parent): p for p in root.rglob("*.py")}
+    out: dict[str, dict[str, list[str]]] = {}
+    for name, path in files.items():
+        parts = name.split(".")
+        if parts[:2] != ["hyp2former", "data"] or len(parts) < 3 or parts[2] not in DATA_KINDS:
+            continue
+        for dep in _imports(path, name, set(files)):
+            dp = dep.split(".")
+            if dp[:2] == ["hyp2former", "data"] and len(dp) > 2 and dp[2] in DATA_KINDS and dp[2] != parts[2]:
+                out.setdefault(parts[2], {}).setdefault(dp[2], []).append(f"{name} -> {dep}")
+    return out
+
+
+def upward_imports(root: Path = PKG) -> list[str]:
+    """Every import of a package that contains the importing module (``import hyp2former`` in a
+    module of it, ``from .. import NAME`` of a name its parent package's ``__init__`` defines):
+    such an import runs the whole package above the module."""
+    files = {_module_name(p, root.parent): p for p in root.rglob("*.py")}
+    found = []
+    for name, path in files.items():
+        for dep in _imports(path, name, set(files)):
+            if dep in files and name.startswith(dep + ".") and files[dep].name == "__init__.py":
+                found.append(f"{name} -> {dep}")
+    return sorted(found)
+
+
+def test_the_data_kinds_exist_and_the_core_imports_no_family_and_no_tool():
+    for kind in DATA_KINDS:
+        assert (PKG / "data" / kind / "__init__.py").is_file(), kind
+    assert not [p.name for p in (PKG / "data").glob("*.py") if p.name != "__init__.py"], "data/ keeps only its kinds"
+    edges = data_edges()
+    bad = [e for kind, deps in edges.items() for dst, es in deps.items() if dst not in DATA_ALLOWED[kind] for e in es]
+    assert not bad, bad
+
+
+def test_no_module_imports_a_package_above_it():
+    assert upward_imports() == []
+
+
+def test_the_structure_checks_find_planted_defects(tmp_path):
+    """Negative controls: a core module importing a family, and a tool importing the package."""
+    pkg = tmp_path / "hyp2former"
+    for sub in ("", "data", *(f"data/{k}" for k in DATA_KINDS)):
+        (pkg / sub).mkdir(parents=True, exist_ok=True)
+        (pkg / sub / "__init__.py").write_text("")
+    (pkg / "data" / "datasets" / "family.py").write_text("X = 1\n")
+    (pkg / "data" / "core" / "reader.py").write_text("def f():\n    from ..datasets import family\n")
+    (pkg / "data" / "tools" / "cmd.py").write_text("import hyp2former\n")
+    edges = data_edges(pkg)
+    assert edges == {"core": {"datasets": ["hyp2former.data.core.reader -> hyp2former.data.datasets.family"]}}
+    assert upward_imports(pkg) == ["hyp2former.data.tools.cmd -> hyp2former"]
+
+
+def test_the_evaluation_core_imports_neither_torch_nor_detectron2_nor_the_training_code():
+    """``hyp2former_eval`` (the file evaluator and its command) runs with NumPy and OpenCV alone."""
+    eval_pkg = REPO / "hyp2former_eval"
+    for path in eval_pkg.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and not n.level}
+        heavy = sorted(n for n in names if n.split(".")[0] in ("torch", "detectron2", "hyp2former", "fvcore"))
+        assert not heavy, (path.name, heavy)
+    import subprocess
+    import sys
+
+    code = ("import sys; import hyp2former_eval.cli, hyp2former_eval.__main__; "
+            "print(sorted(m for m in ('torch', 'detectron2', 'hyp2former') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "[]", r.stdout + r.stderr

@@ -18,13 +18,13 @@ from PIL import Image
 
 from conftest import REPO, TINY_PREFIX, tiny_cfg, tiny_opts
 from hyp2former.data import register_panoptic_dataset
-from hyp2former.data.catalog_check import DatasetNotRegisteredError, MetadataMissingError, require_registered
-from hyp2former.data.dataset_mapper import PanopticDatasetMapper, PanopticSizeError
-from hyp2former.data.panoptic import DatasetMissingError
+from hyp2former.data.core.catalog_check import DatasetNotRegisteredError, MetadataMissingError, require_registered
+from hyp2former.data.core.panoptic import DatasetMissingError
+from hyp2former.data.dataset_mappers.dataset_mapper import PanopticDatasetMapper, PanopticSizeError
 from hyp2former.evaluation.open_set_panoptic import OpenSetPanopticEvaluator
 from hyp2former.modeling.postprocess import ImageMasks, PostProcessor
 from hyp2former.user_errors import UserInputError, run_tool
-from hyp2former_runtime.__main__ import draw
+from hyp2former_runtime.predict_cli import draw
 
 
 def _tool(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:

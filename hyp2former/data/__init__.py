@@ -1,10 +1,32 @@
 """Datasets and mappers. Importing this module registers the built-in datasets (lazily).
 
-A user's own dataset: :func:`register_openworld_panoptic` from Python, or a description file
-named in the config's ``DATASETS.REGISTER`` (:mod:`.description`), which every tool registers
-(docs/CUSTOM_DATASET.md)."""
+Subpackages by kind: :mod:`.core` (the format: reading, categories, the registration call),
+:mod:`.datasets` (one module per family), :mod:`.tools` (preparing and checking data) and
+:mod:`.dataset_mappers`. The core imports no family and no tool.
 
-from .cityscapes import (
+A user's own dataset: :func:`register_openworld_panoptic` from Python, or a description file
+named in the config's ``DATASETS.REGISTER`` (:mod:`.core.description`), which every tool
+registers (docs/CUSTOM_DATASET.md)."""
+
+from .core.catalog_check import DatasetNotRegisteredError, MetadataMissingError
+from .core.categories import OpenWorldSpecError
+from .core.description import DatasetDescriptionError, register_datasets_from_cfg, register_datasets_from_file
+from .core.openworld import SPLIT_ROLES, openworld_metadata, register_openworld_panoptic
+from .core.panoptic import (
+    DatasetFiles,
+    DatasetMissingError,
+    datasets_root,
+    load_panoptic_json,
+    panoptic_metadata,
+    register_panoptic_dataset,
+)
+from .dataset_mappers.dataset_mapper import (
+    HYP2FORMER_MAPPER_REGISTRY,
+    ImageDecodeError,
+    PanopticDatasetMapper,
+    build_mapper,
+)
+from .datasets.cityscapes import (
     CITYSCAPES_CLASSES,
     CITYSCAPES_THINGS,
     LOSTANDFOUND_PROTOCOLS,
@@ -12,25 +34,10 @@ from .cityscapes import (
     register_cityscapes_panoptic,
     register_lostandfound,
 )
-from .coco_openworld import COCO_PROTOCOLS, register_coco_openworld
-from .dataset_mapper import (
-    HYP2FORMER_MAPPER_REGISTRY,
-    ImageDecodeError,
-    PanopticDatasetMapper,
-    build_mapper,
-)
-from .description import DatasetDescriptionError, register_datasets_from_cfg, register_datasets_from_file
-from .openworld import SPLIT_ROLES, OpenWorldSpecError, openworld_metadata, register_openworld_panoptic
-from .openworld_split import TRAIN_RULES, least_frequent, split_train, split_val
-from .panoptic import (
-    DatasetMissingError,
-    datasets_root,
-    load_panoptic_json,
-    panoptic_metadata,
-    register_panoptic_dataset,
-)
-from .shapes_ow.generator import ShapesOWSpec, generate_shapes_ow
-from .shapes_ow.register import register_shapes_ow, register_shapes_ow_first
+from .datasets.coco_openworld import COCO_PROTOCOLS, register_coco_openworld
+from .datasets.shapes_ow.generator import ShapesOWSpec, generate_shapes_ow
+from .datasets.shapes_ow.register import register_shapes_ow, register_shapes_ow_first
+from .tools.openworld_split import TRAIN_RULES, least_frequent, split_train, split_val
 
 register_shapes_ow()
 register_shapes_ow_first()
@@ -50,7 +57,10 @@ __all__ = [
     "register_coco_openworld",
     "register_lostandfound",
     "HYP2FORMER_MAPPER_REGISTRY",
+    "DatasetFiles",
     "DatasetMissingError",
+    "DatasetNotRegisteredError",
+    "MetadataMissingError",
     "ImageDecodeError",
     "PanopticDatasetMapper",
     "ShapesOWSpec",

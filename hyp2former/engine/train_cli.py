@@ -1,8 +1,24 @@
-"""The command line of ``tools/train_net.py`` (detectron2's ``default_argument_parser`` and
-``default_setup``; the trainer is :class:`~.trainer.Trainer`)."""
+"""Train and evaluate Hyp2Former (detectron2-style, thin).
+
+    python tools/train_net.py --config-file configs/shapes_ow/mask2former_mnv2.yaml
+    python tools/train_net.py --config-file ... --resume          # continue exactly from last_checkpoint
+    python tools/train_net.py --config-file ... --eval-only MODEL.WEIGHTS path/to/model.pth
+    python tools/train_net.py --config-file zoo://shapes_ow/hyp2former_mnv2 --eval-only  # a zoo model as shipped
+    python tools/train_net.py --config-file ... SOLVER.AMP.ENABLED True   # bf16 on CPU, fp16 on CUDA
+    python tools/train_net.py --config-file ... --num-gpus 2             # 2 processes (NCCL, or gloo on CPU)
+    python tools/train_net.py --config-file ... --num-processes 2        # the same, said for a CPU
+    python tools/train_net.py --config-file ... --num-machines 2 --machine-rank R --dist-url tcp://HOST:PORT
+
+The trainer is :class:`hyp2former.engine.Trainer` (exact resume, mixed precision, named
+non-finite losses).
+
+The command line is detectron2's ``default_argument_parser`` (plus ``--num-processes`` and
+``--debug``) and ``default_setup``; the trainer is :class:`~.trainer.Trainer`.
+"""
 
 from __future__ import annotations
 
+import argparse
 import os
 
 from detectron2.config import get_cfg
@@ -11,13 +27,17 @@ from detectron2.evaluation import verify_results
 from detectron2.utils import comm
 from detectron2.utils.logger import setup_logger
 
+from hyp2former_eval.command import command_parser, run_command
+
 from .. import jsonio
 from ..config import add_hyp2former_config, config_file_path, merge_into
-from ..data.catalog_check import require_registered
+from ..data.core.catalog_check import require_registered
+from ..data.core.description import register_datasets_from_cfg
 from ..model_zoo import load_checkpoint
+from .launch import launch
 from .trainer import Trainer
 
-__all__ = ["main", "parse_args", "setup"]
+__all__ = ["main", "parse_args", "parser", "setup"]
 
 
 def setup(args):
@@ -25,6 +45,7 @@ def setup(args):
     args.config_file = config_file_path(args.config_file)  # zoo://NAME -> zoo://NAME/config.yaml
     cfg = add_hyp2former_config(get_cfg())
     merge_into(cfg, args.config_file, args.opts)
+    register_datasets_from_cfg(cfg, config_file_path(args.config_file) if args.config_file else None)
     cfg.freeze()
     for key in ("TRAIN", "TEST"):  # before anything is built: a misspelt name, with the closest ones
         if key == "TEST" or not args.eval_only:
@@ -36,8 +57,13 @@ def setup(args):
     return cfg
 
 
-def main(args):
-    """Train (``--resume``: continue exactly), or with ``--eval-only`` evaluate ``MODEL.WEIGHTS``."""
+def main(args: argparse.Namespace | list[str] | None = None):
+    """``python tools/train_net.py``: with a command line ``args`` (a list, default ``sys.argv``)
+    parse it and launch the processes (the exit status; bad input: one ``error:`` line, status
+    2); with parsed ``args`` (detectron2's convention, what ``launch`` calls in each process)
+    train (``--resume``: continue exactly), or with ``--eval-only`` evaluate ``MODEL.WEIGHTS``."""
+    if not isinstance(args, argparse.Namespace):
+        return run_command(parser(), _launch, args)
     cfg = setup(args)
     if args.eval_only:
         model = Trainer.build_model(cfg)
@@ -54,12 +80,27 @@ def main(args):
     return trainer.train()
 
 
-def parse_args(argv: list[str] | None = None):
-    """detectron2's arguments, plus ``--num-processes`` (CPU processes)."""
-    parser = default_argument_parser()
-    parser.add_argument("--num-processes", type=int, default=0,
-                        help="processes per machine (default: --num-gpus); CPU processes use gloo")
-    args = parser.parse_args(argv)
+def parser() -> argparse.ArgumentParser:
+    """detectron2's arguments, plus ``--num-processes`` (CPU processes) and ``--debug``."""
+    ap = command_parser("python tools/train_net.py", __doc__, parents=[default_argument_parser()])
+    ap.add_argument("--num-processes", type=int, default=0,
+                    help="processes per machine (default: --num-gpus); CPU processes use gloo")
+    return ap
+
+
+def _launch(args: argparse.Namespace) -> int:
+    args = _resolve(args)
+    launch(main, args.num_gpus, num_machines=args.num_machines, machine_rank=args.machine_rank,
+           dist_url=args.dist_url, args=(args,))
+    return 0
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The parsed command line (``--num-processes`` and the local ``--dist-url`` resolved)."""
+    return _resolve(parser().parse_args(argv))
+
+
+def _resolve(args: argparse.Namespace) -> argparse.Namespace:
     if args.num_processes:
         args.num_gpus = args.num_processes
     if args.dist_url.startswith("tcp://127.0.0.1") and args.num_machines == 1:

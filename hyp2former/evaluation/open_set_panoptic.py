@@ -1,4 +1,4 @@
-"""Open-set panoptic evaluator: the :class:`~.open_set_report.OpenSetAccumulator` report inside
+"""Open-set panoptic evaluator: the :class:`hyp2former_eval.report.OpenSetAccumulator` report inside
 a detectron2 run, plus the ranking diagnostics of unknown mining.
 
 Chosen through metadata (``evaluator_type``), see ``build.py``. GT is read from the dataset's
@@ -35,17 +35,17 @@ import numpy as np
 from detectron2.data import MetadataCatalog
 from detectron2.evaluation import DatasetEvaluator
 from detectron2.utils import comm
-from tabulate import tabulate
 
-from .. import jsonio
-from ..data.dataset_mapper import read_panoptic_ids
-from .bootstrap import ImageStats, intervals
+from hyp2former_eval import jsonio
+from hyp2former_eval.bootstrap import Bootstrap
+from hyp2former_eval.files import read_id_png
+from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
+from hyp2former_eval.table import EOPSN_ROWS, MODEL_ROWS, format_table, select_rows
+
 from .export import contiguous_to_dataset
-from .open_set_report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
-from .panoptic_files import PanopticFilesError
 from .progress import INFERENCE_LOGGER
 
-__all__ = ["EOPSN_ROWS", "OpenSetPanopticEvaluator", "delta_pq", "eopsn_table", "spec_from_metadata"]
+__all__ = ["OpenSetPanopticEvaluator", "delta_pq", "eopsn_table", "spec_from_metadata"]
 
 logger = logging.getLogger(__name__)
 WARMUP_NOTE = 5  # images after which the evaluator reports once, before detectron2's lines begin
@@ -100,6 +100,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         with open(meta.panoptic_json) as f:
             gt = json.load(f)
         self._gt = {a["image_id"]: a for a in gt["annotations"]}
+        self._categories = self.spec.known | ({self.spec.unknown} if self.spec.unknown is not None else set())
         # A named ground-truth protocol (Lost&Found's): registered and written ones must agree.
         self.protocol = getattr(meta, "gt_protocol", None)
         written = (gt.get("info") or {}).get("protocol")
@@ -126,20 +127,12 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                 pred_segments.append({"id": s["id"], "category_id": self._contig_to_dataset[cid]})
             ann = self._gt[inp["image_id"]]
             gt_png = self._panoptic_root / ann["file_name"]
-            gt_ids = read_panoptic_ids(str(gt_png))
-            if gt_ids.shape != pred_ids.shape:
-                raise PanopticFilesError(
-                    f"{self.dataset_name}: image {inp['image_id']} ({inp.get('file_name', '?')}): its panoptic PNG "
-                    f"{gt_png} is {gt_ids.shape[1]}x{gt_ids.shape[0]} but the prediction (made at the image's size "
-                    f"in the JSON) is {pred_ids.shape[1]}x{pred_ids.shape[0]} (width x height); make the PNG, the "
-                    f"image and the JSON's images entry agree")
-            known = self.spec.known | ({self.spec.unknown} if self.spec.unknown is not None else set())
-            for seg in ann["segments_info"]:
-                if seg["category_id"] not in known:
-                    raise PanopticFilesError(
-                        f"{self.dataset_name}: {self._json}: image {inp['image_id']} segment {seg['id']} has "
-                        f"category_id {seg['category_id']}, which is not one of the dataset's categories")
-            self._acc.add(gt_ids, ann["segments_info"], pred_ids, pred_segments, image_id=inp["image_id"])
+            gt_ids = read_id_png(gt_png)
+            where = f"{self.dataset_name}: {self._json}: image {inp['image_id']} ({inp.get('file_name', '?')})"
+            self._acc.add(gt_ids, ann["segments_info"], pred_ids, pred_segments, image_id=inp["image_id"], gt_check={
+                "png": str(gt_png), "where": where, "size": pred_ids.shape,
+                "size_of": "the prediction (made at the image's size in the JSON) is",
+                "fix": "make the PNG, the image and the JSON's images entry agree", "categories": self._categories})
             if self._acc.images == WARMUP_NOTE:
                 # detectron2's own progress lines start after its warm-up (about 11 images); one
                 # line here keeps a slow machine from going quiet for longer than that.
@@ -205,7 +198,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         total = OpenSetAccumulator(self.spec)
         for a in accs:
             total += a
-        report = total.report()
+        report = total.report(Bootstrap(self.bootstrap, self.bootstrap_seed, self.ci) if self.bootstrap else None)
         pct = report["percent"]
         res: dict[str, float] = {}
         for flat, key in _RESULT_KEYS.items():
@@ -213,6 +206,9 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                 continue
             for m in ("PQ", "SQ", "RQ"):
                 res[f"{m}{key}"] = pct[f"{m}_{flat}"]
+                v = report.get("intervals", {}).get("percent", {}).get(f"{m}_{flat}")
+                if v is not None:
+                    res[f"{m}{key}/ci_low"], res[f"{m}{key}/ci_high"] = v["low"], v["high"]
         if self.spec.unknown is not None:
             for name, r in report["unknown_recall"].items():
                 res[f"unknown_recall/{name}"] = r["recall_percent"]
@@ -220,39 +216,23 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                 res[f"false_unknown/{place}"] = n
             res["claimed_unknowns"] = report["claimed_unknowns"]["claimed"]
             res["claimed_unknowns/total"] = report["claimed_unknowns"]["total"]
-        if self.bootstrap:
-            report["intervals"] = intervals(ImageStats.from_report(report), self.bootstrap, self.bootstrap_seed,
-                                            self.ci)
-            for flat, key in _RESULT_KEYS.items():
-                for m in ("PQ", "SQ", "RQ"):
-                    v = report["intervals"]["percent"].get(f"{m}_{flat}")
-                    if v is not None and f"{m}{key}" in res:
-                        res[f"{m}{key}/ci_low"], res[f"{m}{key}/ci_high"] = v["low"], v["high"]
         diag = self._candidate_results([c for part in cands for c in part])
         res.update(diag)
         report["mining_diagnostics"] = diag
         report["gt_protocol"] = self.protocol
         self.last_report = report
-        self._log(res)
+        self._log(res, report)
         if self.output_dir:
             Path(self.output_dir).mkdir(parents=True, exist_ok=True)
             (Path(self.output_dir) / "open_set_pq.json").write_text(jsonio.dumps(report, indent=2))
         return OrderedDict({"panoptic_seg": res})
 
-    def _log(self, res: dict) -> None:
+    def _log(self, res: dict, report: dict) -> None:
         closed = self.mining_mode == "closed"
-        rows = []
-        for label, suf in (("All known", ""), ("Known things", "_th"), ("Known stuff", "_st"), ("Unknown", "_unk"),
-                           ("Unknown (within)", "_unk_within"), ("Unknown (outside)", "_unk_outside")):
-            if suf.startswith("_unk") and (closed or (suf != "_unk" and not self.spec.held_out_kinds)):
-                continue  # closed mode predicts none; the kinds exist only where the dataset has them
-            if f"PQ{suf}" in res:
-                row = [label, res[f"PQ{suf}"], res[f"SQ{suf}"], res[f"RQ{suf}"]]
-                if self.bootstrap:
-                    row.append(f"[{res[f'PQ{suf}/ci_low']:.2f}, {res[f'PQ{suf}/ci_high']:.2f}]")
-                rows.append(row)
-        ci = [f"PQ {100 * self.ci:g} % interval"] if self.bootstrap else []
-        table = tabulate(rows, headers=["", "PQ", "SQ", "RQ", *ci], tablefmt="pipe", floatfmt=".3f")
+        # closed mode predicts no unknowns; the kinds exist only where the dataset has them
+        rows = select_rows(MODEL_ROWS, report["percent"], unknown=not closed, kinds=bool(self.spec.held_out_kinds))
+        table = format_table(report["percent"], rows, report.get("intervals"), style="pipe", digits=3,
+                             interval_metrics=("PQ",))
         protocol = f", protocol {self.protocol}" if self.protocol else ""
         boot = (f"; intervals: percentile bootstrap, {self.bootstrap} resamples of the images, seed "
                 f"{self.bootstrap_seed}") if self.bootstrap else ""
@@ -269,15 +249,11 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                         ", ".join(f"{k.split('/', 1)[1]} {v:.1f}" for k, v in rec.items()))
 
 
-# EOPSN's rows (its evaluation's "All" leaves the unknown category out) -> this evaluator's keys.
-EOPSN_ROWS = (("All", ""), ("Known Things", "_th"), ("Unknown Things", "_unk"), ("Stuff", "_st"))
-
-
 def eopsn_table(res: dict) -> str:
     """The three-way PQ (known things / unknown things / stuff, and EOPSN's "All" over the known
-    classes) of ``panoptic_seg`` results, in EOPSN's names."""
-    rows = [[label, res[f"PQ{suf}"], res[f"SQ{suf}"], res[f"RQ{suf}"]] for label, suf in EOPSN_ROWS]
-    return tabulate(rows, headers=["", "PQ", "SQ", "RQ"], tablefmt="pipe", floatfmt=".1f")
+    classes) of ``panoptic_seg`` results: the one table's :data:`~hyp2former_eval.table.EOPSN_ROWS`."""
+    percent = {f"{m}_{r.suffix}": res[f"{m}{_RESULT_KEYS[r.suffix]}"] for r in EOPSN_ROWS for m in ("PQ", "SQ", "RQ")}
+    return format_table(percent, EOPSN_ROWS, style="pipe", digits=1)
 
 
 def delta_pq(closed_world: dict, open_world: dict) -> float:

@@ -36,10 +36,11 @@ import numpy as np
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
-from ..data.dataset_mapper import read_panoptic_ids
+from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
+
+from ..data.dataset_mappers.dataset_mapper import read_panoptic_ids
 from ..evaluation.export import contiguous_to_dataset
 from ..evaluation.open_set_panoptic import spec_from_metadata
-from ..evaluation.open_set_report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
 
 __all__ = ["FEATURES", "KINDS", "classify_candidates", "diagnose", "markdown", "plot"]
 

@@ -119,7 +119,7 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
              mining_opts: dict | None = None, loader_workers: int | None = None) -> dict:
     """Metrics (percent; counts for ``false_unknown/*`` and ``candidates/*``) of ``model``
     with mining ``mode`` on ``dataset``, seconds per image, and ``per_image``: the report's
-    per-image PQ sums (:mod:`hyp2former.evaluation.bootstrap` resamples them).
+    per-image PQ sums (:mod:`hyp2former_eval.bootstrap` resamples them).
 
     ``reuse_forward``: the network's outputs of an earlier pass in this process over the same
     model and split are reused (only what follows the network runs again; the metrics are the
@@ -170,7 +170,7 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
            "top_k": top_k, "scope": scope, "beta": beta, "mining_opts": dict(mining_opts or {}),
            "metrics": {k: round(float(v), 4) for k, v in res.items()}, "s_per_image": round(seconds, 4),
            "forward_reused": reused,
-           # every image's PQ sums, from which hyp2former.evaluation.bootstrap resamples intervals
+           # every image's PQ sums, from which hyp2former_eval.bootstrap resamples intervals
            "per_image": (evaluator.last_report or {}).get("per_image")}
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
@@ -238,22 +238,21 @@ def row_intervals(closed_known: dict, mode_known: dict, mode_open: dict, resampl
     three passes' per-image sums: ``{"resamples", "seed", "ci", field: [low, high], ...}``;
     ΔPQ's is paired (the same images drawn for the closed-mode and the row's pass). ``None``
     when a pass has no per-image statistics (a result cached by an older version)."""
-    from ..evaluation.bootstrap import ImageStats, align, percentile_interval, resample_weights, totals
+    from hyp2former_eval.bootstrap import Bootstrap, ImageStats
 
     blocks = [p.get("per_image") for p in (closed_known, mode_known, mode_open)]
     if any(b is None for b in blocks):
         return None
     closed, known, opened = (ImageStats.from_report(b) for b in blocks)
-    known, closed = align(known, closed, ("the row's val_closed pass", "the closed-mode pass"))
-    w = {"known": resample_weights(len(known.image_ids), resamples, seed),
-         "open": resample_weights(len(opened.image_ids), resamples, seed + 1)}
-    boot = {"known": totals(known, w["known"]), "open": totals(opened, w["open"])}
+    boot = Bootstrap(resamples, seed, ci)  # split 0: val_closed (both known passes), 1: val_open
+    draws = {"known": boot.draw(known, 0), "open": boot.draw(opened, 1)}
     # ΔPQ = closed − the row's known PQ, both on the same resamples of val_closed
-    boot["delta"] = {"PQ_known": totals(closed, w["known"])["PQ_known"] - boot["known"]["PQ_known"]}
+    draws["delta"] = {"PQ_known": boot.draw(closed, 0, ("the row's val_closed pass", "the closed-mode pass"))[
+        "PQ_known"] - draws["known"]["PQ_known"]}
     out: dict = {"resamples": resamples, "seed": seed, "ci": ci}
     for field, side, key in INTERVAL_KEYS:
-        if key in boot[side]:
-            out[field] = list(percentile_interval(boot[side][key], ci))
+        if key in draws[side]:
+            out[field] = list(boot.interval(draws[side][key]))
     return out
 
 

@@ -13,7 +13,7 @@ For each row (a model, a mining mode and, for an extension, its knob):
 3. **Evaluate exactly those settings** on the report splits: known PQ on ``val_closed`` with
    the row's mining, unknown PQ on ``val_open``. Nothing is chosen there.
 4. **Intervals**: every report point gets percentile bootstrap intervals (images resampled,
-   :mod:`hyp2former.evaluation.bootstrap`); the same resamples of ``val_closed`` and ``val_open``
+   :mod:`hyp2former_eval.bootstrap`); the same resamples of ``val_closed`` and ``val_open``
    serve every row, so the difference of two rows' unknown PQ *at matched known PQ* (each
    row's report points interpolated linearly, in every resample) has a paired interval.
 """
@@ -29,8 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hyp2former_eval.bootstrap import Bootstrap, ImageStats, percentile_interval, sign_changes
+
 from .. import jsonio
-from ..evaluation.bootstrap import ImageStats, percentile_interval, resample_weights, sign_changes, totals
 from . import protocol, tuning
 
 __all__ = ["ROWS", "THRESHOLDS", "frontier_pairs", "interpolate", "markdown", "pareto", "plot", "rerender", "run",
@@ -234,15 +235,15 @@ def scope_choice(result: dict, model: str, per_image: dict[str, dict], resamples
         a, b = stats["segments", split], stats["queries", split]
         ids = [i for i in a.image_ids if i in set(b.image_ids)]
         a, b = a.subset(ids), b.subset(ids)
-        w = resample_weights(len(ids), resamples, seed)
-        ta, tb, pa, pb = totals(a, w), totals(b, w), totals(a), totals(b)
+        boot = Bootstrap(resamples, seed, ci)  # one split: both scopes drawn alike
+        ta, tb, pa, pb = boot.draw(a), boot.draw(b), boot.point(a), boot.point(b)
         for key in keys:
             if key == "mean":
                 d = float((pa["PQ_known"][0] + pa["PQ_unk"][0] - pb["PQ_known"][0] - pb["PQ_unk"][0]) / 2)
                 diff = (ta["PQ_known"] + ta["PQ_unk"] - tb["PQ_known"] - tb["PQ_unk"]) / 2
             else:
                 d, diff = float(pa[key][0] - pb[key][0]), ta[key] - tb[key]
-            lo, hi = percentile_interval(diff, ci)
+            lo, hi = boot.interval(diff)
             out[where].setdefault(split, {})[key] = {
                 "segments": float((pa["PQ_known"][0] + pa["PQ_unk"][0]) / 2) if key == "mean" else float(pa[key][0]),
                 "queries": float((pb["PQ_known"][0] + pb["PQ_unk"][0]) / 2) if key == "mean" else float(pb[key][0]),
@@ -274,18 +275,18 @@ def _intervals(result: dict, per_image: dict[str, dict], resamples: int, seed: i
     """Each report point's intervals and the pairwise differences at matched known PQ, from one
     set of resamples per split (paired across rows)."""
     first = next(iter(per_image.values()))
-    ref = {side: ImageStats.from_report(first[side]).image_ids for side in ("known", "unknown")}
-    weights = {side: resample_weights(len(ref[side]), resamples, seed + i)
-               for i, side in enumerate(("known", "unknown"))}
+    bootstrap = Bootstrap(resamples, seed, ci)  # split 0: val_closed, 1: val_open; every row paired
+    for split, side in enumerate(("known", "unknown")):
+        bootstrap.draw(ImageStats.from_report(first[side]), split)  # the first record fixes the image order
     boot = {}
     for row in result["rows"]:
         kb, ub = [], []
         for p in row["points"]:
             pi = per_image[p["per_image_key"]]
-            known = totals(ImageStats.from_report(pi["known"]).subset(ref["known"]), weights["known"])["PQ_known"]
-            unknown = totals(ImageStats.from_report(pi["unknown"]).subset(ref["unknown"]), weights["unknown"])["PQ_unk"]
-            p["PQ_known_interval"] = list(percentile_interval(known, ci))
-            p["PQ_unk_interval"] = list(percentile_interval(unknown, ci))
+            known = bootstrap.draw(pi["known"], 0)["PQ_known"]
+            unknown = bootstrap.draw(pi["unknown"], 1)["PQ_unk"]
+            p["PQ_known_interval"] = list(bootstrap.interval(known))
+            p["PQ_unk_interval"] = list(bootstrap.interval(unknown))
             kb.append(known)
             ub.append(unknown)
         boot[row["row"]] = (row, np.array(kb), np.array(ub))

@@ -30,6 +30,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from hyp2former_eval.command import command_parser, run_command
+from hyp2former_eval.user_errors import CommandError
+
 from .. import jsonio
 from ..evaluation.progress import show_inference_progress
 from . import protocol, tuning
@@ -37,9 +40,8 @@ from . import protocol, tuning
 __all__ = ["main"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    """The command line of ``tools/tune_mining.py`` (this module's docstring)."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parser() -> argparse.ArgumentParser:
+    ap = command_parser("python tools/tune_mining.py", __doc__)
     ap.add_argument("--model", required=True, help="training output folder or zoo name")
     ap.add_argument("--dataset", default=tuning.TUNING_SPLIT)
     ap.add_argument("--top-k", default=",".join(map(str, tuning.TOP_K_GRID)), help="comma-separated K values")
@@ -55,12 +57,20 @@ def main(argv: list[str] | None = None) -> int:
                     help="tune an opt-in extension (not the paper's) instead")
     ap.add_argument("--mode", default="hierarchy", help="with --extension: the mining mode it extends")
     ap.add_argument("--output", default="")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python tools/tune_mining.py``: the exit status (bad input: one ``error:`` line, status 2)."""
+    return run_command(parser(), _main, argv)
+
+
+def _main(args: argparse.Namespace) -> int:
     try:
         protocol.model_config(args.model)  # registers the datasets its config describes (DATASETS.REGISTER)
         tuning.check_split(args.dataset)
     except ValueError as e:
-        raise SystemExit(str(e)) from None
+        raise CommandError(str(e)) from None
     show_inference_progress()
     out, path, what = _sweep(args, Path(args.model).name.replace("/", "__"))
     path.parent.mkdir(parents=True, exist_ok=True)

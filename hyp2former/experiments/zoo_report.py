@@ -5,30 +5,24 @@ stored seed tables and the pictures, as ``summary.json`` / ``summary.md``. Runs 
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
-import multiprocessing
-import os
 import subprocess
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
-from detectron2.utils.logger import setup_logger
 
-from .. import jsonio, model_zoo
 from ..evaluation.progress import INFERENCE_LOGGER, show_inference_progress
 from ..predictor import Predictor, draw_panoptic
 from . import protocol as owp
 
 __all__ = ["BASELINE", "CLOSED", "HYP2FORMER", "KEYS", "OPEN", "PAPER_K", "Stages", "fmt", "markdown", "pictures",
-           "main", "split_task", "stored_seed_rows", "table5_rows", "worker_plan", "zoo_cfg"]
+           "split_task", "stored_seed_rows", "table5_rows", "worker_plan", "zoo_cfg"]
 
 REPO = Path(__file__).resolve().parents[2]  # the checkout (tools/, docs/)
 BASELINE = "shapes_ow/mask2former_mnv2"
@@ -202,7 +196,7 @@ def paired_to_first(row_passes: list[tuple[dict, dict]], resamples: int = 1000, 
     unknown PQ (``val_open``) and of known PQ (``val_closed``, the row's mining) with its paired
     95 % bootstrap interval and the share of resamples where its sign changes. ``None`` for the
     first row, or where a pass has no per-image statistics."""
-    from ..evaluation.bootstrap import ImageStats, paired
+    from hyp2former_eval.bootstrap import Bootstrap, ImageStats
 
     out: list[dict | None] = [None]
     base_known, base_open = row_passes[0]
@@ -212,8 +206,9 @@ def paired_to_first(row_passes: list[tuple[dict, dict]], resamples: int = 1000, 
             continue
         stats = {side: (ImageStats.from_report(a["per_image"]), ImageStats.from_report(b["per_image"]))
                  for side, a, b in (("open", opened, base_open), ("known", known, base_known))}
-        out.append({"PQ_unk": paired(*stats["open"], resamples, seed)["percent"]["PQ_unk"],
-                    "PQ_known": paired(*stats["known"], resamples, seed)["percent"]["PQ_known"]})
+        # each split's pair drawn from the seed itself (a bootstrap per split)
+        out.append({key: Bootstrap(resamples, seed).paired(*stats[side])["percent"][key]
+                    for side, key in (("open", "PQ_unk"), ("known", "PQ_known"))})
     return out
 
 
@@ -302,96 +297,3 @@ def markdown(s: dict) -> str:
         if "hierarchy_distances" in pics:
             lines += ["", f"![hierarchy distances]({pics['hierarchy_distances']['picture']})"]
     return "\n".join(lines) + "\n"
-
-
-def main(argv: list[str] | None = None) -> int:
-    """The command line of ``tools/zoo_eval.py`` (its docstring says what it does)."""
-    ap = argparse.ArgumentParser(description="The main job (make demo): evaluate the model zoo on shapes_ow v2 "
-                                             "and draw it.")
-    ap.add_argument("--output", default="output/demo")
-    ap.add_argument("--num-vis", type=int, default=4)
-    ap.add_argument("--baseline", default=BASELINE, help="zoo name or training output folder")
-    ap.add_argument("--hyp2former", default=HYP2FORMER, help="zoo name or training output folder")
-    ap.add_argument("--threads", type=int, default=0,
-                    help="torch threads in all (default: torch's own, which honours OMP_NUM_THREADS)")
-    args = ap.parse_args(argv)
-    roles = {"baseline": args.baseline, "hyp2former": args.hyp2former}
-    setup_logger(name="hyp2former")
-    logging.getLogger("hyp2former").setLevel(logging.WARNING)
-    show_inference_progress()
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    missing = [n for n in roles.values() if not Path(n).is_dir() and n not in model_zoo.list_models()]
-    if missing:
-        raise SystemExit(f"{missing}: neither packaged zoo models ({model_zoo.list_models()}) nor training "
-                         "output folders")
-    os.environ.setdefault("HYP2FORMER_PROGRESS", "1")
-    print("[demo] shapes_ow v2 under $DETECTRON2_DATASETS (generated on first use, ~1 min)", flush=True)
-    for split in (CLOSED, OPEN):
-        DatasetCatalog.get(split)  # generated here, before any worker reads it
-    table5 = table5_rows(args.hyp2former)
-    thresholds = {role: float(owp.model_config(name).MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD)
-                  for role, name in roles.items()}
-    budget = args.threads or torch.get_num_threads()
-    processes, threads = worker_plan(budget)
-    print(f"[demo] {budget} torch thread(s): {processes} processes of {threads} thread(s), one (model, split) each"
-          if processes > 1 else f"[demo] {budget} torch thread(s), one process", flush=True)
-    # Longest first, so that two processes finish together; the network runs once per (model, split).
-    tasks = {(role, split): dict(role=role, name=name, split=split, specs=[s for s in table5 if s["model"] == role],
-                                 threads=threads if (processes > 1 or args.threads) else 0,
-                                 pictures_dir=str(out) if (role, split) == ("hyp2former", OPEN) and args.num_vis > 0
-                                 else None, num_vis=args.num_vis, tagged=processes > 1)
-             for role, split in (("hyp2former", OPEN), ("baseline", OPEN), ("hyp2former", CLOSED),
-                                 ("baseline", CLOSED))
-             for name in [roles[role]]}
-    if processes > 1:
-        ctx = multiprocessing.get_context("spawn")
-        # numpy's BLAS (the evaluator's overlap products) would start its own pool of one thread
-        # per core in each worker; a worker's share of the budget is `threads`. Variables the
-        # user set are kept; the workers read them when they start.
-        saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARS}
-        for k in BLAS_THREAD_VARS:
-            os.environ.setdefault(k, str(threads))
-        try:
-            with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
-                futures = {key: pool.submit(split_task, **t) for key, t in tasks.items()}
-                done = {key: f.result() for key, f in futures.items()}
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-    else:
-        done = {key: split_task(**t) for key, t in tasks.items()}
-    summary: dict = {"models": {}, "table5": []}
-    for role, name in roles.items():
-        r = done[role, CLOSED]["closed"]
-        summary["models"][name] = {"val_closed": {k: r["metrics"][k] for k in KEYS},
-                                   "object_mask_threshold": thresholds[role],
-                                   "infer_s_per_image": r["s_per_image"],
-                                   "train_info": None if Path(name).is_dir() else model_zoo.zoo.train_info(name)}
-    passes = {key: iter(v["passes"]) for key, v in done.items()}  # each task's passes, in table5's order
-    row_passes = []
-    for spec in table5:
-        role = spec["model"]
-        known, opened = next(passes[role, CLOSED]), next(passes[role, OPEN])
-        row_passes.append((known, opened))
-        entry = {**spec, "model": roles[role], **owp.row(done[role, CLOSED]["closed"], known, opened),
-                 "intervals": owp.row_intervals(done[role, CLOSED]["closed"], known, opened)}
-        summary["table5"].append(entry)
-        print(f"[demo] Table 5 row ({spec['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}, "
-              f"AUROC s {fmt(entry['AUROC_s'])}", flush=True)
-    summary["table5_paired"] = paired_to_first(row_passes)
-    summary["seeds_table5"] = stored_seed_rows()
-    first = summary["models"][args.baseline]
-    summary["val_closed"] = first["val_closed"]
-    summary["infer_s_per_image"] = first["infer_s_per_image"]
-    if done["hyp2former", OPEN]["pictures"] is not None:
-        summary["pictures"] = done["hyp2former", OPEN]["pictures"]
-    (out / "summary.json").write_text(jsonio.dumps(summary, indent=2, default=str))
-    md = markdown(summary)
-    (out / "summary.md").write_text(md)
-    print(md.split("## Pictures")[0])
-    print(f"[demo] wrote {out / 'summary.json'} and {out / 'summary.md'}")
-    return 0

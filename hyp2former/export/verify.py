@@ -9,8 +9,9 @@ from pathlib import Path
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
+from hyp2former_eval.files import evaluate_files
+
 from ..evaluation.export import write_predictions
-from ..evaluation.panoptic_files import evaluate_files
 from ..model_zoo.regression import open_world_gt
 
 __all__ = ["KEYS", "compare_pq", "runtime_predictions"]

@@ -16,6 +16,8 @@ from typing import IO, Any
 
 from iopath.common.file_io import PathHandler
 
+from ..user_errors import MissingInputError
+
 __all__ = ["PREFIX", "ZooPathHandler", "register_zoo_handler", "resolve"]
 
 PREFIX = "zoo://"
@@ -51,7 +53,7 @@ def resolve(uri: str) -> Path:
         name, _, file = rest.rpartition("/")
         path = folder(name) / file
         if not name or not (folder(name) / "config.yaml").is_file():
-            raise FileNotFoundError(f"{uri}: no zoo model of that name; available: {list_models()} "
+            raise MissingInputError(f"{uri}: no zoo model of that name; available: {list_models()} "
                                     f"(zoo://NAME is the weights, zoo://NAME/config.yaml the config)")
     if not path.is_file():
         raise FileNotFoundError(f"{uri}: the zoo model has no file {path.name} ({path})")

@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 
 from .. import jsonio
-from ..data.shapes_ow.register import FIRST_IMAGES
+from ..data.datasets.shapes_ow.register import FIRST_IMAGES
 from .zoo import _folder, get_config, load_checkpoint
 
 __all__ = ["SUBSET_IMAGES", "TOLERANCE", "passes", "regression_reports", "stored_reports"]
@@ -46,8 +46,9 @@ def regression_reports(name: str, work: str | Path, full: bool = False) -> dict[
     from detectron2.data import MetadataCatalog
     from detectron2.modeling import build_model
 
+    from hyp2former_eval.files import evaluate_files
+
     from ..evaluation.export import write_predictions
-    from ..evaluation.panoptic_files import evaluate_files
 
     work = Path(work)
     out = {}

@@ -9,13 +9,15 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ..config import add_hyp2former_config, merge_into
+from ..config import add_hyp2former_config, config_file_path, merge_into
+from ..data.core.description import register_datasets_from_cfg
+from ..user_errors import UserInputError
 from .paths import PREFIX as URI
 from .paths import WEIGHTS_FILE, list_models, register_zoo_handler, resolve
 from .paths import folder as _folder
 
-__all__ = ["ZOO_MODELS", "get", "get_checkpoint_path", "get_checkpoint_url", "get_config", "get_config_file",
-           "list_models", "load_checkpoint", "load_config"]
+__all__ = ["ZOO_MODELS", "ZooModelNotFoundError", "get", "get_checkpoint_path", "get_checkpoint_url", "get_config",
+           "get_config_file", "list_models", "load_checkpoint", "load_config"]
 
 logger = logging.getLogger(__name__)
 
@@ -23,10 +25,18 @@ register_zoo_handler()
 ZOO_MODELS = tuple(list_models())
 
 
+class ZooModelNotFoundError(UserInputError, KeyError):
+    """A zoo name that no packaged model has (the message lists the names there are)."""
+
+    def __str__(self) -> str:  # KeyError's str() would quote the message
+        return str(self.args[0])
+
+
 def _check(name: str) -> Path:
     folder = _folder(name)
     if not (folder / "config.yaml").is_file():
-        raise KeyError(f"no zoo model {name!r}; available: {list_models()}")
+        raise ZooModelNotFoundError(f"no zoo model {name!r} (and no training output folder of that name); "
+                                    f"available: {list_models()}")
     return folder
 
 
@@ -68,6 +78,7 @@ def load_config(config_file: str, opts: list[str] | None = None):
 
     cfg = add_hyp2former_config(get_cfg())
     merge_into(cfg, config_file, opts or [])
+    register_datasets_from_cfg(cfg, config_file_path(config_file) if config_file else None)
     return cfg
 
 

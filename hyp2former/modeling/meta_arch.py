@@ -15,7 +15,7 @@ from detectron2.structures import BitMasks, ImageList, Instances
 from torch import Tensor, nn
 
 from ..config_check import ConfigValueError, check_num_classes, validate_config
-from ..data.catalog_check import require_metadata
+from ..data.core.catalog_check import require_metadata
 from ..hyperbolic import HyperbolicBranch, build_hyperbolic_branch
 from .criterion import SetCriterion
 from .matcher import HungarianMatcher

@@ -1,0 +1,62 @@
+"""Category lists of a COCO-panoptic-format dataset: reading a JSON's lists, naming the unknown
+(held-out) classes, reading a class-list file; the errors name the file and the closest names."""
+
+from __future__ import annotations
+
+import difflib
+import json
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+from ...user_errors import UserInputError
+
+__all__ = ["OpenWorldSpecError", "read_class_list", "read_coco_json", "resolve_unknown"]
+
+
+class OpenWorldSpecError(UserInputError, ValueError):
+    """An open-world split or registration cannot be made as asked (a class that is not in the
+    dataset, a bad fraction)."""
+
+
+def read_coco_json(path: str | os.PathLike, what: str, keys: Sequence[str] = ("images", "annotations", "categories")
+                   ) -> dict:
+    """A COCO-format JSON file with the list fields ``keys``, or :class:`OpenWorldSpecError` naming
+    the file (``what``: how the user gave it, e.g. ``--train-json``)."""
+    p = Path(path)
+    if not p.is_file():
+        raise OpenWorldSpecError(f"{what} {p} does not exist")
+    try:
+        data = json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise OpenWorldSpecError(f"{what} {p} is not valid JSON ({e})") from None
+    for key in keys:
+        if not isinstance(data, dict) or not isinstance(data.get(key), list):
+            raise OpenWorldSpecError(f"{what} {p} has no '{key}' list: not a COCO panoptic JSON")
+    return data
+
+
+def read_class_list(p: Path) -> list[str]:
+    """Class names of a list file: one per line, ``#`` comments."""
+    return [ln.strip() for ln in p.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+
+
+def _close(name: str, names: Iterable[str]) -> str:
+    near = difflib.get_close_matches(name, list(names), n=3, cutoff=0.6)
+    return f" (closest: {', '.join(near)})" if near else ""
+
+
+def resolve_unknown(categories: Sequence[dict], unknown: Sequence[str], source: str = "the categories") -> set[int]:
+    """Category ids of the unknown class names; each must be a *thing* category of the list."""
+    by_name = {c["name"]: c for c in categories}
+    ids = set()
+    for name in unknown:
+        if name not in by_name:
+            raise OpenWorldSpecError(f"unknown class '{name}' is not a category of {source}{_close(name, by_name)}")
+        if not by_name[name].get("isthing"):
+            raise OpenWorldSpecError(f"unknown class '{name}' is a stuff category of {source}: only things can be "
+                                     "unknown instances")
+        ids.add(by_name[name]["id"])
+    if not ids:
+        raise OpenWorldSpecError("no unknown classes given")
+    return ids

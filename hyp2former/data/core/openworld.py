@@ -1,0 +1,142 @@
+"""One registration call for every open-world panoptic dataset (COCO panoptic format).
+
+:func:`register_openworld_panoptic` takes a dataset's three parts (an image folder, a folder of
+panoptic PNGs, a JSON), its class hierarchy and its unknown (held-out) classes, checks the
+hierarchy against the categories *when it is called* (every known class placed once, things
+under ``object``, stuff under ``background``; errors name the dataset, the file and the node)
+and sets the metadata that training, evaluation, the demo and export read. The shipped datasets
+(``shapes_ow``, open-world COCO and EOPSN's COCO protocols, Cityscapes, Lost&Found) register
+through it; a user's dataset does the same, from Python or from a description file that a
+config names (:mod:`.description`, ``DATASETS.REGISTER``).
+
+Held-out classes: a segment of a held-out class in a JSON is loaded as ``unknown`` (contiguous
+id ``K + 1``) with its class in ``original_category_id``, so an un-split annotation file can be
+evaluated open-world directly; the split tool (:mod:`hyp2former.data.tools.openworld_split`) writes JSONs where this
+is already done.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from functools import lru_cache
+from pathlib import Path
+
+from ...hyperbolic.hierarchy import HierarchyError, hierarchy_path, load_hierarchy
+from .categories import OpenWorldSpecError, read_coco_json, resolve_unknown
+from .panoptic import UNKNOWN_CATEGORY, DatasetFiles, panoptic_metadata, register_panoptic_dataset
+
+__all__ = ["SPLIT_ROLES", "OpenWorldSpecError", "openworld_metadata", "register_openworld_panoptic"]
+
+SPLIT_ROLES = {
+    "": "not stated",
+    "train": "training",
+    "tune": "choosing settings (thresholds, K): tools/tune_mining.py accepts it",
+    "report": "reporting results: nothing is ever chosen on it (tools/tune_mining.py refuses it)",
+}
+
+
+@lru_cache(maxsize=64)
+def _checked_hierarchy(path: str, names: tuple[str, ...], things: tuple[str, ...]):
+    return load_hierarchy(path, list(names), list(things))
+
+
+def _categories_from(source: Sequence[dict] | str | os.PathLike, what: str) -> list[dict]:
+    if isinstance(source, (str, os.PathLike)):
+        return read_coco_json(source, f"{what}: the categories file", ("categories",))["categories"]
+    return list(source)
+
+
+def openworld_metadata(
+    categories: Sequence[dict],
+    hierarchy: str | os.PathLike,
+    unknown_classes: Sequence[str] = (),
+    unknown_category: dict | None = UNKNOWN_CATEGORY,
+    name: str = "dataset",
+) -> dict:
+    """Metadata of an open-world dataset, the hierarchy checked.
+
+    Args:
+        categories: every class (``id``, ``name``, ``isthing``, optional ``color``), known and
+            held out, in the order that gives the known classes their contiguous ids; the
+            ``unknown`` category itself may be listed (it is left out of the known ones).
+        hierarchy: a YAML path or a packaged file name (``hyp2former/data/hierarchies``).
+        unknown_classes: held-out thing class names (they get no proxy; their GT segments are
+            ``unknown``).
+        unknown_category: the one ``unknown`` thing category of the open-set JSONs
+            (``None``: a closed-world dataset with no unknown slot).
+
+    Raises:
+        OpenWorldSpecError: an unknown class is not a thing category, or a duplicate id.
+        HierarchyError: the hierarchy breaks a rule (names the dataset, the file and the node).
+    """
+    cats = list(categories)
+    held_ids = resolve_unknown(cats, unknown_classes, f"dataset '{name}'") if unknown_classes else set()
+    unk_id = unknown_category["id"] if unknown_category else None
+    known = [c for c in cats if c["id"] not in held_ids and c["id"] != unk_id]
+    if unk_id is not None and any(c["name"] == unknown_category["name"] for c in known):
+        raise OpenWorldSpecError(f"dataset '{name}': a known category is named '{unknown_category['name']}', the "
+                                 "name of the open-set unknown class; rename it")
+    try:
+        meta = panoptic_metadata(known, unknown=unknown_category)
+    except ValueError as e:
+        raise OpenWorldSpecError(f"dataset '{name}': {e}") from None
+    path = str(hierarchy_path(hierarchy))
+    things = tuple(c["name"] for c in known if c["isthing"])
+    try:
+        tree = _checked_hierarchy(path, tuple(meta["known_classes"]), things)
+    except HierarchyError as e:
+        raise HierarchyError(f"dataset '{name}': {e}") from None
+    clash = sorted(set(tree.held_out) & set(meta["known_classes"]))
+    if clash:
+        raise HierarchyError(f"dataset '{name}': {path}: held-out markers {clash} name known classes; a class is "
+                             "either a leaf (known) or {held_out: name} (unknown), not both")
+    meta["hierarchy"] = str(hierarchy) if not Path(hierarchy).is_file() else str(Path(hierarchy).resolve())
+    meta["held_out_classes"] = {c["id"]: c["name"] for c in cats if c["id"] in held_ids}
+    return meta
+
+
+def register_openworld_panoptic(
+    name: str,
+    image_root: str | os.PathLike | None = None,
+    panoptic_root: str | os.PathLike | None = None,
+    panoptic_json: str | os.PathLike | None = None,
+    *,
+    files: DatasetFiles | None = None,
+    hierarchy: str | os.PathLike,
+    unknown_classes: Sequence[str] = (),
+    categories: Sequence[dict] | str | os.PathLike | None = None,
+    unknown_category: dict | None = UNKNOWN_CATEGORY,
+    split_role: str = "",
+    gt_protocol: str = "",
+    metadata: dict | None = None,
+) -> dict:
+    """Register ``name`` (lazily: images and PNGs are read when it is used) and return its metadata.
+
+    Args:
+        image_root, panoptic_root, panoptic_json: the image folder, the panoptic PNG folder and
+            the JSON; or
+        files: the dataset's :class:`~.panoptic.DatasetFiles` record (those paths and the rest
+            its registration needs: the image-path rule, layout, fixes, release size and
+            preparation).
+        categories: the category list (or a COCO panoptic JSON whose ``categories`` it is);
+            default: the dataset JSON's own, read now. It must name the held-out classes,
+            so a training JSON from which they were removed cannot serve: pass the original
+            annotation file then.
+        split_role: one of :data:`SPLIT_ROLES` (``tune`` / ``report`` guard the tuning tools).
+        gt_protocol: the evaluation protocol's name, printed beside every result on this dataset.
+        metadata: extra metadata keys (e.g. ``held_out_kinds``).
+        hierarchy, unknown_classes, unknown_category: as in :func:`openworld_metadata`.
+    """
+    files = DatasetFiles.of(files, image_root, panoptic_root, panoptic_json)
+    if split_role not in SPLIT_ROLES:
+        raise OpenWorldSpecError(f"dataset '{name}': split role {split_role!r} is not one of {sorted(SPLIT_ROLES)}")
+    cats = _categories_from(files.panoptic_json if categories is None else categories, f"dataset '{name}'")
+    meta = openworld_metadata(cats, hierarchy, unknown_classes, unknown_category, name)
+    meta.update(metadata or {})
+    if split_role:
+        meta["split_role"] = split_role
+    if gt_protocol:
+        meta["gt_protocol"] = gt_protocol
+    register_panoptic_dataset(name, meta, files=files)
+    return meta

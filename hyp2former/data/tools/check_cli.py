@@ -1,0 +1,65 @@
+"""Inspect an installed real dataset before a long run.
+
+    python tools/check_data.py coco cityscapes lostandfound [--partial]
+    python tools/check_data.py cityscapes_fine_panoptic_val_ow lostandfound_test_panoptic_no_known
+    python tools/check_data.py --register my_data/datasets.yaml my_data_train my_data_val_open
+
+A family (``coco``, ``cityscapes``, ``lostandfound``) stands for its registered names (Lost&Found:
+the protocols prepared so far). For each name: the folders and the JSON are present and parse,
+every image and panoptic PNG the JSON names exists, every segment's category is one of the
+dataset's, one sample per name decodes with the JSON's size, and the image count equals the
+complete release's (COCO 98,112 / 827 / 4,173, Cityscapes 2,975 / 500, Lost&Found per protocol,
+e.g. 1,186; ``--partial`` reports a different count without failing). detectron2's own
+``cityscapes_fine_panoptic_*`` names are checked for what their loader needs (``labelTrainIds``
+PNGs, no ``.`` in the path).
+
+Each problem is one line with the command that fixes it; exit 0 when every check passes, 2 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from hyp2former_eval.command import command_parser, run_command
+
+from .check import check_dataset, family_names
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = command_parser("python tools/check_data.py", __doc__)
+    ap.add_argument("names", nargs="+", help="families (coco, cityscapes, lostandfound) or registered names")
+    ap.add_argument("--partial", action="store_true", help="a subset of a release: counts are reported, not checked")
+    ap.add_argument("--register", action="append", default=[], metavar="FILE",
+                    help="a dataset description file (docs/CUSTOM_DATASET.md) to register first; its names "
+                         "may then be checked")
+    return ap
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..core.categories import OpenWorldSpecError
+    from ..core.description import register_datasets_from_file
+
+    for path in args.register:
+        try:
+            register_datasets_from_file(path)
+        except (OpenWorldSpecError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+
+    failed = False
+    for family in args.names:
+        for name in family_names(family):
+            problems, notes = check_dataset(name, args.partial)
+            for line in notes:
+                print(f"ok: {line}" if not problems else f"note: {line}")
+            for line in problems:
+                print(f"error: {line}", file=sys.stderr)
+            failed |= bool(problems)
+    return 2 if failed else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python tools/check_data.py``; returns the exit status (bad input: one ``error:`` line, status 2)."""
+    return run_command(parser(), run, argv)
+

@@ -1,0 +1,217 @@
+"""Open-set PQ of prediction files against GT files, both in COCO panoptic format.
+
+No model, no detectron2 catalog: a GT JSON + PNG folder and a prediction JSON + PNG folder,
+dataset category ids on both sides, the ``unknown`` category named or given by id. Images are
+read one at a time (streaming) and scored in worker processes, each accumulating its share;
+the shares are added up (:class:`~.report.OpenSetAccumulator` is additive). Per image the work
+is the two PNG decodes, one table lookup per pixel and map, and one ``bincount``
+(:func:`~.pq.overlaps`); the GT is held to :func:`~.ground_truth.check_ground_truth`.
+
+Held-out classes (for the per-class unknown recall) come from the GT JSON's optional
+``held_out_categories`` list (``id``, ``name``, optional ``kind``: ``within`` / ``outside``),
+written by the ``shapes_ow`` generator; GT unknown segments point at them through
+``original_category_id``. Clutter stuff classes: categories with ``"clutter": true``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .bootstrap import Bootstrap
+from .ground_truth import PanopticFilesError, check_ground_truth
+from .report import OpenSetAccumulator, OpenSetSpec
+
+__all__ = ["PanopticFilesError", "evaluate_files", "read_id_png", "score_files"]
+
+
+def read_id_png(path: str | os.PathLike) -> np.ndarray:
+    """COCO panoptic PNG -> segment ids ``[H, W]`` uint32 (``R + 256 G + 256² B``): the decoded
+    bytes are laid out as little-endian 32-bit words (R, G, B, 0), no arithmetic per pixel."""
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise PanopticFilesError(f"could not read panoptic PNG {path}")
+    words = np.zeros(bgr.shape[:2] + (4,), np.uint8)
+    for dst, src in ((0, 2), (1, 1), (2, 0)):
+        words[..., dst] = bgr[..., src]
+    return words.view("<u4")[..., 0]
+
+
+def _load_json(path: str | os.PathLike, what: str) -> dict:
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except FileNotFoundError as e:
+        raise PanopticFilesError(f"{what} JSON {path} does not exist") from e
+    except json.JSONDecodeError as e:
+        raise PanopticFilesError(f"{what} JSON {path} is not valid JSON: {e}") from e
+
+
+def _spec(gt: dict, gt_json: str | os.PathLike, unknown: int | str | None, require_unknown: bool) -> OpenSetSpec:
+    cats = gt.get("categories")
+    if not isinstance(cats, list) or not cats:
+        raise PanopticFilesError(f"GT JSON {gt_json} has no 'categories' list")
+    for i, c in enumerate(cats):
+        missing = [f for f in ("id", "name", "isthing") if not isinstance(c, dict) or f not in c]
+        if missing:
+            raise PanopticFilesError(f"GT JSON {gt_json}: categories[{i}] has no {', '.join(map(repr, missing))}")
+    names = {int(c["id"]): c["name"] for c in cats}
+    if require_unknown and unknown is not None and unknown not in (set(names) if isinstance(unknown, int)
+                                                                   else set(names.values())):
+        raise PanopticFilesError(f"GT JSON {gt_json}: no category {'id' if isinstance(unknown, int) else 'named'} "
+                                 f"{unknown!r} for --unknown (categories: {sorted(names.items())[:8]} ...; "
+                                 "'none' scores a closed-world split)")
+    held = gt.get("held_out_categories", [])
+    try:
+        return OpenSetSpec.from_categories(
+            cats, unknown=unknown,
+            held_out={int(c["id"]): c["name"] for c in held},
+            held_out_kinds={int(c["id"]): c["kind"] for c in held if "kind" in c},
+            clutter=[int(c["id"]) for c in cats if c.get("clutter")],
+        )
+    except (ValueError, KeyError, TypeError) as e:
+        raise PanopticFilesError(f"GT JSON {gt_json}: {e}") from e
+
+
+def _annotations(data: object, path: str | os.PathLike, what: str) -> dict:
+    """``{image_id: annotation}`` of a COCO panoptic JSON, every field a scorer reads checked."""
+    if not isinstance(data, dict):
+        raise PanopticFilesError(f"{what} JSON {path}: the top level is a {type(data).__name__}; expected an "
+                                 "object with an 'annotations' list (COCO panoptic format)")
+    anns = data.get("annotations")
+    if not isinstance(anns, list):
+        raise PanopticFilesError(f"{what} JSON {path} has no 'annotations' list")
+    out = {}
+    for i, a in enumerate(anns):
+        if not isinstance(a, dict):
+            raise PanopticFilesError(f"{what} JSON {path}: annotations[{i}] is a {type(a).__name__}, not an object")
+        image = a.get("image_id", f"at annotations[{i}]")
+        for field in ("image_id", "file_name", "segments_info"):
+            if field not in a:
+                raise PanopticFilesError(f"{what} JSON {path}: image {image} has no '{field}'")
+        if not isinstance(a["segments_info"], list):
+            raise PanopticFilesError(f"{what} JSON {path}: image {image}: 'segments_info' is not a list")
+        for j, seg in enumerate(a["segments_info"]):
+            missing = [f for f in ("id", "category_id") if not isinstance(seg, dict) or f not in seg]
+            if missing:
+                raise PanopticFilesError(f"{what} JSON {path}: image {image}: segments_info[{j}] has no "
+                                         f"{', '.join(map(repr, missing))}")
+        out[a["image_id"]] = a
+    return out
+
+
+def _score(args: tuple) -> OpenSetAccumulator:
+    spec, pairs = args
+    acc = OpenSetAccumulator(spec)
+    categories = spec.known | ({spec.unknown} if spec.unknown is not None else set())
+    for gt_png, gt_segs, pred_png, pred_segs, where, size, image_id in pairs:
+        gt_ids, pred_ids = read_id_png(gt_png), read_id_png(pred_png)
+        check = {"png": gt_png, "where": where, "size": size, "categories": categories}
+        if pred_ids.shape != gt_ids.shape:
+            check_ground_truth(gt_ids.shape, gt_segs, **check)  # the GT's own size is named first
+            raise PanopticFilesError(f"{where}: the prediction PNG {pred_png} is {pred_ids.shape[1]}x"
+                                     f"{pred_ids.shape[0]}, the GT PNG {gt_png} {gt_ids.shape[1]}x"
+                                     f"{gt_ids.shape[0]} (width x height)")
+        try:
+            acc.add(gt_ids, gt_segs, pred_ids, pred_segs, image_id=image_id, gt_check=check)
+        except PanopticFilesError:
+            raise
+        except ValueError as e:
+            raise PanopticFilesError(f"{pred_png} against {gt_png}: {e}") from e
+    return acc
+
+
+def evaluate_files(
+    gt_json: str | os.PathLike, gt_folder: str | os.PathLike, pred_json: str | os.PathLike,
+    pred_folder: str | os.PathLike, unknown: int | str | None = "unknown", workers: int | None = None,
+    subset: bool = False, chunk: int = 16, require_unknown: bool = False, bootstrap: Bootstrap | None = None,
+) -> dict:
+    """The open-set report (:meth:`OpenSetAccumulator.report`) of predictions against GT, with
+    ``bootstrap``'s intervals where one is given; the arguments are :func:`score_files`'."""
+    acc, inputs = score_files(gt_json, gt_folder, pred_json, pred_folder, unknown, workers, subset, chunk,
+                              require_unknown)
+    return acc.report(bootstrap) | {"inputs": inputs}
+
+
+def score_files(
+    gt_json: str | os.PathLike, gt_folder: str | os.PathLike, pred_json: str | os.PathLike,
+    pred_folder: str | os.PathLike, unknown: int | str | None = "unknown", workers: int | None = None,
+    subset: bool = False, chunk: int = 16, require_unknown: bool = False,
+) -> tuple[OpenSetAccumulator, dict]:
+    """Score predictions against GT: the accumulator of every image and the ``inputs`` block
+    (the files, the unknown category, the GT's protocol).
+
+    Args:
+        gt_json, gt_folder: GT in COCO panoptic format.
+        pred_json, pred_folder: predictions in the same format (``annotations`` with
+            ``image_id``, ``file_name`` and ``segments_info``; dataset category ids).
+        unknown: the ``unknown`` category, by name or id; ``None``: a closed-world split. A name
+            that no GT category has also means a closed-world split, unless ``require_unknown``.
+        workers: processes (default: all cores; 0 or 1: in this process).
+        subset: score only the GT images that have a prediction (default: every GT image
+            must have one, as in panopticapi).
+        chunk: images per task given to a worker.
+        require_unknown: an ``unknown`` name or id that no GT category has is an error.
+
+    Raises:
+        PanopticFilesError: missing, unreadable or malformed files (naming the file, the image
+            and the field), an ``unknown`` id not among the categories, predictions for unknown
+            images, a GT image without prediction (unless ``subset``), a GT area that disagrees
+            with its PNG, or ids inconsistent with a PNG.
+    """
+    gt = _load_json(gt_json, "GT")
+    pred = _load_json(pred_json, "prediction")
+    gt_anns = _annotations(gt, gt_json, "GT")
+    spec = _spec(gt, gt_json, unknown, require_unknown)
+    known_cats = spec.known | ({spec.unknown} if spec.unknown is not None else set())
+    preds = _annotations(pred, pred_json, "prediction")
+    stray = sorted(set(preds) - set(gt_anns))
+    if stray:
+        raise PanopticFilesError(f"{pred_json}: predictions for images not in the GT: {stray[:5]}")
+    sizes = {img["id"]: (img["height"], img["width"]) for img in gt.get("images", [])
+             if isinstance(img, dict) and {"id", "height", "width"} <= set(img)}
+    pairs = []
+    for image_id, ga in gt_anns.items():
+        pa = preds.get(image_id)
+        if pa is None:
+            if subset:
+                continue
+            raise PanopticFilesError(f"{pred_json}: no prediction for GT image {image_id} ({ga['file_name']}); "
+                                     "pass subset=True (--subset) to score only the predicted images")
+        bad = sorted({s["category_id"] for s in pa["segments_info"]} - known_cats)
+        if bad:
+            raise PanopticFilesError(f"{pred_json}: image {image_id} predicts categories {bad} that the GT "
+                                     f"categories lack")
+        where = f"GT JSON {gt_json}, image {image_id} ({ga['file_name']})"
+        # The GT side is checked image by image (check_ground_truth, in _score); a repeated
+        # predicted id would merge two segments.
+        ids = [s["id"] for s in pa["segments_info"]]
+        if len(set(ids)) != len(ids):
+            dup = sorted({i for i in ids if ids.count(i) > 1})
+            raise PanopticFilesError(f"{pred_json}, image {image_id}: segments_info lists prediction segment id(s) "
+                                     f"{dup} more than once")
+        pairs.append((str(Path(gt_folder) / ga["file_name"]), ga["segments_info"],
+                      str(Path(pred_folder) / pa["file_name"]), pa["segments_info"], where,
+                      sizes.get(image_id), image_id))
+    for gp, _, pp, *_ in pairs[:1]:
+        for p in (gp, pp):
+            if not Path(p).is_file():
+                raise PanopticFilesError(f"panoptic PNG {p} does not exist")
+    tasks = [(spec, pairs[i:i + chunk]) for i in range(0, len(pairs), chunk)]
+    if workers is None:
+        workers = os.cpu_count() or 1
+    total = OpenSetAccumulator(spec)
+    if workers <= 1 or len(tasks) <= 1:
+        for t in tasks:
+            total += _score(t)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for acc in pool.map(_score, tasks):
+                total += acc
+    return total, {"gt_json": str(gt_json), "pred_json": str(pred_json), "unknown_category": spec.unknown,
+                   "gt_protocol": (gt.get("info") or {}).get("protocol")}

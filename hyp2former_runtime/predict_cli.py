@@ -1,0 +1,104 @@
+"""``python -m hyp2former_runtime MODEL_DIR IMAGE... --output DIR``: run an exported model on
+image files; writes COCO panoptic PNGs (``panoptic/``), ``predictions.json`` (dataset category
+ids, the input of ``python -m hyp2former_eval``) and, with ``--draw``, overlays
+(``drawn/``). Needs NumPy, OpenCV and the export's engine only."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hyp2former_eval.command import command_parser, run_command
+
+from .predictions import PredictionWriter
+from .runtime import PanopticRuntime
+
+UNKNOWN_OUTLINE = (0, 0, 255)  # BGR red
+
+
+def draw(image_bgr: np.ndarray, result: dict, colors: dict[int, tuple[int, int, int]]) -> np.ndarray:
+    """The image with each segment blended in its class colour and labelled with its class name
+    (as ``tools/demo.py`` labels them); unknowns outlined in red."""
+    import cv2
+
+    pan = result["panoptic_seg"]
+    overlay = image_bgr.copy()
+    for s in result["segments_info"]:
+        mask = pan == s["id"]
+        rgb = colors.get(s["category_id"], (128, 128, 128))
+        overlay[mask] = np.asarray(rgb[::-1], dtype=np.uint8)
+    out = cv2.addWeighted(image_bgr, 0.5, overlay, 0.5, 0.0)
+    for s in result["segments_info"]:
+        if s["unknown"]:
+            contours, _ = cv2.findContours((pan == s["id"]).astype(np.uint8), cv2.RETR_EXTERNAL,
+                                           cv2.CHAIN_APPROX_NONE)
+            cv2.drawContours(out, contours, -1, UNKNOWN_OUTLINE, 1)
+    scale = max(0.3, min(out.shape[:2]) / 600)
+    for s in result["segments_info"]:
+        ys, xs = np.nonzero(pan == s["id"])
+        if not len(ys):
+            continue
+        label = str(s.get("name", s["category_id"]))
+        (tw, th), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+        org = (int(np.clip(xs.mean() - tw / 2, 0, max(0, out.shape[1] - tw))),
+               int(np.clip(ys.mean() + th / 2, th, out.shape[0] - 1)))
+        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, scale,
+                    UNKNOWN_OUTLINE if s.get("unknown") else (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = command_parser("python -m hyp2former_runtime", __doc__)
+    ap.add_argument("model", help="export folder (graphs + runtime.json)")
+    ap.add_argument("images", nargs="+", help="image files (or one folder of images)")
+    ap.add_argument("--output", required=True, help="output folder")
+    ap.add_argument("--draw", action="store_true", help="also write overlays to OUTPUT/drawn/")
+    ap.add_argument("--threads", type=int, default=None, help="intra-op threads (default: the engine's)")
+    ap.add_argument("--providers", nargs="*", default=None,
+                    help="ONNX Runtime execution providers, in order (default: CPUExecutionProvider)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hyp2former_runtime``: the exit status (bad input: one ``error:`` line, status 2)."""
+    return run_command(parser(), _main, argv)
+
+
+def _main(args: argparse.Namespace) -> int:
+    import cv2
+
+    files = [Path(p) for p in args.images]
+    if len(files) == 1 and files[0].is_dir():
+        files = sorted(p for p in files[0].iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg"))
+    missing = [str(p) for p in files if not p.is_file()]
+    if missing:
+        print(f"error: no such image file(s): {missing}", file=sys.stderr)
+        return 2
+    runtime = PanopticRuntime(args.model, providers=args.providers, threads=args.threads)
+    out = Path(args.output)
+    writer = PredictionWriter(out, runtime.dataset_ids())
+    if args.draw:
+        (out / "drawn").mkdir(parents=True, exist_ok=True)
+    start, last = time.perf_counter(), 0.0
+    for i, path in enumerate(files, 1):
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is None:
+            print(f"error: {path} is not an image OpenCV can read", file=sys.stderr)
+            return 2
+        result = runtime(image)
+        writer.add(path.stem, str(path), result["panoptic_seg"], result["segments_info"])
+        if args.draw:
+            cv2.imwrite(str(out / "drawn" / f"{path.stem}.png"), draw(image, result, runtime.colors()))
+        now = time.perf_counter() - start
+        if now - last >= 5.0 or i == len(files):
+            rate = i / now
+            print(f"[runtime] {i}/{len(files)} images, {rate:.2f} img/s, ETA {(len(files) - i) / rate:.0f} s",
+                  flush=True)
+            last = now
+    print(f"[runtime] wrote {writer.write()} and {writer.png_dir}/ ({len(files)} images)")
+    return 0

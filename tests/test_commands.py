@@ -1,0 +1,122 @@
+"""Every command-line tool has one shape (docs/GETTING_STARTED.md, "The command-line tools"):
+a library module with ``parser()`` and ``main(argv)``, a shim where the docs call it by a path,
+one ``--help`` layout, one error convention (one ``error:`` line, exit status 2, ``--debug`` for
+the traceback)."""
+
+from __future__ import annotations
+
+import importlib
+import re
+import subprocess
+import sys
+
+import pytest
+
+from conftest import REPO
+from hyp2former_eval.command import command_parser, run_command
+from hyp2former_eval.user_errors import CommandError, UserInputError
+
+DOC = REPO / "docs" / "GETTING_STARTED.md"
+NOT_COMMANDS = {"setup_env.py", "thread_policy.py"}  # plain Python before any environment; an import
+
+
+def table() -> list[tuple[str, str]]:
+    """``(command, module)`` of every row of the documented table."""
+    text = DOC.read_text().split("## The command-line tools", 1)[1].split("\n## ", 1)[0]
+    rows = re.findall(r"^\| `python ([^`]+)`[^|]*\| [^|]+ \| `([a-z0-9_.]+)` \|$", text, flags=re.M)
+    assert len(rows) >= 19, rows
+    return rows
+
+
+def test_the_table_lists_every_shim_and_each_shim_calls_its_module():
+    rows = table()
+    listed = {cmd.split()[0] for cmd, _ in rows if not cmd.startswith("-m")}
+    shims = {f"{d}/{p.name}" for d in ("tools", "datasets") for p in (REPO / d).glob("*.py")
+             if p.name not in NOT_COMMANDS}
+    assert shims == listed, (sorted(shims - listed), sorted(listed - shims))
+    for cmd, module in rows:
+        if cmd.startswith("-m"):
+            pkg = cmd.split()[1]
+            path = REPO / pkg.replace(".", "/")
+            shim = (path / "__main__.py") if path.is_dir() else path.with_suffix(".py")
+        else:
+            shim = REPO / cmd.split()[0]
+        text = shim.read_text()
+        leaf = module.rsplit(".", 1)[1]
+        assert f"from {module} import main" in text or f"from .{leaf} import main" in text, (shim, module)
+        code = [ln for ln in text.split('"""')[-1].splitlines() if ln.strip() and not ln.startswith(("#", " "))]
+        assert all(ln.startswith(("from ", "import ", "if __name__", "__all__")) for ln in code), (shim, code)
+
+
+@pytest.mark.parametrize("row", table(), ids=lambda r: r[0].split()[-1])
+def test_each_module_has_the_one_shape(row):
+    cmd, module = row
+    mod = importlib.import_module(module)
+    assert module.endswith("_cli") or module.endswith(".cli") or module == "hyp2former.experiments.paper_plan"
+    assert callable(mod.main) and callable(mod.parser)
+    ap = mod.parser()
+    prog = "python " + (cmd if cmd.startswith("-m") else cmd.split()[0])
+    assert ap.prog == prog.split(" (")[0], (ap.prog, prog)
+    help_text = ap.format_help()
+    assert help_text.startswith(f"usage: {ap.prog}") and "--debug" in help_text
+    assert ap.description and "\n" not in ap.description  # the module docstring's first line
+    assert "run_command(parser()" in (REPO / (module.replace(".", "/") + ".py")).read_text()
+
+
+BAD_INPUT = {  # a command line with a missing file: one error line naming it, exit status 2
+    "tools/check_data.py": ["--register", "missing.yaml", "x"],
+    "tools/make_openworld_split.py": ["--train-json", "missing.json", "--val-json", "missing.json", "--unknown", "a",
+                                      "--output", "out"],
+    "tools/make_hierarchy.py": ["--categories", "missing.json", "--output", "h.yaml"],
+    "tools/plot_training.py": ["missing_run"],
+    "tools/demo.py": ["--config-file", "missing.yaml", "--input", "x.png", "--output", "out"],
+    "tools/export_model.py": ["--config-file", "missing.yaml", "--output", "out"],
+    "tools/tune_mining.py": ["--model", "missing_run"],
+    "-m hyp2former_eval": ["--gt-json", "missing.json", "--gt-folder", "g", "--pred-json", "missing.json",
+                           "--pred-folder", "p"],
+}
+
+
+@pytest.mark.parametrize("cmd", sorted(BAD_INPUT))
+def test_bad_input_is_one_error_line_and_status_2(cmd, tmp_path):
+    args = cmd.split() if cmd.startswith("-m") else [str(REPO / cmd)]
+    r = subprocess.run([sys.executable, "-W", "ignore", *args, *BAD_INPUT[cmd]], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: "), (cmd, r.returncode, r.stderr)
+    assert "missing" in lines[0] and "Traceback" not in r.stderr
+
+
+def test_the_convention_itself_with_a_planted_failure(capsys):
+    """run_command: a user error is one line and 2, --debug lets the traceback through, a
+    CommandError prints its line and ends with 2, a programming error keeps its traceback."""
+    ap = command_parser("python tools/x.py", "Do x.\n\n    python tools/x.py [--n N]\n")
+    ap.add_argument("--n", type=int, default=0)
+
+    class Bad(UserInputError, ValueError):
+        pass
+
+    def body(args):
+        if args.n == 1:
+            raise Bad("the file f.json has no 'images'\nsecond line")
+        if args.n == 2:
+            raise CommandError("refused: a report split")
+        if args.n == 3:
+            raise KeyError("a bug")
+        return 0
+
+    assert run_command(ap, body, ["--n", "0"]) == 0
+    assert run_command(ap, body, ["--n", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: the file f.json has no 'images' (traceback: --debug")
+    with pytest.raises(Bad):
+        run_command(ap, body, ["--n", "1", "--debug"])
+    with pytest.raises(SystemExit) as e:
+        run_command(ap, body, ["--n", "2"])
+    assert e.value.code == 2 and capsys.readouterr().err == "error: refused: a report split\n"
+    with pytest.raises(KeyError):
+        run_command(ap, body, ["--n", "3"])
+    with pytest.raises(SystemExit) as e:
+        run_command(ap, body, ["--n", "x"])  # argparse's own usage line
+    assert e.value.code == 2
+    assert "python tools/x.py [--n N]" in ap.format_help()
