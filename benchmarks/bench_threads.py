@@ -12,6 +12,9 @@ Workloads (each a fresh process, so the policy is read when torch loads):
 * ``predictor``: ``hyp2former.predictor.Predictor`` (``DefaultPredictor``) in a user script on the
   zoo model, 6 shapes_ow images; median s/image after one warm-up.
 * ``demo``: ``tools/demo.py`` on the zoo model over 4 images; wall seconds of the whole command.
+* ``runtime``: ``python -m hyp2former_runtime`` on the zoo model's TorchScript export (made once
+  by ``tools/export_model.py --format torchscript``, not timed) over 8 images; wall seconds of the
+  whole command.
 
 The other job: a second process multiplying 800 x 800 matrices on 2 torch threads with the
 default policy (what a colleague's job looks like). Prints a table and the ratio default ÷ passive.
@@ -58,6 +61,17 @@ def _env(policy: str) -> dict:
     return env
 
 
+def _images(folder: Path, n: int) -> Path:
+    """``folder`` with the first ``n`` images of ``shapes_ow_first32_val_open`` (copied once)."""
+    if not folder.is_dir():
+        folder.mkdir()
+        src = sorted((Path(os.environ.get("DETECTRON2_DATASETS", REPO / "datasets")) / "shapes_ow_first32" / "images" /
+                      "val_open").glob("*.png"))[:n]
+        for p in src:
+            (folder / p.name).write_bytes(p.read_bytes())
+    return folder
+
+
 def run_workload(name: str, policy: str, work: Path) -> float:
     env = _env(policy)
     py = sys.executable
@@ -76,27 +90,32 @@ def run_workload(name: str, policy: str, work: Path) -> float:
                            text=True)
         return json.loads(r.stdout.strip().splitlines()[-1])["value"]
     if name == "demo":
-        images = work / "demo_in"
-        if not images.is_dir():
-            images.mkdir()
-            src = sorted((Path(os.environ.get("DETECTRON2_DATASETS", REPO / "datasets")) / "shapes_ow_first32" /
-                          "images" / "val_open").glob("*.png"))[:4]
-            for p in src:
-                (images / p.name).write_bytes(p.read_bytes())
+        images = _images(work / "demo_in", 4)
         start = time.perf_counter()
         subprocess.run([py, "-W", "ignore", "tools/demo.py", "--config-file", "zoo://shapes_ow/hyp2former_mnv2",
                         "--input", str(images), "--output", str(work / "demo_out")], cwd=REPO, env=env, check=True,
                        capture_output=True)
         return time.perf_counter() - start
+    if name == "runtime":
+        images, export = _images(work / "runtime_in", 8), work / "export_torchscript"
+        if not export.is_dir():
+            subprocess.run([py, "-W", "ignore", "tools/export_model.py", "--config-file",
+                            "zoo://shapes_ow/hyp2former_mnv2", "--format", "torchscript", "--output", str(export)],
+                           cwd=REPO, check=True, capture_output=True)
+        start = time.perf_counter()
+        subprocess.run([py, "-W", "ignore", "-m", "hyp2former_runtime", str(export), str(images), "--output",
+                        str(work / "runtime_out")], cwd=REPO, env=env, check=True, capture_output=True)
+        return time.perf_counter() - start
     raise ValueError(f"unknown workload {name!r}")
 
 
-UNITS = {"train": "s/it", "predictor": "s/image", "demo": "s (4 images, whole command)"}
+UNITS = {"train": "s/it", "predictor": "s/image", "demo": "s (4 images, whole command)",
+         "runtime": "s (8 images, whole command)"}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--workloads", default="train,predictor,demo")
+    ap.add_argument("--workloads", default="train,predictor,demo,runtime")
     ap.add_argument("--reps", type=int, default=1, help="repetitions of each cell (the median is shown)")
     ap.add_argument("--json", default="")
     args = ap.parse_args(argv)

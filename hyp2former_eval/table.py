@@ -69,13 +69,13 @@ def format_table(percent: Mapping[str, float], rows: Sequence[Row] = OPEN_SET_RO
     Args:
         intervals: a report's ``intervals`` block: ``[low, high]`` beside each metric of
             ``interval_metrics`` (text) or in one column per metric (pipe).
-        style: ``"text"`` (aligned columns) or ``"pipe"`` (a Markdown table).
+        style: ``"text"`` (aligned columns) or ``"pipe"`` (a Markdown table, labels capitalised).
     """
     rows = [r for r in rows if f"PQ_{r.suffix}" in percent]
     with_iv = [m for m in interval_metrics if intervals]
     if style == "pipe":
         head = ["", *METRICS, *(f"{m} {100 * intervals['ci']:g} % interval" for m in with_iv)]
-        body = [[r.label, *(f"{percent[f'{m}_{r.suffix}']:.{digits}f}" for m in METRICS),
+        body = [[r.label[:1].upper() + r.label[1:], *(f"{percent[f'{m}_{r.suffix}']:.{digits}f}" for m in METRICS),
                  *(_interval(intervals, f"{m}_{r.suffix}", digits) for m in with_iv)] for r in rows]
         widths = [max(len(str(c)) for c in col) for col in zip(head, *body)]
 

@@ -45,7 +45,8 @@ def test_the_table_lists_every_shim_and_each_shim_calls_its_module():
         leaf = module.rsplit(".", 1)[1]
         assert f"from {module} import main" in text or f"from .{leaf} import main" in text, (shim, module)
         code = [ln for ln in text.split('"""')[-1].splitlines() if ln.strip() and not ln.startswith(("#", " "))]
-        assert all(ln.startswith(("from ", "import ", "if __name__", "__all__")) for ln in code), (shim, code)
+        assert all(ln.startswith(("from ", "import ", "if __name__", "__all__", "thread_policy()")) for ln in code), \
+            (shim, code)
 
 
 @pytest.mark.parametrize("row", table(), ids=lambda r: r[0].split()[-1])
@@ -120,3 +121,17 @@ def test_the_convention_itself_with_a_planted_failure(capsys):
         run_command(ap, body, ["--n", "x"])  # argparse's own usage line
     assert e.value.code == 2
     assert "python tools/x.py [--n N]" in ap.format_help()
+
+
+@pytest.mark.parametrize("preset", [None, "ACTIVE"])
+def test_the_runtime_command_takes_the_tools_thread_policy(preset):
+    """``python -m hyp2former_runtime`` sets ``OMP_WAIT_POLICY=PASSIVE`` before its engine loads,
+    as the tools do; a value the user set wins."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    if preset:
+        env["OMP_WAIT_POLICY"] = preset
+    code = "import os, hyp2former_runtime.__main__; print(os.environ['OMP_WAIT_POLICY'])"
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == (preset or "PASSIVE")

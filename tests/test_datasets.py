@@ -196,3 +196,27 @@ def test_cityscapes_style_multiscale_crop_keeps_masks_aligned(tiny_root):
 def test_unknown_augmentation_name_is_rejected():
     with pytest.raises(ValueError, match="INPUT.AUGMENTATION"):
         PanopticDatasetMapper(tiny_cfg(["INPUT.AUGMENTATION", "mosaic"]), is_train=True)
+
+
+def test_the_registration_names_the_file_its_categories_come_from(tmp_path):
+    """Without ``categories`` the dataset's own JSON gives them: an error names it as that, not
+    as "the categories file"."""
+    from hyp2former.data import OpenWorldSpecError, register_openworld_panoptic
+
+    js = tmp_path / "anns.json"
+    js.write_text(json.dumps({"images": [], "annotations": []}))
+    with pytest.raises(OpenWorldSpecError) as e:
+        register_openworld_panoptic("test_no_categories", tmp_path, tmp_path, js, hierarchy="shapes_ow.yaml")
+    assert "its panoptic JSON (no categories given)" in str(e.value) and "categories file" not in str(e.value)
+
+
+def test_a_description_with_a_wrong_root_names_root_and_the_file(tmp_path):
+    from hyp2former.data import DatasetDescriptionError, register_datasets_from_file
+
+    desc = tmp_path / "datasets.yaml"
+    desc.write_text("root: nowhere\nhierarchy: shapes_ow.yaml\n"
+                    "datasets:\n  test_wrong_root: {images: i, panoptic: p, json: a.json}\n")
+    with pytest.raises(DatasetDescriptionError) as e:
+        register_datasets_from_file(desc)
+    msg = str(e.value)
+    assert "'root:'" in msg and str(tmp_path / "nowhere") in msg and str(desc) in msg

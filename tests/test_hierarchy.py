@@ -106,3 +106,20 @@ def test_packaged_cityscapes_files(name, depth):
     h = load_hierarchy(name, CITYSCAPES_CLASSES, CITYSCAPES_THINGS)
     assert h.depth == depth and h.num_classes == 19
     assert torch.equal(h.level[: h.num_classes], torch.zeros(19, dtype=torch.long))
+
+
+def test_a_misspelt_held_out_marker_is_named_with_the_closest_category(tmp_path):
+    """``{held_out: crosss}`` for the held-out class ``cross`` stops the registration, naming the
+    marker and the category it was probably meant to be."""
+    from hyp2former.data import openworld_metadata
+
+    cats = [{"id": 1, "name": "apple", "isthing": 1}, {"id": 2, "name": "pear", "isthing": 1},
+            {"id": 3, "name": "cross", "isthing": 1}, {"id": 4, "name": "table", "isthing": 0}]
+    good, bad = tmp_path / "good.yaml", tmp_path / "bad.yaml"
+    for path, marker in ((good, "cross"), (bad, "crosss")):
+        path.write_text(f"root:\n  object: [apple, pear, {{held_out: {marker}}}]\n  background: [table]\n"
+                        "  ignored: []\n")
+    assert openworld_metadata(cats, good, ["cross"], name="fruit")["held_out_classes"] == {3: "cross"}
+    with pytest.raises(HierarchyError) as e:
+        openworld_metadata(cats, bad, ["cross"], name="fruit")
+    assert "'crosss'" in str(e.value) and "closest category: 'cross'" in str(e.value) and "bad.yaml" in str(e.value)

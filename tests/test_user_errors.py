@@ -223,6 +223,24 @@ def test_a_closed_mode_evaluation_says_so_instead_of_unknown_zeros(tiny_root):
     assert "closed mode: no unknowns predicted" in text and "| Unknown " not in text
 
 
+def test_a_split_without_ground_truth_unknowns_prints_no_unknown_row(tiny_root):
+    """val_closed has no GT unknowns: an open-world evaluation on it says so instead of an
+    ``Unknown 0.000`` row that reads like a measured zero (the results keep their keys)."""
+    from detectron2.utils.logger import setup_logger
+
+    setup_logger(name="hyp2former", abbrev_name="h2f")
+    DatasetCatalog.get(f"{TINY_PREFIX}_val_closed")  # generated on first use
+    ev = OpenSetPanopticEvaluator(f"{TINY_PREFIX}_val_closed", mining_mode="hierarchy")
+    ev.reset()
+    for rec in DatasetCatalog.get(f"{TINY_PREFIX}_val_closed")[:2]:
+        ev.process([{"image_id": rec["image_id"]}], [{"panoptic_seg": (torch.zeros((rec["height"], rec["width"]),
+                                                                                   dtype=torch.int32), [])}])
+    res = {}
+    text = "\n".join(_kept(lambda: res.update(ev.evaluate())))
+    assert "has no ground-truth unknowns" in text and "| Unknown " not in text and "| Known " in text
+    assert "PQ_unk" in res["panoptic_seg"]
+
+
 def test_the_readme_training_command_ends_with_the_closed_mode_line(tiny_root, tmp_path):
     """The README's training command (configs/shapes_ow/hyp2former_mnv2.yaml) evaluates its own
     TEST split in its own mining mode at the end: the same evaluation here, on the tiny copy."""
@@ -233,3 +251,97 @@ def test_the_readme_training_command_ends_with_the_closed_mode_line(tiny_root, t
     args = parse_args(["--config-file", "configs/shapes_ow/hyp2former_mnv2.yaml", "--eval-only",
                        *tiny_opts(str(tmp_path)), "MODEL.WEIGHTS", ""])
     assert any("closed mode: no unknowns predicted" in m for m in _kept(lambda: main(args)))
+
+
+# --------------------------------------------------------------------------- every record, before training
+
+
+def _tiny_copy(tmp_path: Path, split: str, name: str, edit) -> Path:
+    """Register ``name``: the tiny ``split`` with its PNG folder copied and ``edit(data, png_dir)``
+    applied to its JSON (returned rewritten) and PNGs."""
+    import shutil
+
+    from detectron2.data import MetadataCatalog
+
+    from hyp2former.data.datasets.shapes_ow.register import shapes_ow_metadata
+
+    DatasetCatalog.get(f"{TINY_PREFIX}_{split}")  # generated on first use
+    meta = MetadataCatalog.get(f"{TINY_PREFIX}_{split}")
+    pngs = tmp_path / f"{name}_png"
+    shutil.copytree(meta.panoptic_root, pngs)
+    data = json.loads(Path(meta.panoptic_json).read_text())
+    edit(data, pngs)
+    js = tmp_path / f"{name}.json"
+    js.write_text(json.dumps(data))
+    if name in DatasetCatalog.list():
+        DatasetCatalog.remove(name)
+        MetadataCatalog.remove(name)
+    register_panoptic_dataset(name, shapes_ow_metadata(), meta.image_root, pngs, js)
+    return js
+
+
+def test_the_check_reads_the_last_record_and_names_each_defect(tiny_root, tmp_path, capsys):
+    from hyp2former.data.tools.check import check_dataset
+    from hyp2former.data.tools.check_cli import main as check_main
+
+    def plant(data: dict, pngs: Path) -> None:
+        last = data["annotations"][-1]
+        png = pngs / last["file_name"]
+        Image.open(png).resize((20, 24), Image.NEAREST).save(png)  # a wrong-size PNG in the last record
+        first = data["annotations"][0]
+        first["segments_info"].append({**first["segments_info"][0], "id": 77777})  # listed, no pixel
+        data["annotations"][1]["segments_info"][0]["area"] += 5  # an area that is not its pixel count
+
+    plant_name = f"{TINY_PREFIX}_planted_val_closed"
+    _tiny_copy(tmp_path, "val_closed", plant_name, plant)
+    problems, _ = check_dataset(plant_name)
+    text = "\n".join(problems)
+    last = json.loads((tmp_path / f"{plant_name}.json").read_text())["annotations"][-1]["file_name"]
+    assert len(problems) == 3, text
+    assert f"{last} is 20x24" in text and "write the PNG again at its image's size" in text
+    assert "segment(s) [77777]" in text and "has area" in text and "pixels in the PNG" in text
+    capsys.readouterr()
+    assert check_main([plant_name]) == 2
+    err = capsys.readouterr().err
+    assert len([ln for ln in err.splitlines() if ln.startswith("error:")]) == 3
+    clean, notes = check_dataset(f"{TINY_PREFIX}_val_closed")
+    assert clean == [] and "every record read" in notes[-1]
+
+
+def test_a_category_the_categories_lack_is_one_line_before_the_first_iteration(tiny_root, tmp_path, capsys):
+    from hyp2former.engine.train_cli import main as train_main
+
+    def plant(data: dict, pngs: Path) -> None:
+        data["annotations"][-1]["segments_info"][0]["category_id"] = 999
+
+    name = f"{TINY_PREFIX}_badcat_train"
+    _tiny_copy(tmp_path, "train", name, plant)
+    out = tmp_path / "run"
+    capsys.readouterr()
+    rc = train_main(["--config-file", "configs/shapes_ow/hyp2former_mnv2.yaml", *tiny_opts(str(out)),
+                     "DATASETS.TRAIN", f'("{name}",)', "DATASETS.TEST", "()"])
+    # (handlers earlier tests left on closed streams may add "--- Logging error ---" blocks: not ours)
+    cap = capsys.readouterr()
+    err = [ln for ln in cap.err.splitlines() if ln.startswith("error:")]
+    assert rc == 2 and len(err) == 1, cap.err[-3000:]
+    assert "category 999" in err[0] and name in err[0] and "KeyError" not in cap.out + cap.err
+    assert not (out / "metrics.json").exists()  # stopped before the first iteration
+
+
+def test_a_wrong_size_png_met_in_training_is_one_line_without_detectron2s_traceback(tiny_root, tmp_path, capsys):
+    from hyp2former.engine.train_cli import main as train_main
+
+    def plant(data: dict, pngs: Path) -> None:
+        for ann in data["annotations"]:  # every record: the first batch meets one
+            png = pngs / ann["file_name"]
+            Image.open(png).resize((20, 24), Image.NEAREST).save(png)
+
+    name = f"{TINY_PREFIX}_badsize_train"
+    _tiny_copy(tmp_path, "train", name, plant)
+    capsys.readouterr()
+    rc = train_main(["--config-file", "configs/shapes_ow/hyp2former_mnv2.yaml", *tiny_opts(str(tmp_path / "run")),
+                     "DATASETS.TRAIN", f'("{name}",)', "DATASETS.TEST", "()"])
+    cap = capsys.readouterr()
+    err = [ln for ln in cap.err.splitlines() if ln.startswith("error:")]  # (see the test above on other lines)
+    assert rc == 2 and len(err) == 1 and "is 20x24" in err[0], cap.err[-3000:]
+    assert "Exception during training" not in cap.out + cap.err  # detectron2's record of the traceback

@@ -43,12 +43,27 @@ from ..data import build_mapper
 from ..evaluation import build_evaluator
 from ..model_zoo import load_checkpoint
 from ..solver import build_optimizer
-from ..user_errors import UserInputError
+from ..user_errors import UserInputError, is_user_error
 from .train_loader import build_train_stream_loader, sample_seed
 
 __all__ = ["CheckpointError", "StepTrainer", "Trainer", "amp_settings"]
 
 logger = logging.getLogger(__name__)
+TRAIN_LOOP_LOGGER = "detectron2.engine.train_loop"  # logs "Exception during training:" with the traceback
+
+
+class QuietUserErrors(logging.Filter):
+    """Drops detectron2's "Exception during training" record (its whole traceback) when the
+    exception is bad input (:func:`~hyp2former.user_errors.is_user_error`): the tool shows it as
+    one ``error:`` line, ``--debug`` with its traceback. Every other exception keeps its record."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        return not (exc is not None and is_user_error(exc) and record.getMessage().startswith("Exception during"))
+
+
+if not any(isinstance(f, QuietUserErrors) for f in logging.getLogger(TRAIN_LOOP_LOGGER).filters):
+    logging.getLogger(TRAIN_LOOP_LOGGER).addFilter(QuietUserErrors())
 MODEL_SEED_SALT = 0x5EED  # keeps the model's per-iteration seeds apart from the data stream's
 
 

@@ -229,8 +229,11 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
 
     def _log(self, res: dict, report: dict) -> None:
         closed = self.mining_mode == "closed"
+        # a split without ground-truth unknowns (val_closed) measures no unknown PQ: its 0 would read as a result
+        no_gt_unknowns = self.spec.unknown is not None and not report["claimed_unknowns"].get("total", 0)
         # closed mode predicts no unknowns; the kinds exist only where the dataset has them
-        rows = select_rows(MODEL_ROWS, report["percent"], unknown=not closed, kinds=bool(self.spec.held_out_kinds))
+        rows = select_rows(MODEL_ROWS, report["percent"], unknown=not (closed or no_gt_unknowns),
+                           kinds=bool(self.spec.held_out_kinds))
         table = format_table(report["percent"], rows, report.get("intervals"), style="pipe", digits=3,
                              interval_metrics=("PQ",))
         protocol = f", protocol {self.protocol}" if self.protocol else ""
@@ -238,6 +241,9 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                 f"{self.bootstrap_seed}") if self.bootstrap else ""
         logger.info("Open-set panoptic evaluation on %s (%d images%s%s):\n%s", self.dataset_name,
                     self._acc.images, protocol, boot, table)
+        if no_gt_unknowns and not closed:
+            logger.info("%s has no ground-truth unknowns: unknown PQ is not reported on it (its false unknowns "
+                        "are, in false_unknown/*); the split with unknowns measures it", self.dataset_name)
         if closed and self.spec.unknown is not None:
             logger.info("closed mode: no unknowns predicted (MODEL.HYP2FORMER.MINING.MODE closed), so unknown PQ "
                         "is not reported; MODEL.HYP2FORMER.MINING.MODE hierarchy evaluates open-world")

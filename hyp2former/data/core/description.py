@@ -117,11 +117,18 @@ def register_datasets_from_file(path: str | os.PathLike) -> list[str]:
             DatasetCatalog.remove(name)
             MetadataCatalog.remove(name)
         js = _under(root, spec["json"])
-        fix = f"make it with tools/make_openworld_split.py (docs/CUSTOM_DATASET.md), or correct '{name}' in {path}"
+        if categories is None and not js.is_file():  # its categories are read now: say where it was looked for
+            raise DatasetDescriptionError(f"{path}: dataset '{name}': its json {js} does not exist; correct 'json' of "
+                                          f"'{name}' or 'root:' ({root}), or make it with "
+                                          "tools/make_openworld_split.py (docs/CUSTOM_DATASET.md)")
+        fix = (f"make it with tools/make_openworld_split.py (docs/CUSTOM_DATASET.md), or correct 'json' of '{name}' "
+               f"or 'root:' ({root}) in {path}")
         files = DatasetFiles(_under(root, spec["images"]), _under(root, spec["panoptic"]), js,
                              layout=f"  as described in {path}", expected_images=spec.get("expected_images"),
-                             fixes={"panoptic JSON": fix, "image folder": f"correct 'images' of '{name}' in {path}",
-                                    "panoptic PNG folder": f"correct 'panoptic' of '{name}' in {path}"})
+                             fixes={"panoptic JSON": fix, "image folder": f"correct 'images' of '{name}' or "
+                                                                          f"'root:' ({root}) in {path}",
+                                    "panoptic PNG folder": f"correct 'panoptic' of '{name}' or 'root:' ({root}) in "
+                                                           f"{path}"})
         register_openworld_panoptic(name, files=files, hierarchy=hierarchy, unknown_classes=unknown,
                                     categories=categories, split_role=spec.get("role", ""),
                                     gt_protocol=spec.get("protocol", d.get("protocol", "")))

@@ -17,6 +17,7 @@ is already done.
 
 from __future__ import annotations
 
+import difflib
 import os
 from collections.abc import Sequence
 from functools import lru_cache
@@ -43,7 +44,7 @@ def _checked_hierarchy(path: str, names: tuple[str, ...], things: tuple[str, ...
 
 def _categories_from(source: Sequence[dict] | str | os.PathLike, what: str) -> list[dict]:
     if isinstance(source, (str, os.PathLike)):
-        return read_coco_json(source, f"{what}: the categories file", ("categories",))["categories"]
+        return read_coco_json(source, what, ("categories",))["categories"]
     return list(source)
 
 
@@ -87,6 +88,13 @@ def openworld_metadata(
         tree = _checked_hierarchy(path, tuple(meta["known_classes"]), things)
     except HierarchyError as e:
         raise HierarchyError(f"dataset '{name}': {e}") from None
+    all_names = [c["name"] for c in cats]
+    stray = sorted(set(tree.held_out) - set(all_names))
+    if stray:
+        near = {h: difflib.get_close_matches(h, all_names, n=1, cutoff=0.6) for h in stray}
+        hint = "; ".join(f"'{h}' (closest category: '{n[0]}')" if n else f"'{h}'" for h, n in near.items())
+        raise HierarchyError(f"dataset '{name}': {path}: held-out marker(s) {hint} name no category of the dataset; "
+                             "a {held_out: NAME} marker names one of its held-out classes")
     clash = sorted(set(tree.held_out) & set(meta["known_classes"]))
     if clash:
         raise HierarchyError(f"dataset '{name}': {path}: held-out markers {clash} name known classes; a class is "
@@ -131,7 +139,9 @@ def register_openworld_panoptic(
     files = DatasetFiles.of(files, image_root, panoptic_root, panoptic_json)
     if split_role not in SPLIT_ROLES:
         raise OpenWorldSpecError(f"dataset '{name}': split role {split_role!r} is not one of {sorted(SPLIT_ROLES)}")
-    cats = _categories_from(files.panoptic_json if categories is None else categories, f"dataset '{name}'")
+    # the file is named for what it is: the categories the registration was given, or the dataset's JSON
+    cats = (_categories_from(files.panoptic_json, f"dataset '{name}': its panoptic JSON (no categories given)")
+            if categories is None else _categories_from(categories, f"dataset '{name}': the categories file"))
     meta = openworld_metadata(cats, hierarchy, unknown_classes, unknown_category, name)
     meta.update(metadata or {})
     if split_role:

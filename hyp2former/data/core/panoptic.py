@@ -26,6 +26,7 @@ __all__ = [
     "UNKNOWN_CATEGORY",
     "DatasetFiles",
     "DatasetMissingError",
+    "UnknownCategoryError",
     "datasets_root",
     "panoptic_metadata",
     "load_panoptic_json",
@@ -41,6 +42,13 @@ UNKNOWN_CATEGORY = {"id": 201, "name": "unknown", "isthing": 1, "color": list(UN
 
 class DatasetMissingError(UserInputError, FileNotFoundError):
     """A registered dataset's files are not where the registration expects them."""
+
+
+class UnknownCategoryError(UserInputError, KeyError):
+    """A segment of a dataset's JSON has a category that its categories do not list."""
+
+    def __str__(self) -> str:  # KeyError's str() would quote the message
+        return str(self.args[0])
 
 
 def datasets_root() -> Path:
@@ -228,10 +236,10 @@ def _load(files: DatasetFiles, meta: dict, name: str) -> list[dict]:
             elif cat in contiguous:
                 cid, isthing = contiguous[cat], cat in things
             else:
-                raise KeyError(
-                    f"{json_file}: image {ann['image_id']} segment {s['id']} has category "
-                    f"{cat}, which is not in the dataset's categories"
-                )
+                raise UnknownCategoryError(
+                    f"{json_file}: image {ann['image_id']} segment {s['id']} has category {cat}, which is not in "
+                    f"the categories dataset '{name}' is registered with; correct the segment's category_id, or "
+                    "register the dataset with a category list that has it")
             seg = {"id": s["id"], "category_id": cid, "isthing": isthing,
                    "iscrowd": s.get("iscrowd", 0), "area": s.get("area", 0)}
             if "original_category_id" in s:

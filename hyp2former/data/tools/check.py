@@ -4,10 +4,15 @@ the names a family stands for (:func:`family_names`). The command and what it ch
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
+import numpy as np
 from detectron2.data import DatasetCatalog, MetadataCatalog
 from PIL import Image
+
+from hyp2former_eval.files import read_id_png
+from hyp2former_eval.ground_truth import PanopticFilesError, check_ground_truth
 
 from ..core.panoptic import DEFAULT_FIX, DatasetMissingError, datasets_root
 from ..datasets.cityscapes import CITYSCAPES_SPLITS, LOSTANDFOUND_PROTOCOLS, lostandfound_name
@@ -57,8 +62,60 @@ def check_detectron2_cityscapes(name: str) -> list[str]:
     return []
 
 
-def check_dataset(name: str, partial: bool = False) -> tuple[list[str], list[str]]:
-    """(problems, notes) of one registered dataset; each problem is one line with its fix."""
+SHOWN = 5  # problems of one kind listed per dataset; the rest counted
+PROGRESS_S = 10.0  # a progress line at least this often
+
+
+def _record_problems(rec: dict, meta, name: str) -> list[tuple[str, str]]:
+    """``(kind, line)`` of every defect of one record whose image and PNG exist: the image's and
+    the PNG's sizes against the JSON's images entry, and the PNG's ids against ``segments_info``
+    (every listed segment has pixels, every non-VOID id is listed, every ``area`` is its pixel
+    count; :func:`~hyp2former_eval.ground_truth.check_ground_truth`)."""
+    size = (rec["height"], rec["width"])
+    where = f"{name}: image {rec['image_id']}"
+    try:
+        with Image.open(rec["file_name"]) as im:  # the header: no pixel is decoded
+            w, h = im.size
+    except (OSError, SyntaxError) as e:
+        return [("image", f"{where}: {rec['file_name']} does not decode ({e}); replace it from the download")]
+    out = []
+    if (h, w) != size:
+        out.append(("image size", f"{where}: {rec['file_name']} is {w}x{h}, the JSON's images entry says "
+                                  f"{size[1]}x{size[0]}; replace the image, or correct its images entry in "
+                                  f"{meta.panoptic_json}"))
+    try:
+        ids = read_id_png(rec["pan_seg_file_name"])
+    except PanopticFilesError as e:
+        return out + [("png", f"{where}: {e}; write it again: {_fix(meta, 'panoptic PNG folder')}")]
+    if ids.shape != size:
+        return out + [("png size", f"{where}: the panoptic PNG {rec['pan_seg_file_name']} is {ids.shape[1]}x"
+                                   f"{ids.shape[0]}, its image and images entry {size[1]}x{size[0]}; write the PNG "
+                                   f"again at its image's size: {_fix(meta, 'panoptic PNG folder')}")]
+    present, counts = np.unique(ids, return_counts=True)
+    pixels = dict(zip(present.tolist(), counts.tolist()))
+    listed = {seg["id"] for seg in rec["segments_info"]}
+    absent = sorted(i for i in listed if i not in pixels)
+    unlisted = sorted(i for i in pixels if i and i not in listed)
+    if absent:
+        out.append(("segment ids", f"{where}: segments_info lists segment(s) {absent[:5]} that "
+                                   f"{rec['pan_seg_file_name']} has no pixel of; remove them from "
+                                   f"{meta.panoptic_json}, or write the PNG again"))
+    if unlisted:
+        out.append(("segment ids", f"{where}: {rec['pan_seg_file_name']} has pixels of id(s) {unlisted[:5]} that "
+                                   f"segments_info does not list (panopticapi refuses them); list them in "
+                                   f"{meta.panoptic_json}, or write the PNG again"))
+    try:
+        seen = [seg for seg in rec["segments_info"] if seg["id"] in pixels]  # the absent ones are named above
+        check_ground_truth(ids.shape, seen, png=rec["pan_seg_file_name"], where=where, pixels=pixels)
+    except PanopticFilesError as e:
+        out.append(("areas", f"{e}; correct the area in {meta.panoptic_json}, or write the JSON again"))
+    return out
+
+
+def check_dataset(name: str, partial: bool = False, progress: bool = False) -> tuple[list[str], list[str]]:
+    """(problems, notes) of one registered dataset, every record read; each problem is one line
+    with its fix (at most :data:`SHOWN` of one kind, the rest counted). ``progress``: a line with
+    the count, rate and ETA at least every 10 s."""
     if name in DETECTRON2_CITYSCAPES:
         problems = check_detectron2_cityscapes(name)
         if problems:
@@ -71,7 +128,7 @@ def check_dataset(name: str, partial: bool = False) -> tuple[list[str], list[str
         records = DatasetCatalog.get(name)
     except DatasetMissingError as e:
         return [str(e).split(". Expected layout")[0].replace("\n", " ")], []
-    except KeyError as e:
+    except KeyError as e:  # UnknownCategoryError: a segment's category is not the dataset's
         return [f"{name}: {e.args[0]}; prepare it again: {_fix(meta, 'panoptic JSON')}"], []
     problems: list[str] = []
     for key, part in (("file_name", "image folder"), ("pan_seg_file_name", "panoptic PNG folder")):
@@ -79,22 +136,23 @@ def check_dataset(name: str, partial: bool = False) -> tuple[list[str], list[str
         if missing:
             more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
             problems.append(f"{name}: {missing[0]}{more} missing; to make it: {_fix(meta, part)}")
+    found: dict[str, list[str]] = {}
+    start = last = time.perf_counter()
+    present = [r for r in records if Path(r["file_name"]).is_file() and Path(r["pan_seg_file_name"]).is_file()]
+    for i, rec in enumerate(present, 1):
+        for kind, line in _record_problems(rec, meta, name):
+            found.setdefault(kind, []).append(line)
+        now = time.perf_counter()
+        if progress and (now - last >= PROGRESS_S or i == len(present)) and now - start >= PROGRESS_S:
+            rate = i / (now - start)
+            eta = (len(present) - i) / rate
+            print(f"[check] {name}: {i:,}/{len(present):,} records, {rate:.1f}/s, ETA {eta:.0f} s", flush=True)
+            last = now
+    for lines in found.values():
+        problems += lines[:SHOWN]
+        if len(lines) > SHOWN:
+            problems.append(f"{name}: {len(lines) - SHOWN} more like the line above")
     notes: list[str] = []
-    sample = next((r for r in records if Path(r["file_name"]).is_file() and Path(r["pan_seg_file_name"]).is_file()),
-                  None)
-    if sample is not None:
-        for key in ("file_name", "pan_seg_file_name"):
-            try:
-                with Image.open(sample[key]) as im:
-                    im.load()
-                    size = im.size
-            except (OSError, SyntaxError) as e:
-                problems.append(f"{name}: {sample[key]} does not decode ({e}); replace it from the download")
-                continue
-            if size != (sample["width"], sample["height"]):
-                problems.append(f"{name}: {sample[key]} is {size[0]}x{size[1]}, the JSON says "
-                                f"{sample['width']}x{sample['height']}; to make it again: "
-                                f"{_fix(meta, 'panoptic JSON')}")
     expected = getattr(meta, "expected_images", None)
     if expected is not None and len(records) != expected:
         line = f"{name}: {len(records):,} images, the complete release gives {expected:,}"
@@ -103,5 +161,5 @@ def check_dataset(name: str, partial: bool = False) -> tuple[list[str], list[str
         else:
             problems.append(line + f"; complete the download, then: {_fix(meta, 'panoptic JSON')}")
     protocol = getattr(meta, "gt_protocol", None)
-    notes.append(f"{name}: {len(records):,} images" + (f", protocol {protocol}" if protocol else ""))
+    notes.append(f"{name}: {len(records):,} images, every record read" + (f", protocol {protocol}" if protocol else ""))
     return problems, notes
