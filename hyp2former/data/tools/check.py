@@ -69,8 +69,9 @@ PROGRESS_S = 10.0  # a progress line at least this often
 def _record_problems(rec: dict, meta, name: str) -> list[tuple[str, str]]:
     """``(kind, line)`` of every defect of one record whose image and PNG exist: the image's and
     the PNG's sizes against the JSON's images entry, and the PNG's ids against ``segments_info``
-    (every listed segment has pixels, every non-VOID id is listed, every ``area`` is its pixel
-    count; :func:`~hyp2former_eval.ground_truth.check_ground_truth`)."""
+    (every listed segment has pixels, every ``area`` is its pixel count;
+    :func:`~hyp2former_eval.ground_truth.check_ground_truth`). Ids the PNG has and the list
+    leaves out are VOID (EOPSN's training rule writes such files on purpose), not a defect."""
     size = (rec["height"], rec["width"])
     where = f"{name}: image {rec['image_id']}"
     try:
@@ -95,14 +96,9 @@ def _record_problems(rec: dict, meta, name: str) -> list[tuple[str, str]]:
     pixels = dict(zip(present.tolist(), counts.tolist()))
     listed = {seg["id"] for seg in rec["segments_info"]}
     absent = sorted(i for i in listed if i not in pixels)
-    unlisted = sorted(i for i in pixels if i and i not in listed)
     if absent:
         out.append(("segment ids", f"{where}: segments_info lists segment(s) {absent[:5]} that "
                                    f"{rec['pan_seg_file_name']} has no pixel of; remove them from "
-                                   f"{meta.panoptic_json}, or write the PNG again"))
-    if unlisted:
-        out.append(("segment ids", f"{where}: {rec['pan_seg_file_name']} has pixels of id(s) {unlisted[:5]} that "
-                                   f"segments_info does not list (panopticapi refuses them); list them in "
                                    f"{meta.panoptic_json}, or write the PNG again"))
     try:
         seen = [seg for seg in rec["segments_info"] if seg["id"] in pixels]  # the absent ones are named above

@@ -10,7 +10,7 @@ the protocols prepared so far). For each name: the folders and the JSON are pres
 every image and panoptic PNG the JSON names exists, every segment's category is one of the
 dataset's, and every record is read: each image's size (from its header) and each PNG's (decoded)
 against the JSON's images entry, each PNG's ids against its ``segments_info`` (every listed
-segment has pixels, every non-VOID id is listed, every ``area`` is its pixel count), with a
+segment has pixels, every ``area`` is its pixel count; unlisted ids are VOID), with a
 progress line every 10 s on a large split; and the image count equals the
 complete release's (COCO 98,112 / 827 / 4,173, Cityscapes 2,975 / 500, Lost&Found per protocol,
 e.g. 1,186; ``--partial`` reports a different count without failing). detectron2's own
