@@ -37,7 +37,7 @@ def _fruits(rng: np.random.Generator, index: int) -> list[str]:
     return fruits
 
 
-def build_fruitstand(root: Path, seed: int = 0) -> Path:
+def build_fruitstand(root: Path, seed: int = 0, images: dict[str, int] = IMAGES) -> Path:
     """``root/fruitstand``: ``images/{train,val}/*.jpg``, ``panoptic/{train,val}/*.png`` and
     ``annotations/panoptic_{train,val}.json``."""
     from panopticapi.utils import IdGenerator, id2rgb
@@ -46,7 +46,7 @@ def build_fruitstand(root: Path, seed: int = 0) -> Path:
     by_name = {c["name"]: c for c in CATEGORIES}
     rng = np.random.default_rng(seed)
     image_id = 0
-    for split, n in IMAGES.items():
+    for split, n in images.items():
         (base / "images" / split).mkdir(parents=True, exist_ok=True)
         (base / "panoptic" / split).mkdir(parents=True, exist_ok=True)
         data = {"info": {"description": "fruitstand"}, "licenses": [], "images": [], "annotations": [],
@@ -87,4 +87,54 @@ def build_fruitstand(root: Path, seed: int = 0) -> Path:
             data["annotations"].append({"image_id": image_id, "file_name": f"{stem}.png", "segments_info": segs})
         (base / "annotations").mkdir(parents=True, exist_ok=True)
         (base / "annotations" / f"panoptic_{split}.json").write_text(json.dumps(data))
+    return base
+
+
+PRESPLIT_UNKNOWN_ID = 99  # the `unknown` category's id in the pre-split files (not Hyp2Former's 201)
+
+
+def build_presplit(root: Path, seed: int = 1) -> Path:
+    """``root/stall``: the fruitstand classes as a dataset that comes *already split*, laid out as
+    ``shapes_ow`` is: ``images/{train,val_closed,val_open}``, ``panoptic/...`` and
+    ``annotations/panoptic_{train,val_closed,val_open}.json``. ``train`` has no plum image and no
+    plum category; ``val_open`` holds the val images with a plum, each plum segment relabelled to
+    its own ``unknown`` category (id 99) with ``original_category_id`` 5, and names plum only in
+    its ``held_out_categories``; ``val_closed`` the other val images. Written without the
+    project's split tool (the route under test must not be the fixture's maker)."""
+    import shutil
+
+    raw = build_fruitstand(root / "_stall_raw", seed=seed, images={"train": 24, "val": 24})
+    base = root / "stall"
+    plum = next(c for c in CATEGORIES if c["name"] == UNKNOWN)
+    known = [c for c in CATEGORIES if c["id"] != plum["id"]]
+    unknown = {"id": PRESPLIT_UNKNOWN_ID, "name": "unknown", "isthing": 1, "color": [255, 0, 0],
+               "supercategory": "unknown"}
+    parts: dict[str, tuple[str, list]] = {"train": ("train", []), "val_closed": ("val", []), "val_open": ("val", [])}
+    for src in ("train", "val"):
+        data = json.loads((raw / "annotations" / f"panoptic_{src}.json").read_text())
+        images = {i["id"]: i for i in data["images"]}
+        for ann in data["annotations"]:
+            has = any(s["category_id"] == plum["id"] for s in ann["segments_info"])
+            if src == "train":
+                if has:
+                    continue
+                part = "train"
+            else:
+                part = "val_open" if has else "val_closed"
+            segs = [{**s, "category_id": PRESPLIT_UNKNOWN_ID, "original_category_id": plum["id"]}
+                    if s["category_id"] == plum["id"] else s for s in ann["segments_info"]]
+            parts[part][1].append((images[ann["image_id"]], {**ann, "segments_info": segs}))
+    for part, (src, items) in parts.items():
+        (base / "images" / part).mkdir(parents=True, exist_ok=True)
+        (base / "panoptic" / part).mkdir(parents=True, exist_ok=True)
+        for img, ann in items:
+            shutil.copy(raw / "images" / src / img["file_name"], base / "images" / part / img["file_name"])
+            shutil.copy(raw / "panoptic" / src / ann["file_name"], base / "panoptic" / part / ann["file_name"])
+        data = {"info": {"description": f"stall {part}"}, "images": [i for i, _ in items],
+                "annotations": [a for _, a in items], "categories": known + ([unknown] if part == "val_open" else [])}
+        if part == "val_open":
+            data["held_out_categories"] = [{"id": plum["id"], "name": plum["name"], "supercategory": "drupe"}]
+        (base / "annotations").mkdir(parents=True, exist_ok=True)
+        (base / "annotations" / f"panoptic_{part}.json").write_text(json.dumps(data))
+    shutil.rmtree(root / "_stall_raw")
     return base

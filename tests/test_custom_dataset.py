@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from custom_dataset import UNKNOWN, build_fruitstand
+from custom_dataset import PRESPLIT_UNKNOWN_ID, UNKNOWN, build_fruitstand, build_presplit
 from detectron2.data import DatasetCatalog, MetadataCatalog
 from replicas import build_coco
 
@@ -30,7 +30,7 @@ from hyp2former.data import (
 from hyp2former.data.core.description import DatasetDescriptionError
 from hyp2former.data.dataset_mappers.dataset_mapper import PanopticDatasetMapper
 from hyp2former.data.datasets.coco_openworld import EOPSN_KS, coco_categories, coco_openworld_unknown
-from hyp2former.data.tools.openworld_split import least_frequent, split_train, split_val
+from hyp2former.data.tools.openworld_split import _tune_share, least_frequent, split_train, split_val
 from hyp2former.evaluation.open_set_panoptic import eopsn_table
 from hyp2former.experiments.tuning import check_split
 from hyp2former.hyperbolic.hierarchy import HierarchyError
@@ -54,6 +54,7 @@ def blocks(lang: str) -> list[str]:
 def fruit_root(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("fruit_data")
     build_fruitstand(root)
+    build_presplit(root)  # section 10's `stall`, already split
     return root
 
 
@@ -108,6 +109,23 @@ def test_the_document_draws_exports_and_runs_the_model_outside_detectron2(follow
     assert (work / "output/fruitstand/hierarchy.png").stat().st_size > 1000
     h = (work / "fruitstand/fruitstand_h3.yaml").read_text()
     assert "{held_out: plum}" in h and "3 levels (H3)" in followed["out"]
+
+
+def test_the_documents_already_split_route_names_the_held_out_class(followed, fruit_root):
+    work = followed["work"]
+    metrics = json.loads((work / "output/stall/eval/eval_metrics.json").read_text())
+    assert set(metrics) == {"stall_val_closed", "stall_val_open"}
+    opened = metrics["stall_val_open"]["panoptic_seg"]
+    assert math.isfinite(opened["PQ_unk"]) and math.isfinite(opened[f"unknown_recall/{UNKNOWN}"])
+    assert not any(re.fullmatch(r"unknown_recall/\d+", k) for k in opened)  # by name, not by id
+    log = followed["out"] + followed["err"]
+    assert re.search(rf"Unknown recall per held-out class: {UNKNOWN} \d", log)
+    rec = json.loads((fruit_root / "stall/annotations/stall_tune_split.json").read_text())
+    assert rec["held_out_categories"][0]["name"] == UNKNOWN and rec["seed"] == 0 and rec["tune_fraction"] == 0.4
+    src = json.loads((fruit_root / "stall/annotations/panoptic_val_open.json").read_text())
+    assert rec["images"]["val_open"] + rec["images"]["val_open_tune"] == len(src["images"])
+    assert "{held_out: plum}" in (work / "stall/stall_h3.yaml").read_text()
+    assert json.loads((work / "output/stall/tuning_threshold.json").read_text())["dataset"] == "stall_val_open_tune"
 
 
 def test_the_documents_python_block_registers_and_loads(followed):
@@ -411,6 +429,120 @@ def test_bad_descriptions_are_one_line(tmp_path, text, needle):
     with pytest.raises(DatasetDescriptionError) as e:
         register_datasets_from_file(desc)
     assert needle in str(e.value) and "\n" not in str(e.value) and str(desc) in str(e.value)
+
+
+# ------------------------------------------------------------------------------- data already split
+
+
+def _stall(fruit_root: Path) -> Path:
+    return fruit_root / "stall/annotations"
+
+
+def test_tuning_splits_of_data_already_split_are_seeded_and_recorded(fruit_root, tmp_path, capsys):
+    ann, out = _stall(fruit_root), tmp_path / "tune"
+    before = {p.name: p.read_bytes() for p in ann.glob("panoptic_*.json")}
+    args = ["--open-val", str(ann / "panoptic_val_open.json"), "--closed-val", str(ann / "panoptic_val_closed.json"),
+            "--tune-fraction", "0.4", "--seed", "3", "--output", str(out), "--prefix", "st"]
+    assert _split_main(*args) == 0
+    assert "held-out classes (held_out_categories of" in capsys.readouterr().out
+    rec = json.loads((out / "st_tune_split.json").read_text())
+    for part in ("val_open", "val_closed"):
+        src = json.loads((ann / f"panoptic_{part}.json").read_text())
+        report, tune = (json.loads((out / f"st_{part}{s}.json").read_text()) for s in ("", "_tune"))
+        ids = {i["id"] for i in src["images"]}
+        r_ids, t_ids = {i["id"] for i in report["images"]}, {i["id"] for i in tune["images"]}
+        assert r_ids and t_ids and r_ids.isdisjoint(t_ids) and r_ids | t_ids == ids
+        assert report["categories"] == src["categories"] == tune["categories"]
+        assert rec["images"][part] == len(r_ids) and rec["images"][f"{part}_tune"] == len(t_ids)
+        digest = hashlib.sha256((ann / f"panoptic_{part}.json").read_bytes()).hexdigest()
+        assert rec["sources"][part]["sha256"] == digest
+        # the same images as the unsplit route's choice (split_val) with the same seed
+        assert t_ids == {i for i in ids if _tune_share(i, 3) < 0.4}
+    opened = json.loads((out / "st_val_open_tune.json").read_text())
+    assert opened["held_out_categories"] == [{"id": 5, "name": UNKNOWN, "supercategory": "drupe"}]
+    assert rec["held_out_categories"][0]["name"] == UNKNOWN and rec["seed"] == 3
+    assert _split_main(*args) == 0 and json.loads((out / "st_tune_split.json").read_text()) == rec  # seeded
+    assert {p.name: p.read_bytes() for p in ann.glob("panoptic_*.json")} == before  # inputs untouched
+
+
+@pytest.mark.parametrize("case,needle", [
+    ("overwrite", "is an input: writing the split there would replace it"),
+    ("mixed", "--train-json belong to the other route"),
+    ("empty", "the tuning part of"),
+    ("closed alone", "--closed-val goes with --open-val"),
+    ("held-out name on the unsplit route", "names plum in its held_out_categories: the data is already split"),
+])
+def test_bad_tuning_split_input_is_one_line_and_writes_nothing(fruit_root, tmp_path, capsys, case, needle):
+    ann = _stall(fruit_root)
+    open_val, closed_val = str(ann / "panoptic_val_open.json"), str(ann / "panoptic_val_closed.json")
+    out = tmp_path / "o"
+    args = {
+        "overwrite": ["--open-val", open_val, "--tune-fraction", "0.4", "--output", str(ann), "--prefix", "panoptic"],
+        "mixed": ["--open-val", open_val, "--train-json", open_val, "--tune-fraction", "0.4", "--output", str(out)],
+        "empty": ["--open-val", open_val, "--tune-fraction", "0.001", "--output", str(out)],
+        "closed alone": ["--closed-val", closed_val, "--train-json", open_val, "--val-json", open_val,
+                         "--unknown", UNKNOWN, "--output", str(out)],
+        "held-out name on the unsplit route": ["--train-json", str(ann / "panoptic_train.json"), "--val-json",
+                                               open_val, "--unknown", UNKNOWN, "--output", str(out)],
+    }[case]
+    before = {p.name: p.read_bytes() for p in ann.iterdir()}
+    capsys.readouterr()
+    assert _split_main(*args) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1 and err.startswith("error: "), err
+    assert not out.exists() and {p.name: p.read_bytes() for p in ann.iterdir()} == before
+
+
+def test_the_hierarchy_tool_drafts_from_an_open_json_with_an_unknown_category(fruit_root, tmp_path, capsys):
+    opened = _stall(fruit_root) / "panoptic_val_open.json"
+    mk = _tool("make_hierarchy").main
+    for extra in ([], ["--unknown", UNKNOWN]):  # held_out_categories marks plum, named or not
+        h = tmp_path / f"h{len(extra)}.yaml"
+        assert mk(["--categories", str(opened), "--levels", "3", "--output", str(h), *extra]) == 0
+        text = h.read_text()
+        assert "{held_out: plum}" in text and "unknown" not in text.split("Edit freely")[-1]
+        assert mk(["--check", str(h), "--categories", str(opened)]) == 0
+    assert "1 held out" in capsys.readouterr().out
+
+
+def test_registration_reads_held_out_categories_and_the_datas_unknown_id(fruit_root, tmp_path):
+    base = fruit_root / "stall"
+    h = tmp_path / "h3.yaml"
+    assert _tool("make_hierarchy").main(["--categories", str(base / "annotations/panoptic_val_open.json"),
+                                         "--levels", "3", "--output", str(h)]) == 0
+    # no categories given: the open JSON's own lists; no unknown_classes: held_out_categories names plum
+    meta = register_openworld_panoptic(_fresh("t_stall_open"), base / "images/val_open", base / "panoptic/val_open",
+                                       base / "annotations/panoptic_val_open.json", hierarchy=str(h))
+    assert meta["held_out_classes"] == {5: UNKNOWN} and meta["unknown_dataset_id"] == PRESPLIT_UNKNOWN_ID
+    assert meta["known_classes"] == ["apple", "pear", "lemon", "orange", "table", "wall"]
+    segs = [s for r in DatasetCatalog.get("t_stall_open") for s in r["segments_info"]]
+    assert any(s["category_id"] == meta["unknown_contiguous_id"] and s["original_category_id"] == 5 for s in segs)
+    # the training JSON with the open JSON as categories, plum named: the same contiguous ids
+    train = register_openworld_panoptic(_fresh("t_stall_train"), base / "images/train", base / "panoptic/train",
+                                        base / "annotations/panoptic_train.json", hierarchy=str(h),
+                                        unknown_classes=[UNKNOWN],
+                                        categories=base / "annotations/panoptic_val_open.json")
+    assert train["thing_dataset_id_to_contiguous_id"] == meta["thing_dataset_id_to_contiguous_id"]
+    assert train["held_out_classes"] == {5: UNKNOWN}
+    with pytest.raises(OpenWorldSpecError, match="'kiwi' is not a category"):  # still checked
+        register_openworld_panoptic(_fresh("t_stall_bad"), base / "images/train", base / "panoptic/train",
+                                    base / "annotations/panoptic_train.json", hierarchy=str(h),
+                                    unknown_classes=["kiwi"], categories=base / "annotations/panoptic_val_open.json")
+
+
+@pytest.mark.parametrize("held,needle", [
+    ([{"id": "5", "name": "plum"}], "held_out_categories[0] is"),
+    ([{"id": 1, "name": "plum"}], "names id 1 'plum', its categories 'apple'"),
+    ({"id": 5}, "'held_out_categories' is a list"),
+])
+def test_a_malformed_held_out_list_is_one_line(fruit_root, tmp_path, held, needle):
+    data = json.loads((_stall(fruit_root) / "panoptic_val_open.json").read_text())
+    data["held_out_categories"] = held
+    bad = tmp_path / "open.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(OpenWorldSpecError) as e:
+        register_openworld_panoptic(_fresh("t_stall_held"), tmp_path, tmp_path, bad, hierarchy="shapes_ow.yaml")
+    assert needle in str(e.value) and "\n" not in str(e.value)
 
 
 # ------------------------------------------------------------------------------- EOPSN's protocols

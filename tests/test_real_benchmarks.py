@@ -82,6 +82,19 @@ def replica(tmp_path_factory) -> Path:
     return root
 
 
+def test_every_documented_command_runs_without_an_active_venv():
+    """Each command of datasets/README.md is written with its .venv/bin/ path, cityscapesscripts'
+    included (a fresh shell has no ``csCreatePanopticImgs`` on its PATH)."""
+    blocks = re.findall(r"^```(?:bash|shell)\n(.*?)^```", DOC.read_text(), flags=re.S | re.M)
+    lines = [ln.strip() for b in blocks for ln in b.replace("\\\n", " ").splitlines()]  # continuations joined
+    commands = [re.sub(r"^(\w+=\S+\s+)+", "", ln) for ln in lines  # less VAR=value prefixes
+                if ln and not ln.startswith(("for ", "done", "#"))]
+    assert len(commands) >= 5
+    bare = [c for c in commands if not c.startswith(".venv/bin/")]
+    assert not bare, bare
+    assert "CITYSCAPES_DATASET=$DETECTRON2_DATASETS/cityscapes .venv/bin/csCreatePanopticImgs" in DOC.read_text()
+
+
 def test_documented_preparation_writes_what_the_registrations_read(replica):
     gt = replica / "cityscapes" / "gtFine"
     for split in ("train", "val"):

@@ -1,5 +1,12 @@
 """Category lists of a COCO-panoptic-format dataset: reading a JSON's lists, naming the unknown
-(held-out) classes, reading a class-list file; the errors name the file and the closest names."""
+(held-out) classes, reading a class-list file; the errors name the file and the closest names.
+
+Data that comes already split names its held-out classes in a top-level ``held_out_categories``
+list of its open JSON (``[{"id", "name"}, ...]``, optional ``supercategory`` and ``kind``), since
+its ``categories`` no longer hold them (the segments of those classes are relabelled ``unknown``,
+each with its class in ``original_category_id``). :func:`read_held_out` reads that list and
+:func:`with_held_out` joins it to the categories, so a held-out class can be named everywhere a
+category can."""
 
 from __future__ import annotations
 
@@ -11,7 +18,8 @@ from pathlib import Path
 
 from ...user_errors import UserInputError
 
-__all__ = ["OpenWorldSpecError", "read_class_list", "read_coco_json", "resolve_unknown"]
+__all__ = ["OpenWorldSpecError", "read_class_list", "read_coco_json", "read_held_out", "resolve_unknown",
+           "with_held_out"]
 
 
 class OpenWorldSpecError(UserInputError, ValueError):
@@ -39,6 +47,38 @@ def read_coco_json(path: str | os.PathLike, what: str, keys: Sequence[str] = ("i
 def read_class_list(p: Path) -> list[str]:
     """Class names of a list file: one per line, ``#`` comments."""
     return [ln.strip() for ln in p.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+
+
+def read_held_out(data: dict, source: str) -> list[dict]:
+    """The ``held_out_categories`` of a COCO panoptic JSON (``[]`` when it has none), each entry a
+    thing category (``isthing`` 1) with an int ``id`` and a str ``name``; a malformed entry is an
+    :class:`OpenWorldSpecError` naming ``source`` and the entry."""
+    held = data.get("held_out_categories", []) if isinstance(data, dict) else []
+    if not isinstance(held, list):
+        raise OpenWorldSpecError(f"{source}: 'held_out_categories' is a list of {{id, name}} entries")
+    out = []
+    for i, c in enumerate(held):
+        if not (isinstance(c, dict) and isinstance(c.get("id"), int) and isinstance(c.get("name"), str)):
+            raise OpenWorldSpecError(f"{source}: held_out_categories[{i}] is {c!r}; each entry is "
+                                     '{"id": <int, the class\'s original_category_id>, "name": <str>}')
+        out.append({**c, "isthing": 1})
+    return out
+
+
+def with_held_out(categories: Sequence[dict], held_out: Sequence[dict], source: str) -> list[dict]:
+    """``categories`` followed by each held-out category they do not list (by id); a held-out id
+    that the categories give another name is an :class:`OpenWorldSpecError` naming ``source``."""
+    by_id = {c["id"]: c for c in categories}
+    out = list(categories)
+    for c in held_out:
+        known = by_id.get(c["id"])
+        if known is None:
+            out.append(c)
+            by_id[c["id"]] = c
+        elif known["name"] != c["name"]:
+            raise OpenWorldSpecError(f"{source}: held_out_categories names id {c['id']} '{c['name']}', its "
+                                     f"categories '{known['name']}'; one id is one class")
+    return out
 
 
 def _close(name: str, names: Iterable[str]) -> str:

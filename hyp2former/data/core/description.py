@@ -6,7 +6,8 @@ importable module names (imported: they register datasets themselves). Loading t
 ``tools/tune_mining.py``, ...) registers them, so no tool needs a wrapper script. A description::
 
     root: $DETECTRON2_DATASETS/widgets      # the dataset's folder; relative: to this file's folder
-    categories: annotations/panoptic_all.json   # optional: a JSON listing every class (known and unknown)
+    categories: annotations/panoptic_all.json   # optional: a JSON listing every class (known and unknown),
+                                            # or a pre-split open JSON whose held_out_categories names them
     hierarchy: widgets_h3.yaml              # relative to this file, or a packaged file name
     unknown_classes: [gizmo]                # held-out thing classes (or unknown_classes_file: FILE)
     datasets:
@@ -96,7 +97,8 @@ def register_datasets_from_file(path: str | os.PathLike) -> list[str]:
         raise DatasetDescriptionError(
             f"{path}: 'unknown_classes' needs 'categories': a JSON that lists every class, the unknown ones "
             "included (the original annotation file, or the <prefix>_split.json that tools/make_openworld_split.py "
-            "writes); the split JSONs no longer name the unknown classes")
+            "writes), or, for data that comes already split, its open JSON whose held_out_categories names them; "
+            "the training JSON no longer names the unknown classes")
     categories = _under(root, d["categories"]) if "categories" in d else None
     names = []
     for name, spec in d["datasets"].items():

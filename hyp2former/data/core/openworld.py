@@ -12,7 +12,11 @@ config names (:mod:`.description`, ``DATASETS.REGISTER``).
 Held-out classes: a segment of a held-out class in a JSON is loaded as ``unknown`` (contiguous
 id ``K + 1``) with its class in ``original_category_id``, so an un-split annotation file can be
 evaluated open-world directly; the split tool (:mod:`hyp2former.data.tools.openworld_split`) writes JSONs where this
-is already done.
+is already done. Data that comes already split names its held-out classes in its open JSON's
+``held_out_categories`` (:func:`~.categories.read_held_out`): registration reads them from the
+categories file (or, with none given, from the dataset's own JSON), so they need not be listed in
+``unknown_classes`` and every tool names them. A category named ``unknown`` in the categories is
+the open-set unknown class, whatever its id.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from ...hyperbolic.hierarchy import HierarchyError, hierarchy_path, load_hierarchy
-from .categories import OpenWorldSpecError, read_coco_json, resolve_unknown
+from .categories import OpenWorldSpecError, read_coco_json, read_held_out, resolve_unknown, with_held_out
 from .panoptic import UNKNOWN_CATEGORY, DatasetFiles, panoptic_metadata, register_panoptic_dataset
 
 __all__ = ["SPLIT_ROLES", "OpenWorldSpecError", "openworld_metadata", "register_openworld_panoptic"]
@@ -42,10 +46,21 @@ def _checked_hierarchy(path: str, names: tuple[str, ...], things: tuple[str, ...
     return load_hierarchy(path, list(names), list(things))
 
 
-def _categories_from(source: Sequence[dict] | str | os.PathLike, what: str) -> list[dict]:
+def _categories_from(source: Sequence[dict] | str | os.PathLike, what: str) -> tuple[list[dict], list[dict]]:
+    """(categories, held-out categories) of a list or a JSON file (its ``held_out_categories``)."""
     if isinstance(source, (str, os.PathLike)):
-        return read_coco_json(source, what, ("categories",))["categories"]
-    return list(source)
+        data = read_coco_json(source, what, ("categories",))
+        return data["categories"], read_held_out(data, f"{what} {source}")
+    return list(source), []
+
+
+def _unknown_of(cats: Sequence[dict], unknown_category: dict | None) -> dict | None:
+    """The open-set unknown category: the thing category the categories name so (its id theirs),
+    else the given (a stuff category of that name is refused by :func:`openworld_metadata`)."""
+    if unknown_category is None:
+        return None
+    listed = [c for c in cats if c["name"] == unknown_category["name"] and c.get("isthing")]
+    return {**unknown_category, **listed[0]} if listed else unknown_category
 
 
 def openworld_metadata(
@@ -54,6 +69,7 @@ def openworld_metadata(
     unknown_classes: Sequence[str] = (),
     unknown_category: dict | None = UNKNOWN_CATEGORY,
     name: str = "dataset",
+    held_out: Sequence[dict] = (),
 ) -> dict:
     """Metadata of an open-world dataset, the hierarchy checked.
 
@@ -65,13 +81,19 @@ def openworld_metadata(
         unknown_classes: held-out thing class names (they get no proxy; their GT segments are
             ``unknown``).
         unknown_category: the one ``unknown`` thing category of the open-set JSONs
-            (``None``: a closed-world dataset with no unknown slot).
+            (``None``: a closed-world dataset with no unknown slot); a category of that name in
+            ``categories`` takes its place (its id is the data's).
+        held_out: held-out categories the list may lack (a pre-split JSON's
+            ``held_out_categories``): each is a held-out class, named or not in ``unknown_classes``;
+            their ``kind`` (``within`` / ``outside``), when every one has it, is ``held_out_kinds``.
 
     Raises:
         OpenWorldSpecError: an unknown class is not a thing category, or a duplicate id.
         HierarchyError: the hierarchy breaks a rule (names the dataset, the file and the node).
     """
-    cats = list(categories)
+    cats = with_held_out(list(categories), held_out, f"dataset '{name}'")
+    unknown_category = _unknown_of(cats, unknown_category)
+    unknown_classes = list(unknown_classes) + [c["name"] for c in held_out if c["name"] not in unknown_classes]
     held_ids = resolve_unknown(cats, unknown_classes, f"dataset '{name}'") if unknown_classes else set()
     unk_id = unknown_category["id"] if unknown_category else None
     known = [c for c in cats if c["id"] not in held_ids and c["id"] != unk_id]
@@ -101,6 +123,8 @@ def openworld_metadata(
                              "either a leaf (known) or {held_out: name} (unknown), not both")
     meta["hierarchy"] = str(hierarchy) if not Path(hierarchy).is_file() else str(Path(hierarchy).resolve())
     meta["held_out_classes"] = {c["id"]: c["name"] for c in cats if c["id"] in held_ids}
+    if held_out and all(c.get("kind") in ("within", "outside") for c in held_out):
+        meta["held_out_kinds"] = {c["id"]: c["kind"] for c in held_out}
     return meta
 
 
@@ -127,10 +151,11 @@ def register_openworld_panoptic(
         files: the dataset's :class:`~.panoptic.DatasetFiles` record (those paths and the rest
             its registration needs: the image-path rule, layout, fixes, release size and
             preparation).
-        categories: the category list (or a COCO panoptic JSON whose ``categories`` it is);
-            default: the dataset JSON's own, read now. It must name the held-out classes,
-            so a training JSON from which they were removed cannot serve: pass the original
-            annotation file then.
+        categories: the category list (or a COCO panoptic JSON whose ``categories`` and
+            ``held_out_categories`` it is); default: the dataset JSON's own, read now. It must
+            name the held-out classes, so a training JSON from which they were removed cannot
+            serve: pass the original annotation file, the split's record, or (data that comes
+            already split) the open JSON whose ``held_out_categories`` names them.
         split_role: one of :data:`SPLIT_ROLES` (``tune`` / ``report`` guard the tuning tools).
         gt_protocol: the evaluation protocol's name, printed beside every result on this dataset.
         metadata: extra metadata keys (e.g. ``held_out_kinds``).
@@ -140,9 +165,9 @@ def register_openworld_panoptic(
     if split_role not in SPLIT_ROLES:
         raise OpenWorldSpecError(f"dataset '{name}': split role {split_role!r} is not one of {sorted(SPLIT_ROLES)}")
     # the file is named for what it is: the categories the registration was given, or the dataset's JSON
-    cats = (_categories_from(files.panoptic_json, f"dataset '{name}': its panoptic JSON (no categories given)")
-            if categories is None else _categories_from(categories, f"dataset '{name}': the categories file"))
-    meta = openworld_metadata(cats, hierarchy, unknown_classes, unknown_category, name)
+    cats, held = (_categories_from(files.panoptic_json, f"dataset '{name}': its panoptic JSON (no categories given)")
+                  if categories is None else _categories_from(categories, f"dataset '{name}': the categories file"))
+    meta = openworld_metadata(cats, hierarchy, unknown_classes, unknown_category, name, held_out=held)
     meta.update(metadata or {})
     if split_role:
         meta["split_role"] = split_role

@@ -42,7 +42,7 @@ CITYSCAPES_THINGS = [c["name"] for c in cityscapes_categories() if c["isthing"]]
 # Registered split -> (name, full-release image count).
 CITYSCAPES_SPLITS = {"train": ("cityscapes_fine_panoptic_train_ow", 2975),
                      "val": ("cityscapes_fine_panoptic_val_ow", 500)}
-CITYSCAPES_PREPARE = "CITYSCAPES_DATASET=$DETECTRON2_DATASETS/cityscapes csCreatePanopticImgs"
+CITYSCAPES_PREPARE = "CITYSCAPES_DATASET=$DETECTRON2_DATASETS/cityscapes .venv/bin/csCreatePanopticImgs"
 CITYSCAPES_LAYOUT = f"""  cityscapes/
     leftImg8bit/{{train,val}}/<city>/*_leftImg8bit.png                 (official: leftImg8bit_trainvaltest.zip)
     gtFine/{{train,val,test}}/<city>/*_gtFine_{{labelIds,instanceIds}}.png  (official: gtFine_trainvaltest.zip)

@@ -58,7 +58,7 @@ def check_detectron2_cityscapes(name: str) -> list[str]:
         want = gt / first.parent.name / first.name.replace("_leftImg8bit.png", "_gtFine_labelTrainIds.png")
         if not want.is_file():
             return [f"{name}: {want} is missing (detectron2's loader needs it); make it with "
-                    "CITYSCAPES_DATASET=$DETECTRON2_DATASETS/cityscapes csCreateTrainIdLabelImgs, or " + fix]
+                    "CITYSCAPES_DATASET=$DETECTRON2_DATASETS/cityscapes .venv/bin/csCreateTrainIdLabelImgs, or " + fix]
     return []
 
 

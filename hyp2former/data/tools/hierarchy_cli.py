@@ -5,7 +5,10 @@
     python tools/make_hierarchy.py --check H.yaml --categories ANNOTATIONS.json [--unknown ...] [--draw H.png]
 
 ``--categories``: any JSON with a COCO ``categories`` list (an annotation file, or the record
-that ``tools/make_openworld_split.py`` writes), naming every class, known and unknown. The
+that ``tools/make_openworld_split.py`` writes), naming every class, known and unknown; for data
+that comes already split, its open JSON, whose ``held_out_categories`` names the held-out classes
+(they are unknown classes then, given ``--unknown`` or not). Its ``unknown`` category, if any, is
+the open-set class and gets no place in the tree. The
 draft puts things under ``object`` and stuff under ``background`` (``isthing``); ``--levels 4``
 (default) groups them by ``supercategory``, ``--levels 3`` does not. ``--tree`` starts from your
 own tree instead (the hierarchy format, or ``{parents: {node: parent}}``). Unknown classes become
@@ -36,8 +39,16 @@ from ...hyperbolic.hierarchy_tools import (
     normalize_tree,
     render_text,
 )
-from ..core.categories import OpenWorldSpecError, read_class_list, read_coco_json, resolve_unknown
+from ..core.categories import (
+    OpenWorldSpecError,
+    read_class_list,
+    read_coco_json,
+    read_held_out,
+    resolve_unknown,
+    with_held_out,
+)
 from ..core.openworld import openworld_metadata
+from ..core.panoptic import UNKNOWN_CATEGORY
 
 
 def parser() -> argparse.ArgumentParser:
@@ -67,10 +78,14 @@ def _read_tree(path: Path):
 
 def run(args: argparse.Namespace):
     cpath = Path(args.categories)
-    cats = read_coco_json(cpath, "--categories", ("categories",))["categories"]
+    data = read_coco_json(cpath, "--categories", ("categories",))
+    held = read_held_out(data, f"--categories {cpath}")
+    # the open-set `unknown` category of an open JSON is no class of the tree
+    cats = [c for c in data["categories"] if not (c["name"] == UNKNOWN_CATEGORY["name"] and c.get("isthing"))]
     unknown = read_class_list(Path(args.unknown_list)) if args.unknown_list else list(args.unknown)
+    unknown += [c["name"] for c in held if c["name"] not in unknown]
     if unknown:
-        resolve_unknown(cats, unknown, str(cpath))
+        resolve_unknown(with_held_out(cats, held, str(cpath)), unknown, str(cpath))
     if args.check:
         target, text = Path(args.check), None
     else:
@@ -78,7 +93,7 @@ def run(args: argparse.Namespace):
             tree = mark_held_out(normalize_tree(_read_tree(Path(args.tree)), args.tree), unknown)
             header = f"Completed by tools/make_hierarchy.py from {args.tree}."
         else:
-            tree = draft_from_categories(cats, unknown, args.levels)
+            tree = draft_from_categories(with_held_out(cats, held, str(cpath)), unknown, args.levels)
             header = (f"Drafted by tools/make_hierarchy.py from the categories of {cpath.name} "
                       f"({args.levels} levels{', supercategory groups' if args.levels == 4 else ''}).")
         text = dump_tree(tree, header + "\nEdit freely; check again with: python tools/make_hierarchy.py --check FILE "
@@ -89,7 +104,7 @@ def run(args: argparse.Namespace):
         staged.write_text(text)
     try:
         check_path = target if args.check else staged
-        meta = openworld_metadata(cats, str(check_path), unknown, name=cpath.name)
+        meta = openworld_metadata(cats, str(check_path), unknown, name=cpath.name, held_out=held)
         known = meta["known_classes"]
         h = load_hierarchy(str(check_path), known, [known[i] for i in meta["thing_ids"]])
     finally:

@@ -14,7 +14,9 @@ images, known categories only) and, for protocols that score every image at once
 ``val_all`` (all images, relabelled the same way). With ``tune_fraction`` a share of the
 validation images (chosen by a seeded hash of the image id, so a split never depends on the
 order of the file) becomes ``val_open_tune`` / ``val_closed_tune``, made for choosing settings,
-and leaves the report splits.
+and leaves the report splits. Data that comes already split makes its tuning splits the same way
+from its own open (and closed) validation JSON (:func:`split_tune`): an image's part depends only on
+the seed and its id, so both routes choose the same images.
 
 Segment ids are never changed, so the dataset's own PNG folders serve every JSON. Output is
 deterministic: images sorted by id, keys sorted when written.
@@ -28,7 +30,7 @@ from collections import Counter
 from ..core.categories import OpenWorldSpecError
 from ..core.panoptic import UNKNOWN_CATEGORY
 
-__all__ = ["TRAIN_RULES", "instance_counts", "least_frequent", "split_train", "split_val"]
+__all__ = ["TRAIN_RULES", "instance_counts", "least_frequent", "split_train", "split_tune", "split_val"]
 
 TRAIN_RULES = {
     "remove": "training images with any unknown-class segment are left out (Hyp2Former paper)",
@@ -94,6 +96,26 @@ def split_train(data: dict, unknown_ids: set[int], rule: str = "remove", descrip
 def _tune_share(image_id, seed: int) -> float:
     digest = hashlib.sha256(f"{seed}:{image_id}".encode()).digest()
     return int.from_bytes(digest[:8], "big") / 2**64
+
+
+def split_tune(data: dict, tune_fraction: float, seed: int = 0, what: str = "the JSON") -> tuple[dict, dict]:
+    """(report part, tuning part) of a validation JSON that is already split: the images whose
+    seeded hash falls under ``tune_fraction`` form the tuning part (as in :func:`split_val`);
+    every other top-level key (``held_out_categories``, ``categories``) is kept in both."""
+    if not 0 < tune_fraction < 1:
+        raise OpenWorldSpecError(f"--tune-fraction takes a fraction in (0, 1), got {tune_fraction}")
+    anns = sorted(data["annotations"], key=lambda a: a["image_id"])
+    tune = {a["image_id"] for a in anns if _tune_share(a["image_id"], seed) < tune_fraction}
+    description = (data.get("info") or {}).get("description", "panoptic")
+    parts = []
+    for chosen, label in ((False, "report part"), (True, "tuning part")):
+        kept = [a for a in anns if (a["image_id"] in tune) == chosen]
+        if not kept:
+            raise OpenWorldSpecError(f"the {label} of {what} is empty: {tune_fraction} of its {len(anns)} images "
+                                     "gives it none; change --tune-fraction or --seed")
+        extra = {k: v for k, v in data.items() if k not in ("info", "images", "annotations")}
+        parts.append({**extra, **_pack(data, kept, data["categories"], f"{description}, {label} (Hyp2Former split)")})
+    return parts[0], parts[1]
 
 
 def split_val(data: dict, unknown_ids: set[int], description: str = "panoptic", with_all: bool = False,
