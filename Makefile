@@ -35,6 +35,7 @@ bench: setup  ## benchmarks (tables on stdout, JSON in output/bench/)
 	$(PY) -W ignore benchmarks/bench_eval_passes.py --json output/bench/eval_passes.json
 	$(PY) -W ignore benchmarks/bench_bootstrap.py --json output/bench/bootstrap.json
 	$(PY) -W ignore benchmarks/bench_evaluator.py --json output/bench/evaluator.json
+	$(PY) -W ignore benchmarks/bench_anomaly.py --json output/bench/anomaly.json
 	$(PY) -W ignore benchmarks/bench_threads.py --json output/bench/threads.json
 	$(PY) -W ignore benchmarks/bench_export.py --threads 2 --reps 7 --json output/bench/export.json
 	$(PY) -W ignore benchmarks/bench_onnx_options.py --reps 5 --json output/bench/onnx_options.json

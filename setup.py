@@ -51,7 +51,7 @@ setup(
         "PyYAML",
     ],
     extras_require={
-        "test": ["pytest", "hypothesis", "ruff", "geoopt", "scikit-image", "hotcoco"],
+        "test": ["pytest", "hypothesis", "ruff", "geoopt", "scikit-image", "hotcoco", "scikit-learn"],
         "cityscapes": ["cityscapesscripts"],
         # benchmarks/bench_inference_hf.py: the Hugging Face Mask2Former it is compared with
         "bench": ["transformers>=4.40,<5"],

@@ -165,6 +165,7 @@ RULES: dict[str, Rule] = {
     "MODEL.HYP2FORMER.MINING.LEVEL_SCORES": _list(_num(0.0)),
     "MODEL.HYP2FORMER.MINING.DIV_WEIGHTS": _list(_num(0.0)),
     "MODEL.HYP2FORMER.MINING.DIAGNOSTICS": _bool(),
+    "MODEL.HYP2FORMER.MINING.ANOMALY_MAP": _choice("", "segment", "dense"),
     "MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE": Rule(_score, "'objectness' (or null) or a number in [0, 1]"),
     "MODEL.HYP2FORMER.MINING.MASK_QUALITY.POWER": _num(0.0),
     "MODEL.HYP2FORMER.MINING.MASK_QUALITY.MIN_SCORE": _num(0.0, 1.0, hi_open=True),

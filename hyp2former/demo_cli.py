@@ -12,7 +12,11 @@ As detectron2's demo: ``--config-file`` is a YAML path (then set ``MODEL.WEIGHTS
 
 * per image: ``<stem>_overlay.png`` (known segments in class colours, unknown ones in red with
   outlines), ``<stem>_panoptic.png`` (COCO panoptic RGB ids) and ``<stem>_segments.json``
-  (one entry per segment: id, class name, isthing, unknown, score, area);
+  (one entry per segment: id, class name, isthing, unknown, score, area); with
+  ``--opts MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense`` (or ``segment``) also
+  ``<stem>_anomaly.png`` (the overlay and the anomaly map as a heat map, side by side) and
+  ``<stem>_anomaly_map.png`` (the map itself: 16-bit, each score's float16 bits: what
+  ``python -m hyp2former_eval --anomaly-maps`` reads);
 * per video or camera stream: ``<stem>_overlay.mp4`` (the overlays, the input's frame rate) and
   ``<stem>_segments.jsonl`` (one line per frame). A camera is a device index (default 0) or a
   device path; the machine needs no screen (opencv-python-headless): frames go to the files.
@@ -28,11 +32,12 @@ import cv2
 import numpy as np
 
 from hyp2former_eval.command import command_parser, run_command
+from hyp2former_eval.files import write_anomaly_png
 
 from .data.dataset_mappers.dataset_mapper import read_image_checked
 from .data.dataset_mappers.panoptic_codec import id2rgb
 from .model_zoo import load_config
-from .predictor import Predictor, class_name, draw_panoptic
+from .predictor import Predictor, class_name, draw_anomaly, draw_panoptic
 from .user_errors import MissingInputError
 
 IMAGE_EXTS = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
@@ -53,11 +58,13 @@ def list_inputs(inputs: list[str]) -> list[Path]:
     return paths
 
 
-def predict(predictor: Predictor, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+def predict(predictor: Predictor, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[dict], np.ndarray | None]:
     """``image`` ``[H, W, 3]`` in the config's format -> (overlay RGB, segment ids ``[H, W]``,
-    segment entries)."""
+    segment entries, the anomaly map ``[H, W]`` or ``None`` when the model gives none)."""
     cfg = predictor.cfg
-    pan, segments = predictor(image)["panoptic_seg"]
+    out = predictor(image)
+    pan, segments = out["panoptic_seg"]
+    amap = out["anomaly_map"].float().cpu().numpy() if "anomaly_map" in out else None
     meta = predictor.metadata
     unknown_id = getattr(meta, "unknown_contiguous_id", None)
     rgb = image[..., ::-1] if cfg.INPUT.FORMAT == "BGR" else image
@@ -66,14 +73,19 @@ def predict(predictor: Predictor, image: np.ndarray) -> tuple[np.ndarray, np.nda
     info = [{"id": s["id"], "category_id": s["category_id"], "class": class_name(meta, s["category_id"]),
              "isthing": s["isthing"], "unknown": s["category_id"] == unknown_id, "score": round(s["score"], 4),
              "area": s["area"], "query": s.get("query")} for s in segments]
-    return overlay, pan.cpu().numpy(), info
+    return overlay, pan.cpu().numpy(), info, amap
 
 
 def run(predictor: Predictor, path: Path, out_dir: Path) -> dict:
     image = read_image_checked(str(path), predictor.cfg.INPUT.FORMAT)
-    overlay, pan, info = predict(predictor, image)
+    overlay, pan, info, amap = predict(predictor, image)
     stem = path.stem
     cv2.imwrite(str(out_dir / f"{stem}_overlay.png"), np.ascontiguousarray(overlay[..., ::-1]))
+    if amap is not None:
+        rgb = image[..., ::-1] if predictor.cfg.INPUT.FORMAT == "BGR" else image
+        both = np.concatenate([overlay, draw_anomaly(rgb, amap, overlay.shape[:2])], axis=1)
+        cv2.imwrite(str(out_dir / f"{stem}_anomaly.png"), np.ascontiguousarray(both[..., ::-1]))
+        write_anomaly_png(out_dir / f"{stem}_anomaly_map.png", amap)
     cv2.imwrite(str(out_dir / f"{stem}_panoptic.png"), id2rgb(pan)[..., ::-1])
     (out_dir / f"{stem}_segments.json").write_text(json.dumps({"image": str(path), "segments": info}, indent=1))
     return {"image": str(path), "segments": len(info), "unknown": sum(s["unknown"] for s in info)}
@@ -94,7 +106,7 @@ def run_stream(predictor: Predictor, source: str | int, stem: str, out_dir: Path
             if not ok:
                 break
             image = bgr if predictor.cfg.INPUT.FORMAT == "BGR" else np.ascontiguousarray(bgr[..., ::-1])
-            overlay, _, info = predict(predictor, image)
+            overlay, _, info, _ = predict(predictor, image)
             if writer is None:
                 h, w = overlay.shape[:2]
                 writer = cv2.VideoWriter(str(out_dir / f"{stem}_overlay.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import torch
 from detectron2.data import MetadataCatalog
@@ -11,7 +12,7 @@ from detectron2.utils.visualizer import ColorMode, Visualizer
 
 from .model_zoo import load_checkpoint
 
-__all__ = ["Predictor", "class_name", "draw_panoptic"]
+__all__ = ["Predictor", "class_name", "draw_anomaly", "draw_panoptic"]
 
 
 class Predictor:
@@ -69,3 +70,16 @@ def draw_panoptic(rgb: np.ndarray, panoptic: torch.Tensor, segments: list[dict],
         mask = (panoptic == s["id"]).cpu().numpy()
         vis.draw_binary_mask(mask, color=(1.0, 0.0, 0.0), edge_color=(1.0, 0.0, 0.0), text="unknown", alpha=0.45)
     return vis.output.get_image()
+
+
+def draw_anomaly(rgb: np.ndarray, anomaly_map: np.ndarray, size: tuple[int, int] | None = None) -> np.ndarray:
+    """The anomaly map ``[H, W]`` in ``[0, 1]`` as a heat map (OpenCV's ``inferno``: black 0, yellow
+    1) blended over the image (60 % heat where the score is above 0), resized to ``size``
+    (``(h, w)``, default the image's). Returns ``[h, w, 3]`` RGB uint8."""
+    heat = cv2.applyColorMap(np.round(np.clip(anomaly_map, 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)
+    heat = heat[..., ::-1].astype(np.float32)
+    alpha = np.where(anomaly_map > 0, 0.6, 0.25)[..., None]
+    out = (alpha * heat + (1 - alpha) * rgb.astype(np.float32)).round().astype(np.uint8)
+    if size is not None and tuple(out.shape[:2]) != tuple(size):
+        out = cv2.resize(out, (size[1], size[0]), interpolation=cv2.INTER_NEAREST)
+    return out

@@ -234,6 +234,23 @@ class Bootstrap:
             _, stats = align(ImageStats(ids, stats.sums[:0], stats.groups), stats, names)
         return stats, weights
 
+    def weights(self, image_ids: Sequence, split: int = 0) -> np.ndarray:
+        """``[B, N]`` the resample weights of ``split`` in the order of ``image_ids`` (drawn now for
+        a split not seen yet; else the same images as its first report, or
+        :class:`BootstrapInputError`): other statistics of the same images (the anomaly metrics)
+        resample with the PQ totals' draws."""
+        ids = tuple(image_ids)
+        if split not in self._splits:
+            self._splits[split] = (ids, resample_weights(len(ids), self.resamples, self.seed + split))
+        first, w = self._splits[split]
+        if ids == first:
+            return w
+        where = {img: i for i, img in enumerate(first)}
+        if len(ids) != len(first) or set(ids) != set(where):
+            raise BootstrapInputError(f"split {split}: these {len(ids)} images are not the {len(first)} images the "
+                                      "split was drawn for")
+        return w[:, [where[i] for i in ids]]
+
     def draw(self, source: ImageStats | OpenSetAccumulator | dict, split: int = 0,
              names: tuple[str, str] = ("the split's first report", "this report")) -> dict[str, np.ndarray]:
         """Every total of ``source`` (an accumulator, a report or its statistics) in each

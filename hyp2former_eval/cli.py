@@ -5,6 +5,7 @@
         [--output report.json] [--closed-report CLOSED.json] [--subset] [--workers N] \\
         [--min PQ_unk=25 --min PQ_known=55 ...] [--compare STORED.json --tolerance 1.0] \\
         [--bootstrap 1000 [--seed 0] [--ci 0.95] [--gate-by-interval]]
+        [--anomaly [--anomaly-maps MAPS] [--anomaly-rules SegEval-ObstacleTrack]]
 
 Scores COCO-panoptic-format predictions (dataset category ids) against GT of the same format,
 with no model and no dataset catalog, writes one JSON report (``percent`` and ``fraction``
@@ -17,6 +18,14 @@ the percentile interval of every PQ / SQ / RQ total (``intervals``); with ``--co
 report of another model on the same images) the paired interval of each difference and the
 fraction of resamples where its sign changes (``paired``), and with ``--closed-report`` (of the
 same images) the paired interval of ``delta_PQ_known``. The table prints the intervals.
+
+Road-anomaly metrics: ``--anomaly`` adds SegmentMeIfYouCan's component metrics (sIoU, PPV, mean
+F1 over sIoU thresholds 0.25 ... 0.75) of the predicted ``unknown`` segments on a split with
+ground-truth unknowns, and ``--anomaly-maps MAPS`` (a folder of grayscale PNGs named as the
+prediction PNGs, 16 bits holding each score's float16 bit pattern) the pixel metrics (AUPRC, FPR
+at 95 % TPR, AUROC) and the components of the map at its best pixel-F1 threshold; intervals with ``--bootstrap`` (the PQ
+intervals' resamples); ``anomaly`` in the report, a second table printed, and ``--min`` takes
+their keys (``anomaly/segments/mean_F1``, ``anomaly/pixel/AUPRC``, ...).
 
 Gates: every ``--min KEY=VALUE`` (a percent metric of the report, e.g. ``PQ_unk``) must hold;
 ``--compare`` fails when a PQ total of the stored report's ``percent`` block dropped by more than
@@ -40,9 +49,10 @@ import sys
 from pathlib import Path
 
 from . import jsonio
+from .anomaly import RULES, format_anomaly_table
 from .bootstrap import Bootstrap, ImageStats, significant_drops
 from .command import command_parser, run_command
-from .files import PanopticFilesError, score_files
+from .files import AnomalyFiles, PanopticFilesError, score_files
 from .report import check_gates, compare_reports
 from .table import format_table
 
@@ -103,14 +113,20 @@ def table(report: dict) -> str:
         lines.append(f"unknown recall {name:15s} {r['recall_percent']:7.2f} ({r['matched']}/{r['total']})")
     if report.get("false_unknowns"):
         lines.append("false unknowns on: " + ", ".join(f"{k} {v}" for k, v in report["false_unknowns"].items()))
+    anomaly = report.get("anomaly")
+    if anomaly:
+        r = anomaly["rules"]
+        lines.append(f"SegmentMeIfYouCan's metrics ({r['name']}: predicted components under {r['min_pred']}, "
+                     f"ground-truth ones under {r['min_gt']} pixels left out):")
+        lines.append(format_anomaly_table(anomaly["values"], anomaly.get("intervals")))
     return "\n".join(lines)
 
 
-def _add_intervals(report: dict, acc: object, args: argparse.Namespace, closed: object, stored: object) -> None:
+def _add_intervals(report: dict, acc: object, args: argparse.Namespace, closed: object, stored: object,
+                   boot: Bootstrap) -> None:
     """``intervals`` (and ``paired`` with the ``--compare`` report ``stored``, the interval of
     ``delta_PQ_known`` with a ``--closed-report`` ``closed`` that keeps per-image statistics) of
-    ``--bootstrap N`` resamples, drawn from the accumulator ``acc``'s per-image sums."""
-    boot = Bootstrap(args.bootstrap, args.seed, args.ci)
+    ``boot``'s resamples, drawn from the accumulator ``acc``'s per-image sums."""
     stats = ImageStats.of(acc)
     report["intervals"] = boot.intervals(stats)
     if args.closed_report and isinstance(closed, dict) and "per_image" in closed:
@@ -149,6 +165,12 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--ci", type=float, default=0.95, help="the intervals' coverage (default 0.95)")
     ap.add_argument("--gate-by-interval", action="store_true",
                     help="--compare fails only on a drop whose whole paired interval lies below -tolerance")
+    ap.add_argument("--anomaly", action="store_true",
+                    help="also SegmentMeIfYouCan's component metrics of the predicted unknown segments")
+    ap.add_argument("--anomaly-maps", metavar="FOLDER",
+                    help="anomaly-map PNGs named as the prediction PNGs: adds the pixel metrics (implies --anomaly)")
+    ap.add_argument("--anomaly-rules", default="SegEval-ObstacleTrack", choices=sorted(RULES),
+                    help="the benchmark's component size filters (default: the obstacle track's, 50 / 10 pixels)")
     return ap
 
 
@@ -163,11 +185,14 @@ def run(args: argparse.Namespace) -> int:
     elif unknown.lstrip("-").isdigit():
         unknown = int(unknown)
     try:
+        anomaly = (AnomalyFiles(args.anomaly_maps, RULES[args.anomaly_rules])
+                   if args.anomaly or args.anomaly_maps else None)
         acc, inputs = score_files(args.gt_json, args.gt_folder, args.pred_json, args.pred_folder, unknown=unknown,
-                                  workers=args.workers, subset=args.subset, require_unknown=args.unknown is not None)
+                                  workers=args.workers, subset=args.subset, require_unknown=args.unknown is not None,
+                                  anomaly=anomaly)
     except FileNotFoundError as e:  # a folder or PNG that is not there: the convention's one line
         raise PanopticFilesError(str(e)) from e
-    report = acc.report() | {"inputs": inputs}
+    report = acc.report(anomaly=False) | {"inputs": inputs}  # the anomaly block below, with its intervals
     closed_data = _read(args.closed_report, "--closed-report") if args.closed_report else None
     stored_data = _read(args.compare, "--compare") if args.compare else None
     if args.closed_report:
@@ -178,8 +203,12 @@ def run(args: argparse.Namespace) -> int:
         report["percent"]["delta_PQ_known"] = delta
         report["fraction"]["delta_PQ_known"] = delta / 100
     stored = _percent(stored_data, args.compare, "--compare") if args.compare else None
-    if args.bootstrap:
-        _add_intervals(report, acc, args, closed_data, stored_data)
+    boot = Bootstrap(args.bootstrap, args.seed, args.ci) if args.bootstrap else None
+    if boot is not None:
+        _add_intervals(report, acc, args, closed_data, stored_data, boot)
+    report.update(acc.anomaly_block(boot))
+    for k, v in report.get("anomaly", {}).get("values", {}).items():
+        report["percent"][f"anomaly/{k}"] = v
     absent = sorted(k for k, _ in args.gates if k not in report["percent"])
     if absent:
         raise PanopticFilesError(f"--min {', '.join(absent)}: no such metric in this report (it has: "

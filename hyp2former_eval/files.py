@@ -11,6 +11,13 @@ Held-out classes (for the per-class unknown recall) come from the GT JSON's opti
 ``held_out_categories`` list (``id``, ``name``, optional ``kind``: ``within`` / ``outside``),
 written by the ``shapes_ow`` generator; GT unknown segments point at them through
 ``original_category_id``. Clutter stuff classes: categories with ``"clutter": true``.
+
+With ``anomaly`` (:class:`AnomalyFiles`), SegmentMeIfYouCan's metrics of the same images
+(:mod:`.anomaly`): components from the predicted ``unknown`` segments and, with a folder of
+anomaly maps (one grayscale PNG per prediction, of the prediction PNG's file name: 16-bit, score
+= the float16 whose bit pattern the value is, the benchmark's precision; or 8-bit, value / 255;
+:func:`write_anomaly_png` writes them), the pixel
+metrics and the thresholded map's components.
 """
 
 from __future__ import annotations
@@ -18,16 +25,55 @@ from __future__ import annotations
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from .anomaly import F16_ONE, OBSTACLE_TRACK, AnomalyAccumulator, ComponentRules, bin_value, quantise
 from .bootstrap import Bootstrap
 from .ground_truth import PanopticFilesError, check_ground_truth
 from .report import OpenSetAccumulator, OpenSetSpec
 
-__all__ = ["PanopticFilesError", "evaluate_files", "read_id_png", "score_files"]
+__all__ = ["AnomalyFiles", "PanopticFilesError", "evaluate_files", "read_anomaly_png", "read_id_png", "score_files",
+           "write_anomaly_png"]
+
+
+@dataclass(frozen=True)
+class AnomalyFiles:
+    """What the anomaly metrics of a file evaluation read: ``maps`` (a folder of anomaly-map
+    PNGs named as the prediction PNGs; ``None``: components from the unknown segments only)
+    and the component ``rules`` (default the obstacle track's)."""
+
+    maps: str | None = None
+    rules: ComponentRules = OBSTACLE_TRACK
+
+
+def write_anomaly_png(path: str | os.PathLike, scores: np.ndarray) -> None:
+    """An anomaly map ``[H, W]`` in ``[0, 1]`` as a 16-bit grayscale PNG holding each score's float16 bit
+    pattern (:func:`~.anomaly.quantise`: the precision the metrics use; 0 black, 1.0 = 15,360)."""
+    q = quantise(scores)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), q):
+        raise PanopticFilesError(f"could not write the anomaly map {path}")
+
+
+def read_anomaly_png(path: str | os.PathLike) -> np.ndarray:
+    """An anomaly-map PNG -> scores ``[H, W]`` float64 in ``[0, 1]`` (16-bit: float16 bit patterns,
+    :func:`write_anomaly_png`'s; 8-bit: value / 255)."""
+    im = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if im is None:
+        raise PanopticFilesError(f"could not read the anomaly map {path} (a grayscale PNG named as its prediction PNG)")
+    if im.ndim != 2 or im.dtype not in (np.uint8, np.uint16):
+        raise PanopticFilesError(f"the anomaly map {path} is {im.dtype} with shape {im.shape}: one channel of 8 or "
+                                 "16 bits is a score map")
+    if im.dtype == np.uint8:
+        return im.astype(np.float64) / 255.0
+    if int(im.max(initial=0)) > F16_ONE:
+        raise PanopticFilesError(f"the anomaly map {path} holds values above {F16_ONE} (float16 1.0): a 16-bit map "
+                                 "holds each score's float16 bit pattern (write_anomaly_png)")
+    return bin_value(im)
 
 
 def read_id_png(path: str | os.PathLike) -> np.ndarray:
@@ -106,11 +152,18 @@ def _annotations(data: object, path: str | os.PathLike, what: str) -> dict:
 
 
 def _score(args: tuple) -> OpenSetAccumulator:
-    spec, pairs = args
-    acc = OpenSetAccumulator(spec)
+    spec, pairs, anomaly = args
+    acc = OpenSetAccumulator(spec, None if anomaly is None else AnomalyAccumulator(anomaly.rules))
     categories = spec.known | ({spec.unknown} if spec.unknown is not None else set())
     for gt_png, gt_segs, pred_png, pred_segs, where, size, image_id in pairs:
         gt_ids, pred_ids = read_id_png(gt_png), read_id_png(pred_png)
+        amap = None
+        if anomaly is not None and anomaly.maps is not None and acc.anomaly is not None:
+            amap = read_anomaly_png(Path(anomaly.maps) / Path(pred_png).name)
+            if amap.shape != gt_ids.shape:
+                raise PanopticFilesError(f"{where}: the anomaly map {Path(anomaly.maps) / Path(pred_png).name} is "
+                                         f"{amap.shape[1]}x{amap.shape[0]}, the GT PNG {gt_ids.shape[1]}x"
+                                         f"{gt_ids.shape[0]}")
         check = {"png": gt_png, "where": where, "size": size, "categories": categories}
         if pred_ids.shape != gt_ids.shape:
             check_ground_truth(gt_ids.shape, gt_segs, **check)  # the GT's own size is named first
@@ -118,7 +171,7 @@ def _score(args: tuple) -> OpenSetAccumulator:
                                      f"{pred_ids.shape[0]}, the GT PNG {gt_png} {gt_ids.shape[1]}x"
                                      f"{gt_ids.shape[0]} (width x height)")
         try:
-            acc.add(gt_ids, gt_segs, pred_ids, pred_segs, image_id=image_id, gt_check=check)
+            acc.add(gt_ids, gt_segs, pred_ids, pred_segs, image_id=image_id, gt_check=check, anomaly_map=amap)
         except PanopticFilesError:
             raise
         except ValueError as e:
@@ -130,18 +183,19 @@ def evaluate_files(
     gt_json: str | os.PathLike, gt_folder: str | os.PathLike, pred_json: str | os.PathLike,
     pred_folder: str | os.PathLike, unknown: int | str | None = "unknown", workers: int | None = None,
     subset: bool = False, chunk: int = 16, require_unknown: bool = False, bootstrap: Bootstrap | None = None,
+    anomaly: AnomalyFiles | None = None,
 ) -> dict:
     """The open-set report (:meth:`OpenSetAccumulator.report`) of predictions against GT, with
     ``bootstrap``'s intervals where one is given; the arguments are :func:`score_files`'."""
     acc, inputs = score_files(gt_json, gt_folder, pred_json, pred_folder, unknown, workers, subset, chunk,
-                              require_unknown)
+                              require_unknown, anomaly)
     return acc.report(bootstrap) | {"inputs": inputs}
 
 
 def score_files(
     gt_json: str | os.PathLike, gt_folder: str | os.PathLike, pred_json: str | os.PathLike,
     pred_folder: str | os.PathLike, unknown: int | str | None = "unknown", workers: int | None = None,
-    subset: bool = False, chunk: int = 16, require_unknown: bool = False,
+    subset: bool = False, chunk: int = 16, require_unknown: bool = False, anomaly: AnomalyFiles | None = None,
 ) -> tuple[OpenSetAccumulator, dict]:
     """Score predictions against GT: the accumulator of every image and the ``inputs`` block
     (the files, the unknown category, the GT's protocol).
@@ -157,6 +211,7 @@ def score_files(
             must have one, as in panopticapi).
         chunk: images per task given to a worker.
         require_unknown: an ``unknown`` name or id that no GT category has is an error.
+        anomaly: also SegmentMeIfYouCan's metrics (module docstring), on a split with unknowns.
 
     Raises:
         PanopticFilesError: missing, unreadable or malformed files (naming the file, the image
@@ -202,10 +257,12 @@ def score_files(
         for p in (gp, pp):
             if not Path(p).is_file():
                 raise PanopticFilesError(f"panoptic PNG {p} does not exist")
-    tasks = [(spec, pairs[i:i + chunk]) for i in range(0, len(pairs), chunk)]
+    if anomaly is not None and anomaly.maps is not None and not Path(anomaly.maps).is_dir():
+        raise PanopticFilesError(f"the anomaly-map folder {anomaly.maps} does not exist")
+    tasks = [(spec, pairs[i:i + chunk], anomaly) for i in range(0, len(pairs), chunk)]
     if workers is None:
         workers = os.cpu_count() or 1
-    total = OpenSetAccumulator(spec)
+    total = OpenSetAccumulator(spec, None if anomaly is None else AnomalyAccumulator(anomaly.rules))
     if workers <= 1 or len(tasks) <= 1:
         for t in tasks:
             total += _score(t)

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .anomaly import AnomalyAccumulator, anomaly_labels, components_from_segments
 from .ground_truth import check_ground_truth
 from .pq import VOID, PQStat, match_image, overlaps
 
@@ -112,8 +113,10 @@ class OpenSetAccumulator:
     processes and merged.
     """
 
-    def __init__(self, spec: OpenSetSpec) -> None:
+    def __init__(self, spec: OpenSetSpec, anomaly: AnomalyAccumulator | None = None) -> None:
         self.spec = spec
+        # SegmentMeIfYouCan's metrics of the same images (a split with unknowns; :mod:`.anomaly`)
+        self.anomaly = anomaly if spec.unknown is not None else None
         self.stat = PQStat()
         self.kind_stat = {k: PQStat() for k in KINDS}
         self.kind_seen = {k: 0 for k in KINDS}
@@ -139,16 +142,21 @@ class OpenSetAccumulator:
         self.claimed = [a + b for a, b in zip(self.claimed, other.claimed)]
         self.images += other.images
         self.per_image += other.per_image
+        if self.anomaly is not None and other.anomaly is not None:
+            self.anomaly += other.anomaly
         return self
 
     def add(self, gt_ids: np.ndarray, gt_segments: list[dict], pred_ids: np.ndarray,
-            pred_segments: list[dict], image_id: object = None, gt_check: dict | None = None) -> None:
+            pred_segments: list[dict], image_id: object = None, gt_check: dict | None = None,
+            anomaly_map: np.ndarray | None = None) -> None:
         """Score one image (``[H, W]`` id maps, 0 = VOID; dataset category ids); ``image_id``
         names it in the per-image statistics (default: its position among the images added).
 
         ``gt_check``: the arguments of :func:`~.ground_truth.check_ground_truth` (``png``,
         ``where``, ``size``, ...): the GT is checked against them, its areas against the pixels
-        counted here, before the image is scored."""
+        counted here, before the image is scored. ``anomaly_map``: the model's per-pixel
+        unknown score ``[H, W]`` in ``[0, 1]``, for the anomaly metrics' pixel curves (with an
+        ``anomaly`` accumulator; its components come from the predicted unknown segments)."""
         spec = self.spec
         if gt_check is not None:  # the GT's size, ids and categories before a pixel is counted
             check_ground_truth(gt_ids.shape, gt_segments, **gt_check)
@@ -184,6 +192,11 @@ class OpenSetAccumulator:
                 kind_sums[k] = [c.tp, c.fp, c.fn, c.iou]
         self._count_false_unknowns(m, gt_segments, pred_segments)
         self._count_claimed(ov, gt_unknowns, pred_segments)
+        if self.anomaly is not None:
+            labels = anomaly_labels(gt_ids, gt_segments, spec.unknown)
+            unknown_ids = [s["id"] for s in pred_segments if s["category_id"] == spec.unknown]
+            self.anomaly.add(self.per_image[-1][0], labels, anomaly_map,
+                             components_from_segments(pred_ids, unknown_ids, labels))
 
     def _count_claimed(self, ov, gt_unknowns: list[dict], pred_segments: list[dict]) -> None:
         """GT unknowns (not crowd) that a predicted *known* segment matches at IoU > 0.5 (PQ's
@@ -241,10 +254,10 @@ class OpenSetAccumulator:
                 groups[f"unknown_{k}"] = (self.kind_stat[k], unk)
         return groups
 
-    def report(self, bootstrap=None) -> dict:
+    def report(self, bootstrap=None, anomaly: bool = True) -> dict:
         """The report (a JSON-able dict); see the module docstring for the names. With a
         :class:`~.bootstrap.Bootstrap`, its ``intervals`` too, drawn from this accumulator's
-        per-image sums."""
+        per-image sums. ``anomaly``: with the anomaly metrics' block (:meth:`anomaly_block`)."""
         spec = self.spec
         fraction: dict[str, float] = {}
         totals: dict[str, dict] = {}
@@ -279,7 +292,21 @@ class OpenSetAccumulator:
                                  if spec.unknown is not None else {}),
             "images_with_unknowns_of_kind": dict(self.kind_seen),
             "per_image": self.per_image_block(),
-        } | ({"intervals": bootstrap.intervals(self)} if bootstrap is not None else {})
+        } | ({"intervals": bootstrap.intervals(self)} if bootstrap is not None else {}) | (
+            self.anomaly_block(bootstrap) if anomaly else {})
+
+    def anomaly_block(self, bootstrap) -> dict:
+        """``{"anomaly": {"rules", "values", "intervals"}}`` on a split with ground-truth unknowns
+        (``{}`` otherwise): the anomaly metrics (percent), their intervals from the bootstrap's
+        resamples of this split (the PQ intervals' draws: paired with them)."""
+        if self.anomaly is None or not self.claimed[1]:
+            return {}
+        a = self.anomaly
+        block: dict = {"rules": {"name": a.rules.name, "min_pred": a.rules.min_pred, "min_gt": a.rules.min_gt},
+                       "values": a.report()}
+        if bootstrap is not None:
+            block["intervals"] = a.intervals(bootstrap.weights(tuple(a.image_ids)), bootstrap.ci)
+        return {"anomaly": block}
 
     def per_image_block(self) -> dict:
         """Every image's PQ sums, for confidence intervals (:mod:`.bootstrap`): ``image_ids``,

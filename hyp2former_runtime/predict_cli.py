@@ -1,6 +1,8 @@
 """``python -m hyp2former_runtime MODEL_DIR IMAGE... --output DIR``: run an exported model on
 image files; writes COCO panoptic PNGs (``panoptic/``), ``predictions.json`` (dataset category
-ids, the input of ``python -m hyp2former_eval``) and, with ``--draw``, overlays
+ids, the input of ``python -m hyp2former_eval``), for a model exported with the dense anomaly map
+(``MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense``) the maps (``anomaly/<stem>.png``, 16-bit float16 bit
+patterns: ``python -m hyp2former_eval --anomaly-maps DIR/anomaly``) and, with ``--draw``, overlays
 (``drawn/``). Needs NumPy, OpenCV and the export's engine only."""
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from hyp2former_eval.command import command_parser, run_command
+from hyp2former_eval.files import write_anomaly_png
 
 from .predictions import PredictionWriter
 from .runtime import PanopticRuntime
@@ -92,6 +95,8 @@ def _main(args: argparse.Namespace) -> int:
             return 2
         result = runtime(image)
         writer.add(path.stem, str(path), result["panoptic_seg"], result["segments_info"])
+        if "anomaly_map" in result:
+            write_anomaly_png(out / "anomaly" / f"{path.stem}.png", result["anomaly_map"])
         if args.draw:
             cv2.imwrite(str(out / "drawn" / f"{path.stem}.png"), draw(image, result, runtime.colors()))
         now = time.perf_counter() - start

@@ -67,12 +67,16 @@ class PanopticRuntime:
 
     def __call__(self, image_bgr: np.ndarray) -> dict:
         outs, x = self.network(image_bgr)
-        panoptic, first, category, isthing, score, area = self.backend.postprocess(outs, x.image_hw, x.out_hw)
-        segments = segments_info(first, category, isthing, score, area, unknown_id=self.unknown_id)
+        got = dict(zip(self.spec["postprocess_outputs"], self.backend.postprocess(outs, x.image_hw, x.out_hw)))
+        segments = segments_info(got["first"], got["category"], got["isthing"], got["score"], got["area"],
+                                 unknown_id=self.unknown_id)
         for s in segments:
             s.setdefault("unknown", False)
             s["name"] = self.names.get(s["category_id"], str(s["category_id"]))
-        return {"panoptic_seg": panoptic.astype(np.int32), "segments_info": segments}
+        result = {"panoptic_seg": got["panoptic"].astype(np.int32), "segments_info": segments}
+        if "anomaly" in got:  # exported with MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense
+            result["anomaly_map"] = got["anomaly"].astype(np.float32)
+        return result
 
     def dataset_ids(self) -> dict[int, int]:
         """Contiguous category id -> dataset id (``unknown`` included)."""

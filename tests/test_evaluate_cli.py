@@ -369,3 +369,46 @@ def test_known_pq_and_every_category_count_equal_hotcoco(tmp_path, seed):
     assert rep["fraction"]["PQ_known"] == pytest.approx(np.mean(known) if known else 0.0, abs=1e-12)
     for name, flat in (("All", "all"), ("Things", "things"), ("Stuff", "stuff")):
         assert rep["fraction"][f"PQ_{flat}"] == pytest.approx(ref[name]["pq"], abs=1e-12), name
+
+
+def test_cli_anomaly_metrics_beside_pq_with_intervals_and_gates(tmp_path, capsys):
+    """``--anomaly-maps``: the pixel and component metrics of the maps written by
+    write_anomaly_png, equal to an accumulator fed the same frames directly, with the PQ
+    intervals' resamples; ``--min`` gates them; a wrong-size map is one line, exit 2."""
+    from hyp2former_eval.anomaly import OBSTACLE_TRACK, AnomalyAccumulator, anomaly_labels, components_from_segments
+    from hyp2former_eval.files import read_anomaly_png, write_anomaly_png
+
+    gts, preds, (gj, gf, pj, pf) = _case(tmp_path, 1)
+    maps = tmp_path / "maps"
+    rng = np.random.default_rng(5)
+    direct = AnomalyAccumulator(OBSTACLE_TRACK)
+    for i, ((gids, gsegs), (pids, psegs)) in enumerate(zip(gts, preds)):
+        labels = anomaly_labels(gids, gsegs, UNKNOWN)
+        score = np.clip((labels == 1) * 0.5 + rng.random(labels.shape) * 0.6, 0, 1)
+        write_anomaly_png(maps / f"{i}.png", score)
+        unknown = [s["id"] for s in psegs if s["category_id"] == UNKNOWN]
+        direct.add(i, labels, read_anomaly_png(maps / f"{i}.png"), components_from_segments(pids, unknown, labels))
+    base = ["--gt-json", gj, "--gt-folder", gf, "--pred-json", pj, "--pred-folder", pf, "--workers", "2"]
+    out = tmp_path / "r.json"
+    capsys.readouterr()
+    assert evaluate_main([*base, "--anomaly-maps", str(maps), "--bootstrap", "50", "--output", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "SegmentMeIfYouCan's metrics (SegEval-ObstacleTrack" in printed and "| Pixels (anomaly map) |" in printed
+    rep = json.loads(out.read_text())
+    want = direct.report()
+    assert set(rep["anomaly"]["values"]) == set(want)
+    for k, v in want.items():
+        assert rep["anomaly"]["values"][k] == pytest.approx(v, nan_ok=True), k
+        assert rep["percent"][f"anomaly/{k}"] == pytest.approx(v, nan_ok=True)
+    iv = rep["anomaly"]["intervals"]["pixel/AUPRC"]
+    assert iv["low"] <= iv["value"] <= iv["high"]
+    key = "anomaly/pixel/AUPRC"
+    assert evaluate_main([*base, "--anomaly-maps", str(maps), "--min", f"{key}={want['pixel/AUPRC'] + 1}"]) == 1
+    # without maps, --anomaly scores the unknown segments only
+    assert evaluate_main([*base, "--anomaly", "--output", str(out)]) == 0
+    assert set(json.loads(out.read_text())["anomaly"]["values"]) == {k for k in want if k.startswith("segments/")}
+    write_anomaly_png(maps / "3.png", np.zeros((5, 5)))
+    capsys.readouterr()
+    assert evaluate_main([*base, "--anomaly-maps", str(maps)]) == 2
+    err = capsys.readouterr().err
+    assert "the anomaly map" in err and "3.png is 5x5" in err and err.count("\n") == 1

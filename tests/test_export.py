@@ -300,3 +300,34 @@ PanopticRuntime({str(zoo_exports[name])!r})
     r = subprocess.run([sys.executable, "-c", blocked], cwd=tmp_path, capture_output=True, text=True, timeout=300,
                        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
     assert r.returncode != 0 and "pip install onnxruntime" in r.stderr
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root, tmp_path, fmt):
+    """MINING.ANOMALY_MAP dense: the post-processing graph gains an ``anomaly`` output equal to
+    the eager map at every checked size, the runtime returns it and writes it for the file
+    evaluator; the ``segment`` map, which has no fixed-shape form, is refused at export."""
+    torch.manual_seed(0)
+    cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.3",
+                    "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "dense"], base="configs/shapes_ow/hyp2former_mnv2.yaml")
+    model = build_model(cfg).eval()
+    meta = MetadataCatalog.get(cfg.DATASETS.TEST[0])
+    spec = export_model(model, cfg, meta, tmp_path / "exp", fmt, sizes=[(64, 64), (96, 64)])
+    assert spec["postprocess_outputs"][-1] == "anomaly"
+    for row in spec["checked"]:
+        assert row["postprocess_max_abs_diff"]["anomaly"] < 1e-5 and row["postprocess_max_abs_diff"]["panoptic"] == 0
+    image = cv2.imread(str(_images()[0]))
+    result = PanopticRuntime(tmp_path / "exp")(image)
+    amap = result["anomaly_map"]
+    assert amap.shape == image.shape[:2] and amap.dtype == np.float32 and 0 <= amap.min() <= amap.max() <= 1
+    from hyp2former_runtime.predict_cli import main as runtime_main
+
+    assert runtime_main([str(tmp_path / "exp"), str(_images()[0]), "--output", str(tmp_path / "rt")]) == 0
+    from hyp2former_eval.files import read_anomaly_png
+
+    written = read_anomaly_png(tmp_path / "rt" / "anomaly" / f"{_images()[0].stem}.png")
+    assert np.array_equal(written, amap.astype(np.float16).astype(np.float64))  # float16, the metrics' precision
+    segment = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "segment"],
+                       base="configs/shapes_ow/hyp2former_mnv2.yaml")
+    with pytest.raises(ValueError, match="dense anomaly map only"):
+        export_model(build_model(segment).eval(), segment, meta, tmp_path / "seg", fmt, sizes=[(64, 64)])

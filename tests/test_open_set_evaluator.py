@@ -169,3 +169,42 @@ def test_evaluator_bootstrap_intervals_from_the_config(tiny_root, tmp_path):
     report = json.loads((tmp_path / "open_set_pq.json").read_text())
     assert report["intervals"]["resamples"] == 100 and report["intervals"]["seed"] == 3
     assert sorted(report["per_image"]["image_ids"]) == sorted(r["image_id"] for r in recs)
+
+
+def test_evaluator_reports_segmentmeifyoucans_metrics_beside_pq(tiny_root, tmp_path):
+    """On a split with ground-truth unknowns: the GT as prediction (every unknown segment exact)
+    gives component sIoU, PPV and mean F1 of 100, and a map that is 1 exactly on the unknowns
+    pixel AUPRC / AUROC 100 and FPR95 0, with intervals from the PQ intervals' resamples; a
+    split without GT unknowns gets none of it."""
+    from detectron2.config import get_cfg
+
+    import hyp2former
+    from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
+    from hyp2former.evaluation import build_evaluator
+
+    cfg = hyp2former.add_hyp2former_config(get_cfg())
+    cfg.TEST.BOOTSTRAP.RESAMPLES = 50
+    for split in ("val_open", "val_closed"):
+        name = f"{TINY_PREFIX}_{split}"
+        recs = DatasetCatalog.get(name)  # (generated on first use)
+        meta = MetadataCatalog.get(name)
+        ev = build_evaluator(cfg, name, str(tmp_path / split))
+        ev.reset()
+        for r in recs:
+            ids = torch.from_numpy(read_panoptic_ids(r["pan_seg_file_name"]).astype(np.int32))
+            infos = [{"id": s["id"], "category_id": s["category_id"], "isthing": s["isthing"]}
+                     for s in r["segments_info"]]
+            unknown = [s["id"] for s in r["segments_info"] if s["category_id"] == meta.unknown_contiguous_id]
+            amap = torch.from_numpy(np.isin(ids.numpy(), unknown).astype(np.float32))
+            ev.process([{"image_id": r["image_id"]}], [{"panoptic_seg": (ids, infos), "anomaly_map": amap}])
+        res = ev.evaluate()["panoptic_seg"]
+        keys = {k for k in res if k.startswith("anomaly/")}
+        if split == "val_closed":
+            assert not keys
+            continue
+        for k in ("segments/sIoU", "segments/PPV", "segments/mean_F1", "map/mean_F1", "pixel/AUPRC", "pixel/AUROC"):
+            assert res[f"anomaly/{k}"] == pytest.approx(100.0), k
+            assert res[f"anomaly/{k}/ci_low"] == pytest.approx(100.0), k
+        assert res["anomaly/pixel/FPR95"] == pytest.approx(0.0)
+        report = json.loads((tmp_path / split / "open_set_pq.json").read_text())
+        assert report["anomaly"]["rules"] == {"name": "SegEval-ObstacleTrack", "min_pred": 50, "min_gt": 10}

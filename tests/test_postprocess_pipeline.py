@@ -185,3 +185,68 @@ def test_a_registered_hook_is_the_mining_stage_of_the_pipeline(tiny_root):
                        unknown_id=K + 1, mining=UnknownMining(_FirstQueryIsUnknown(K + 1)))
     (out,) = pp(pred_logits, pred_masks, None, (64, 64), [(64, 64)], [(64, 64)])
     assert [(s["query"], s["category_id"], s["unknown"]) for s in out["panoptic_seg"][1]] == [(0, K + 1, True)]
+
+
+# ----------------------------------------------------------------------------- the anomaly map
+
+
+def _all_remaining_pp(kind: str) -> PostProcessor:
+    from hyp2former.modeling.postprocess.hooks import AllRemaining
+    from hyp2former.modeling.postprocess.mining import UnknownMining
+
+    return PostProcessor(num_classes=K, thing_ids=[0, 1, 2], object_mask_threshold=0.6, overlap_threshold=0.3,
+                         unknown_id=K + 1, mining=UnknownMining(AllRemaining(K + 1)), anomaly_map=kind)
+
+
+def _batch(seed: int, q: int = 12, h: int = 16, w: int = 20):
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn(1, q, K + 1, generator=g) * 3, _blobs(g, q, h, w)[None]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_segment_map_is_the_unknown_segments_competition_value(seed):
+    logits, low = _batch(seed)
+    pp = _all_remaining_pp("segment")
+    (res,) = pp(logits, low, None, (64, 80), [(64, 80)], [(50, 70)])
+    pan, infos = res["panoptic_seg"]
+    amap = res["anomaly_map"]
+    assert amap.shape == pan.shape and amap.dtype == torch.float32
+    unknown = [s for s in infos if s.get("unknown")]
+    on_unknown = torch.zeros_like(pan, dtype=torch.bool)
+    _, sel = pp.select(logits, low, None)
+    for s in unknown:
+        where = pan == s["id"]
+        on_unknown |= where
+        mask = ImageMasks(low[0], (64, 80), (64, 80), (50, 70)).at_output(torch.tensor([s["query"]]))[0]
+        want = mask.sigmoid() * sel.scores[0, s["query"]]
+        assert torch.allclose(amap[where], want[where])
+    assert (amap[~on_unknown] == 0).all() and ((amap >= 0) & (amap <= 1)).all()
+    assert unknown or not amap.any()
+
+
+def test_the_dense_map_does_not_depend_on_the_cap():
+    logits, low = _batch(3)
+    pp = _all_remaining_pp("dense")
+    _, sel = pp.select(logits, low, None)
+    one = sel.image(0)
+    capped = QuerySelection(one.keep, one.labels, one.scores, rank=one.scores, max_segments=2).capped()
+    assert capped.keep.sum() <= 2 < one.keep.sum()
+    masks = ImageMasks(low[0], (64, 80), (64, 80), (64, 80))
+    a, b = pp.anomaly_map(masks, one), pp.anomaly_map(masks, capped)
+    assert torch.equal(a, b) and a.max() > 0
+    # the definition: the best candidate's score x mask probability, at the masks' resolution, resized
+    q = one.keep.nonzero().squeeze(1)
+    best = (low[0][q].sigmoid() * one.scores[q][:, None, None]).amax(0)
+    assert torch.allclose(a, F.interpolate(best[None, None], size=(64, 80), mode="bilinear")[0, 0].clamp(0, 1))
+    (res,) = pp(logits, low, None, (64, 80), [(64, 80)], [(64, 80)])
+    assert torch.equal(res["anomaly_map"], a)
+
+
+def test_the_anomaly_map_is_off_by_default_and_checked_at_build_time():
+    logits, low = _batch(0)
+    (res,) = _all_remaining_pp("")(logits, low, None, (64, 80), [(64, 80)], [(64, 80)])
+    assert "anomaly_map" not in res
+    with pytest.raises(ValueError, match="ANOMALY_MAP must be one of"):
+        _all_remaining_pp("heat")
+    with pytest.raises(ValueError, match="needs an `unknown` class"):
+        PostProcessor(num_classes=K, thing_ids=[0], anomaly_map="dense")

@@ -153,6 +153,25 @@ def test_a_cityscapes_config_run_names_the_lostandfound_protocol(trained):
     assert "lostandfound_test_panoptic_all_obstacles (3 images, protocol Lost&Found all_obstacles)" in log
 
 
+def test_lostandfound_reports_segmentmeifyoucans_metrics_beside_pq(trained):
+    """The R50 H4 run is evaluated with the dense anomaly map (EVAL_EXTRA): its Lost&Found results
+    hold the pixel and both component views, and the log prints them under the PQ table; the
+    Cityscapes split, without ground-truth unknowns, has none."""
+    res = json.loads((trained["hyp2former_R50_h4"] / "eval" / "eval_metrics.json").read_text())
+    lf = res["lostandfound_test_panoptic_all_obstacles"]["panoptic_seg"]
+    for k in ("pixel/AUPRC", "pixel/FPR95", "pixel/AUROC", "map/sIoU", "segments/sIoU", "segments/mean_F1"):
+        assert f"anomaly/{k}" in lf, k
+    assert 0 <= lf["anomaly/pixel/AUROC"] <= 100 and 0 <= lf["anomaly/pixel/FPR95"] <= 100
+    assert not any(k.startswith("anomaly/") for k in res["cityscapes_fine_panoptic_val_ow"]["panoptic_seg"])
+    log = (trained["hyp2former_R50_h4"] / "eval.log").read_text()
+    assert "SegmentMeIfYouCan's metrics on lostandfound_test_panoptic_all_obstacles (SegEval-ObstacleTrack" in log
+    assert "| Pixels (anomaly map) |" in log and "| Components (unknown segments) |" in log
+
+
+# Evaluation options of one run beyond the shared ones: the road-anomaly view needs the model's map.
+EVAL_EXTRA = {"hyp2former_R50_h4": ["MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "dense"]}
+
+
 def _train_and_evaluate(config: Path, root: Path, out: Path) -> tuple[Path, str]:
     opts = SMALL + (SMALL_CITYSCAPES if config.parent.name == "cityscapes" else SMALL_COCO) + ["OUTPUT_DIR", str(out)]
     # Training evaluates nothing at its end (no test sets): --eval-only below evaluates both.
@@ -163,7 +182,8 @@ def _train_and_evaluate(config: Path, root: Path, out: Path) -> tuple[Path, str]
     if train.returncode != 0:
         return out, f"{config.name}: training failed\n{train.stderr[-3000:]}"
     ev = run([sys.executable, "tools/train_net.py", "--config-file", str(config), "--eval-only",
-              *opts[:-2], "MODEL.WEIGHTS", str(out / "model_final.pth"), "OUTPUT_DIR", str(out / "eval")], root)
+              *opts[:-2], *EVAL_EXTRA.get(config.stem, []), "MODEL.WEIGHTS", str(out / "model_final.pth"),
+              "OUTPUT_DIR", str(out / "eval")], root)
     (out / "eval.log").write_text(ev.stdout + ev.stderr)
     if ev.returncode != 0:
         return out, f"{config.name}: --eval-only failed\n{ev.stderr[-3000:]}"

@@ -29,13 +29,20 @@ def _images(folder):
     return folder
 
 
-def test_demo_writes_overlay_png_and_json_for_a_folder(tmp_path):
+def _demo_on_images(tmp_path, *opts: str):
+    """The demo on a folder of two images (a small untrained model, every query an unknown
+    candidate): (its stdout, the output folder)."""
     inp = _images(tmp_path / "in")
     out = tmp_path / "out"
     r = _run(["tools/demo.py", "--config-file", "configs/shapes_ow/hyp2former_mnv2.yaml", "--input", str(inp),
               "--output", str(out), "--opts", *SMALL, "MODEL.HYP2FORMER.MINING.MODE", "all_remaining",
-              "MODEL.HYP2FORMER.EMBED_HEAD.DIM", "8", "MODEL.MASK_FORMER.TEST.OVERLAP_THRESHOLD", "0.0"], tmp_path)
+              "MODEL.HYP2FORMER.EMBED_HEAD.DIM", "8", *opts], tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
+    return r.stdout, out
+
+
+def test_demo_writes_overlay_png_and_json_for_a_folder(tmp_path):
+    stdout, out = _demo_on_images(tmp_path, "MODEL.MASK_FORMER.TEST.OVERLAP_THRESHOLD", "0.0")
     for stem in ("noise", "astronaut"):
         overlay = cv2.imread(str(out / f"{stem}_overlay.png"))
         assert overlay is not None and overlay.shape[2] == 3
@@ -43,7 +50,7 @@ def test_demo_writes_overlay_png_and_json_for_a_folder(tmp_path):
         meta = json.loads((out / f"{stem}_segments.json").read_text())
         ids = pan[..., 2].astype(int) + 256 * pan[..., 1] + 65536 * pan[..., 0]
         assert set(np.unique(ids)) - {0} == {s["id"] for s in meta["segments"]}
-    assert "segments" in r.stdout
+    assert "segments" in stdout
 
 
 def _video(path, frames: int = 3):
@@ -214,6 +221,52 @@ def test_zoo_eval_pairs_each_table5_row_with_the_first_on_the_same_images():
     md = rd.markdown({"models": {}, "table5": rows, "table5_paired": pairs})
     assert "| r1 | +0.0 [+0.0, +0.0] | 0.000 |" in md and "| r2 | **+6.0" in md and "| r3 |" not in md.split(
         "Each row minus the first")[1]
+
+
+def test_zoo_eval_pairs_the_road_anomaly_view_with_the_first_row():
+    """Table 5's anomaly view: a row identical to the first differs by exactly 0; a row whose map
+    ranks the obstacles better is ahead beyond the noise; a pass without anomaly frames is None."""
+    from hyp2former_eval.anomaly import AnomalyAccumulator, ComponentRules, components_from_scores
+
+    rd = _zoo_eval()
+    rules = ComponentRules("none", 0, 0)
+
+    def frames(noise: float) -> dict:
+        rng = np.random.default_rng(0)
+        acc = AnomalyAccumulator(rules)
+        for i in range(40):
+            labels = np.zeros((16, 16), np.uint8)
+            labels[4:9, 4:9] = 1
+            scores = np.clip(labels * 0.5 + rng.random(labels.shape) * noise, 0, 1)
+            acc.add(i, labels, scores, components_from_scores(scores, labels, 0.5, rules))
+        return {"anomaly_frames": acc.frames()}
+
+    views = rd.anomaly_paired_to_first([frames(0.9), frames(0.9), frames(0.3), {}], resamples=200)
+    assert "difference" not in views[0]["pixel/AUPRC"] and views[3] is None
+    same = views[1]["pixel/AUPRC"]["difference"]
+    assert (same["difference"], same["low"], same["high"]) == (0.0, 0.0, 0.0)
+    better = views[2]["pixel/AUROC"]["difference"]
+    assert better["low"] > 0 and better["sign_changes"] == 0.0
+    rows = [{"row": f"r{i}", "unknown_recall": {}, "hierarchy": True, "mining": "m", "AUROC_s": 1.0,
+             "false_unknown_stuff": 0, "false_unknown_clutter": 0, "false_unknown_known_thing": 0,
+             **dict.fromkeys(("PQ_unk", "PQ_unk_within", "PQ_unk_outside", "SQ_unk", "RQ_unk", "PQ_known",
+                              "PQ_known_open", "delta_PQ"), 1.0)} for i in range(4)]
+    md = rd.markdown({"models": {}, "table5": rows, "table5_anomaly": views})
+    section = md.split("## Table 5, the road-anomaly view")[1]
+    assert "| r2 |" in section and "Δ **+" in section and "| r3 |" not in section
+
+
+def test_demo_draws_and_writes_the_anomaly_map(tmp_path):
+    from hyp2former_eval.files import read_anomaly_png
+
+    _, out = _demo_on_images(tmp_path, "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "dense")
+
+    for stem in ("noise", "astronaut"):
+        overlay, both = cv2.imread(str(out / f"{stem}_overlay.png")), cv2.imread(str(out / f"{stem}_anomaly.png"))
+        assert both.shape == (overlay.shape[0], 2 * overlay.shape[1], 3)  # the overlay and the heat map beside it
+        assert np.array_equal(both[:, :overlay.shape[1]], overlay)
+        amap = read_anomaly_png(out / f"{stem}_anomaly_map.png")
+        assert amap.shape == {"noise": (48, 64), "astronaut": (128, 128)}[stem] and 0 <= amap.min() <= amap.max() <= 1
 
 
 def test_gpu_check_dry_run_writes_every_stage(tmp_path):

@@ -20,6 +20,14 @@ side took them) out of ``claimed_unknowns/total`` and, when the model returns
   the other object-consistent candidates; threshold-free, from the same pass;
 * ``candidates/*``: how many candidates there were, how many were object-consistent, how many
   lay mostly on stuff and how many of those object consistency rejected.
+
+On a split with ground-truth unknowns, SegmentMeIfYouCan's metrics beside PQ
+(:mod:`hyp2former_eval.anomaly`, with the PQ intervals' resamples): ``anomaly/segments/*`` (the
+predicted ``unknown`` segments as components: ``sIoU``, ``PPV``, ``mean_F1``, ``F1_25`` / ``_50`` /
+``_75``) always, and, when the model returns ``anomaly_map`` (``MODEL.HYP2FORMER.MINING.ANOMALY_MAP``),
+``anomaly/pixel/*`` (``AUPRC``, ``FPR95``, ``AUROC``, ``best_F1``, ``threshold``) and
+``anomaly/map/*`` (the map's components at the best pixel-F1 threshold). The size filters are
+the metadata's ``anomaly_rules`` (default the obstacle track's, 50 / 10 pixels).
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ from detectron2.evaluation import DatasetEvaluator
 from detectron2.utils import comm
 
 from hyp2former_eval import jsonio
+from hyp2former_eval.anomaly import RULES, AnomalyAccumulator, format_anomaly_table
 from hyp2former_eval.bootstrap import Bootstrap
 from hyp2former_eval.files import read_id_png
 from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
@@ -101,6 +110,10 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
             gt = json.load(f)
         self._gt = {a["image_id"]: a for a in gt["annotations"]}
         self._categories = self.spec.known | ({self.spec.unknown} if self.spec.unknown is not None else set())
+        rules = getattr(meta, "anomaly_rules", "SegEval-ObstacleTrack")
+        if rules not in RULES:
+            raise ValueError(f"{dataset_name}: metadata anomaly_rules {rules!r} is not one of {sorted(RULES)}")
+        self._anomaly_rules = RULES[rules]
         # A named ground-truth protocol (Lost&Found's): registered and written ones must agree.
         self.protocol = getattr(meta, "gt_protocol", None)
         written = (gt.get("info") or {}).get("protocol")
@@ -111,9 +124,13 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
 
     def reset(self) -> None:
         self.last_report: dict | None = None  # the full report of the last evaluate() (main process)
-        self._acc = OpenSetAccumulator(self.spec)
+        self.last_anomaly: AnomalyAccumulator | None = None  # its anomaly metrics' frames, where reported
+        self._acc = self._accumulator()
         self._started = time.perf_counter()
         self._candidates: list[tuple[float, bool, str | None, bool, bool]] = []  # s, true, kind, consistent, on stuff
+
+    def _accumulator(self) -> OpenSetAccumulator:
+        return OpenSetAccumulator(self.spec, AnomalyAccumulator(self._anomaly_rules))
 
     def process(self, inputs: list[dict], outputs: list[dict]) -> None:
         for inp, out in zip(inputs, outputs):
@@ -129,10 +146,12 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
             gt_png = self._panoptic_root / ann["file_name"]
             gt_ids = read_id_png(gt_png)
             where = f"{self.dataset_name}: {self._json}: image {inp['image_id']} ({inp.get('file_name', '?')})"
+            amap = out.get("anomaly_map")
             self._acc.add(gt_ids, ann["segments_info"], pred_ids, pred_segments, image_id=inp["image_id"], gt_check={
                 "png": str(gt_png), "where": where, "size": pred_ids.shape,
                 "size_of": "the prediction (made at the image's size in the JSON) is",
-                "fix": "make the PNG, the image and the JSON's images entry agree", "categories": self._categories})
+                "fix": "make the PNG, the image and the JSON's images entry agree", "categories": self._categories},
+                anomaly_map=None if amap is None else amap.float().cpu().numpy())
             if self._acc.images == WARMUP_NOTE:
                 # detectron2's own progress lines start after its warm-up (about 11 images); one
                 # line here keeps a slow machine from going quiet for longer than that.
@@ -195,7 +214,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         cands = comm.gather(self._candidates, dst=0)
         if not comm.is_main_process():
             return OrderedDict()
-        total = OpenSetAccumulator(self.spec)
+        total = self._accumulator()
         for a in accs:
             total += a
         report = total.report(Bootstrap(self.bootstrap, self.bootstrap_seed, self.ci) if self.bootstrap else None)
@@ -216,11 +235,18 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                 res[f"false_unknown/{place}"] = n
             res["claimed_unknowns"] = report["claimed_unknowns"]["claimed"]
             res["claimed_unknowns/total"] = report["claimed_unknowns"]["total"]
+        if "anomaly" in report:
+            for k, v in report["anomaly"]["values"].items():
+                res[f"anomaly/{k}"] = v
+                iv = report["anomaly"].get("intervals", {}).get(k)
+                if iv is not None:
+                    res[f"anomaly/{k}/ci_low"], res[f"anomaly/{k}/ci_high"] = iv["low"], iv["high"]
         diag = self._candidate_results([c for part in cands for c in part])
         res.update(diag)
         report["mining_diagnostics"] = diag
         report["gt_protocol"] = self.protocol
         self.last_report = report
+        self.last_anomaly = total.anomaly if "anomaly" in report else None
         self._log(res, report)
         if self.output_dir:
             Path(self.output_dir).mkdir(parents=True, exist_ok=True)
@@ -249,6 +275,14 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
                         "is not reported; MODEL.HYP2FORMER.MINING.MODE hierarchy evaluates open-world")
         if self.protocol and self.protocol.startswith("EOPSN") and "PQ_unk" in res and not closed:
             logger.info("As EOPSN reports it (%s):\n%s", self.protocol, eopsn_table(res))
+        anomaly = report.get("anomaly")
+        if anomaly and not closed:
+            r = anomaly["rules"]
+            logger.info("SegmentMeIfYouCan's metrics on %s (%s: predicted components under %d, ground-truth ones "
+                        "under %d pixels left out%s):\n%s", self.dataset_name, r["name"], r["min_pred"], r["min_gt"],
+                        "" if "pixel/AUPRC" in anomaly["values"] else
+                        "; no anomaly map: MODEL.HYP2FORMER.MINING.ANOMALY_MAP adds the pixel metrics",
+                        format_anomaly_table(anomaly["values"], anomaly.get("intervals")))
         rec = {k: v for k, v in res.items() if k.startswith("unknown_recall/")}
         if rec:
             logger.info("Unknown recall per held-out class: %s",

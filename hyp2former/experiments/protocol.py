@@ -175,6 +175,10 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
         cache.write_text(jsonio.dumps(out, indent=2))
+    anomaly = getattr(evaluator, "last_anomaly", None)
+    if anomaly is not None:  # SegmentMeIfYouCan's per-frame statistics (NumPy; not cached), for paired intervals
+        out["anomaly_frames"] = anomaly.frames()
+        out["anomaly"] = (evaluator.last_report or {}).get("anomaly")
     return out
 
 

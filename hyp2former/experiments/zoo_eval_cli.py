@@ -59,6 +59,7 @@ from .zoo_report import (
     HYP2FORMER,
     KEYS,
     OPEN,
+    anomaly_paired_to_first,
     fmt,
     markdown,
     paired_to_first,
@@ -154,6 +155,7 @@ def _main(args: argparse.Namespace) -> int:
         print(f"[demo] Table 5 row ({spec['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}, "
               f"AUROC s {fmt(entry['AUROC_s'])}", flush=True)
     summary["table5_paired"] = paired_to_first(row_passes)
+    summary["table5_anomaly"] = anomaly_paired_to_first([opened for _, opened in row_passes])
     summary["seeds_table5"] = stored_seed_rows()
     first = summary["models"][args.baseline]
     summary["val_closed"] = first["val_closed"]

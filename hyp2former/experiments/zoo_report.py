@@ -142,8 +142,10 @@ def split_task(role: str, name: str, split: str, specs: list[dict], threads: int
         k, scope = spec.get("top_k"), spec.get("scope")
         what = f"{role}, {spec['mining']}{'' if k is None else f' K={k}'}{'' if scope is None else f' ({scope})'}, " \
                f"{short}"
-        out["passes"].append(stages.run(what, n, lambda m=spec["mining"], k=k, sc=scope: owp.evaluate(
-            name, m, split, top_k=k, scope=sc, diagnostics=split == OPEN, loader_workers=workers)))
+        # val_open: the dense anomaly map too, for SegmentMeIfYouCan's pixel metrics beside PQ
+        opts = {"ANOMALY_MAP": "dense"} if split == OPEN else None
+        out["passes"].append(stages.run(what, n, lambda m=spec["mining"], k=k, sc=scope, o=opts: owp.evaluate(
+            name, m, split, top_k=k, scope=sc, diagnostics=split == OPEN, loader_workers=workers, mining_opts=o)))
     if pictures_dir:
         out["pictures"] = stages.run(f"pictures ({role}, hierarchy mining, val_open)", num_vis,
                                      lambda: pictures(Path(pictures_dir), name, num_vis))
@@ -212,6 +214,45 @@ def paired_to_first(row_passes: list[tuple[dict, dict]], resamples: int = 1000, 
     return out
 
 
+ANOMALY_KEYS = ("pixel/AUPRC", "pixel/FPR95", "pixel/AUROC", "map/mean_F1", "segments/sIoU", "segments/PPV",
+                "segments/mean_F1")
+
+
+def anomaly_paired_to_first(opened: list[dict], resamples: int = 1000, seed: int = 0) -> list[dict | None]:
+    """The road-anomaly view of Table 5 (``val_open``): each row's metrics (:data:`ANOMALY_KEYS`,
+    percent) with their 95 % interval, and each row minus the first with the paired interval
+    (the same resamples of the same images for both) and the share of resamples whose sign
+    changes. ``None`` where a pass has no anomaly statistics."""
+    from hyp2former_eval.anomaly import AnomalyAccumulator
+    from hyp2former_eval.bootstrap import Bootstrap, percentile_interval, sign_changes
+
+    boot = Bootstrap(resamples, seed)
+    accs = [None if p.get("anomaly_frames") is None else AnomalyAccumulator.from_frames(p["anomaly_frames"])
+            for p in opened]
+    draws = [None if a is None else (a.report(), a.totals(boot.weights(a.image_ids))) for a in accs]
+    out: list[dict | None] = []
+    for d in draws:
+        if d is None:
+            out.append(None)
+            continue
+        point, resampled = d
+        row: dict = {}
+        for k in ANOMALY_KEYS:
+            if k not in point:
+                continue
+            lo, hi = percentile_interval(resampled[k][np.isfinite(resampled[k])], 0.95)
+            row[k] = {"value": point[k], "low": lo, "high": hi}
+            if draws[0] is not None and d is not draws[0] and k in draws[0][0]:
+                diff = resampled[k] - draws[0][1][k]
+                keep = np.isfinite(diff)
+                dlo, dhi = percentile_interval(diff[keep], 0.95)
+                delta = point[k] - draws[0][0][k]
+                row[k]["difference"] = {"difference": delta, "low": dlo, "high": dhi,
+                                        "sign_changes": sign_changes(delta, diff[keep])}
+        out.append(row)
+    return out
+
+
 def fmt(v: float, digits: int = 1) -> str:
     return "—" if v != v else f"{v:.{digits}f}"
 
@@ -270,6 +311,32 @@ def markdown(s: dict) -> str:
             for k in ("PQ_unk", "PQ_known"):
                 d = p[k]
                 cells += [owp.format_difference(d["difference"], d["low"], d["high"]), f"{d['sign_changes']:.3f}"]
+            lines.append(f"| {r['row']} | " + " | ".join(cells) + " |")
+    views = s.get("table5_anomaly") or []
+    if any(views):
+        lines += ["", "## Table 5, the road-anomaly view (`val_open`)", "",
+                  "SegmentMeIfYouCan's metrics (`hyp2former_eval/anomaly.py`; obstacle-track size filters): "
+                  "pixel AUPRC / FPR at 95 % TPR / AUROC of the dense anomaly map (`MINING.ANOMALY_MAP dense`), "
+                  "mean F1 of its components at the best pixel-F1 threshold, and sIoU / PPV / mean F1 of the "
+                  "predicted unknown segments as components. [low, high]: 95 % bootstrap interval; Δ: the row "
+                  "minus the first, paired interval, **bold** when it excludes 0.", "",
+                  "| row | " + " | ".join(k.replace("segments/", "segments ").replace("pixel/", "").replace(
+                      "map/", "map ").replace("_", " ") for k in ANOMALY_KEYS) + " |",
+                  "|---" * (len(ANOMALY_KEYS) + 1) + "|"]
+        for r, v in zip(s["table5"], views):
+            if v is None:
+                continue
+            cells = []
+            for k in ANOMALY_KEYS:
+                c = v.get(k)
+                if c is None:
+                    cells.append("—")
+                    continue
+                text = owp.format_interval(c["value"], [c["low"], c["high"]])
+                d = c.get("difference")
+                if d is not None:
+                    text += " Δ " + owp.format_difference(d["difference"], d["low"], d["high"])
+                cells.append(text)
             lines.append(f"| {r['row']} | " + " | ".join(cells) + " |")
     classes = sorted({c for r in s["table5"] for c in r["unknown_recall"]})
     if classes:

@@ -22,7 +22,7 @@ from torch import nn
 from hyp2former_runtime.backends import load_backend, size_carrier
 
 from ..jsonio import dumps
-from .modules import POSTPROCESS_OUTPUTS, ExportableNetwork, ExportablePostprocess
+from .modules import ExportableNetwork, ExportablePostprocess
 from .spec import runtime_spec
 
 __all__ = ["FORMATS", "export_model", "example_inputs"]
@@ -87,7 +87,7 @@ def _onnx(net: ExportableNetwork, post: ExportablePostprocess, out: Path, x: tor
                          3: torch.export.Dim("mask_w", min=1, max=MAX_SIDE)}
     logger.info("exporting the post-processing to %s", out / files["postprocess"])
     torch.onnx.export(post, _post_args(outs, hw, hw), str(out / files["postprocess"]), dynamo=True,
-                      opset_version=OPSET, input_names=list(post.input_names), output_names=list(POSTPROCESS_OUTPUTS),
+                      opset_version=OPSET, input_names=list(post.input_names), output_names=list(post.output_names),
                       dynamic_shapes=dyn, external_data=False, verbose=False)
     for f in files.values():
         onnx.checker.check_model(str(out / f), full_check=True)

@@ -18,10 +18,16 @@ import torch
 from torch import Tensor, nn
 
 __all__ = ["ExportableNetwork", "ExportablePostprocess", "NETWORK_OUTPUTS", "POSTPROCESS_OUTPUTS",
-           "postprocess_inputs"]
+           "postprocess_inputs", "postprocess_outputs"]
 
 NETWORK_OUTPUTS = ("pred_logits", "pred_masks", "hyp_embed", "hyp_proxies")
 POSTPROCESS_OUTPUTS = ("panoptic", "first", "category", "isthing", "score", "area")
+
+
+def postprocess_outputs(anomaly: bool) -> tuple[str, ...]:
+    """The post-processing graph's outputs: :data:`POSTPROCESS_OUTPUTS`, then ``anomaly`` (the
+    dense anomaly map ``[H, W]``, ``MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense``) when on."""
+    return POSTPROCESS_OUTPUTS + (("anomaly",) if anomaly else ())
 
 
 def postprocess_inputs(hyperbolic: bool) -> tuple[str, ...]:
@@ -88,6 +94,9 @@ class ExportablePostprocess(nn.Module):
 
     def __init__(self, model: nn.Module, mask_stride: int = 4) -> None:
         super().__init__()
+        if model.postprocess.anomaly_map_kind == "segment":
+            raise ValueError("the exported post-processing gives the dense anomaly map only: export with "
+                             "MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense (or '')")
         self.postprocess = model.postprocess
         self.hyperbolic = model.hyperbolic
         self.mask_stride = mask_stride
@@ -95,6 +104,11 @@ class ExportablePostprocess(nn.Module):
     @property
     def input_names(self) -> tuple[str, ...]:
         return postprocess_inputs(self.hyperbolic is not None)
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        """:data:`POSTPROCESS_OUTPUTS`, and ``anomaly`` (the dense anomaly map) when the model has it on."""
+        return postprocess_outputs(self.postprocess.anomaly_map_kind == "dense")
 
     def forward(self, pred_logits: Tensor, pred_masks: Tensor, image_hw: Tensor, out_hw: Tensor,
                 hyp_embed: Tensor | None = None, hyp_proxies: Tensor | None = None) -> tuple[Tensor, ...]:

@@ -63,8 +63,10 @@ class MaskQualityTerm(nn.Module):
         scores = selection.scores.float()
         if self.power > 0:
             scores = scores * mask_quality(mask_logits).pow(self.power)
-        keep = selection.keep & (scores > self.min_score) if self.min_score > 0 else selection.keep
-        return QuerySelection(keep, selection.labels, scores, selection.rank, selection.max_segments)
+        passed = scores > self.min_score if self.min_score > 0 else torch.ones_like(selection.keep)
+        candidates = None if selection.candidates is None else selection.candidates & passed
+        return QuerySelection(selection.keep & passed, selection.labels, scores, selection.rank,
+                              selection.max_segments, candidates)
 
 
 class KnownRejection(nn.Module):

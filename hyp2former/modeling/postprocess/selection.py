@@ -34,6 +34,9 @@ class QuerySelection:
         max_segments: at most this many of the selection's queries become segments: the
             highest ``rank`` first among those that would survive the mask competition (the
             pipeline's cap stage); ``None``: no cap.
+        candidates: ``[Q]`` bool or ``None``: the queries the selection chose from before a cap
+            was applied to the queries themselves (:meth:`capped`); ``None``: ``keep``. The dense
+            anomaly map reads them, so that it does not depend on the cap.
     """
 
     keep: Tensor
@@ -41,11 +44,18 @@ class QuerySelection:
     scores: Tensor
     rank: Tensor | None = None
     max_segments: int | None = None
+    candidates: Tensor | None = None
 
     def image(self, b: int) -> QuerySelection:
         """The ``[Q]`` selection of image ``b`` of a ``[B, Q]`` batch."""
         return QuerySelection(self.keep[b], self.labels[b], self.scores[b],
-                              None if self.rank is None else self.rank[b], self.max_segments)
+                              None if self.rank is None else self.rank[b], self.max_segments,
+                              None if self.candidates is None else self.candidates[b])
+
+    @property
+    def uncapped_keep(self) -> Tensor:
+        """``candidates``, or ``keep`` when no cap was applied to the queries."""
+        return self.keep if self.candidates is None else self.candidates
 
     def capped(self) -> QuerySelection:
         """The same selection with ``max_segments`` applied to the queries themselves, before
@@ -54,17 +64,17 @@ class QuerySelection:
         if self.max_segments is None:
             return self
         keep = top_ranked(self.keep, self.priority, self.max_segments)
-        return QuerySelection(keep, self.labels, self.scores, self.rank, None)
+        return QuerySelection(keep, self.labels, self.scores, self.rank, None, self.uncapped_keep)
 
     def uncapped(self) -> QuerySelection:
         """The same selection without ``max_segments``."""
-        return QuerySelection(self.keep, self.labels, self.scores, self.rank, None)
+        return QuerySelection(self.keep, self.labels, self.scores, self.rank, None, self.candidates)
 
     def survivors(self, valid: Tensor) -> QuerySelection:
         """The ``max_segments`` kept queries of highest rank among the ``valid [Q]`` ones (those
         that win a segment), without a cap."""
         keep = top_ranked(valid & self.keep, self.priority, self.max_segments)
-        return QuerySelection(keep, self.labels, self.scores, self.rank, None)
+        return QuerySelection(keep, self.labels, self.scores, self.rank, None, self.uncapped_keep)
 
     @property
     def priority(self) -> Tensor:
@@ -75,7 +85,7 @@ class QuerySelection:
         """The selection restricted to ``queries`` (``[N]`` long indices, one image)."""
         keep = torch.zeros_like(self.keep)
         keep[queries] = True
-        return QuerySelection(keep & self.keep, self.labels, self.scores, self.rank, None)
+        return QuerySelection(keep & self.keep, self.labels, self.scores, self.rank, None, self.candidates)
 
 
 def merged(known: QuerySelection, extra: QuerySelection | None) -> tuple[Tensor, Tensor, Tensor]:
