@@ -58,5 +58,7 @@ setup(
         # tools/export_model.py (onnx + onnxscript: torch.onnx's exporter) and hyp2former_runtime
         # (onnxruntime runs the export; numpy and opencv-python-headless are the only other needs)
         "deploy": ["onnx", "onnxscript", "onnxruntime"],
+        # python -m hyp2former_runtime --smiyc: SegmentMeIfYouCan's submission files are HDF5
+        "smiyc": ["h5py"],
     },
 )

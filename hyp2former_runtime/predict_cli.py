@@ -2,8 +2,11 @@
 image files; writes COCO panoptic PNGs (``panoptic/``), ``predictions.json`` (dataset category
 ids, the input of ``python -m hyp2former_eval``), for a model exported with the dense anomaly map
 (``MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense``) the maps (``anomaly/<stem>.png``, 16-bit float16 bit
-patterns: ``python -m hyp2former_eval --anomaly-maps DIR/anomaly``) and, with ``--draw``, overlays
-(``drawn/``). Needs NumPy, OpenCV and the export's engine only."""
+patterns: ``python -m hyp2former_eval --anomaly-maps DIR/anomaly``), with ``--smiyc DATASET --method
+NAME`` the same maps as a SegmentMeIfYouCan submission (``DIR/anomaly_p/NAME/DATASET/<frame>.hdf5``,
+:mod:`.smiyc`; needs h5py) and, with ``--draw``, overlays (``drawn/``). A folder is read with its
+subfolders under ``--recursive`` (Lost&Found's ``leftImg8bit/test/<scene>/``). Needs NumPy, OpenCV
+and the export's engine only."""
 
 from __future__ import annotations
 
@@ -19,6 +22,7 @@ from hyp2former_eval.files import write_anomaly_png
 
 from .predictions import PredictionWriter
 from .runtime import PanopticRuntime
+from .smiyc import frame_id, submission_path, write_frame
 
 UNKNOWN_OUTLINE = (0, 0, 255)  # BGR red
 
@@ -64,6 +68,11 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--threads", type=int, default=None, help="intra-op threads (default: the engine's)")
     ap.add_argument("--providers", nargs="*", default=None,
                     help="ONNX Runtime execution providers, in order (default: CPUExecutionProvider)")
+    ap.add_argument("--recursive", action="store_true", help="a folder's images in its subfolders too")
+    ap.add_argument("--smiyc", metavar="DATASET",
+                    help="also write a SegmentMeIfYouCan submission for this benchmark dataset name "
+                         "(LostAndFound-test, ObstacleTrack-test, AnomalyTrack-test): OUTPUT/anomaly_p/METHOD/DATASET/")
+    ap.add_argument("--method", default="Hyp2Former", help="the method's name in the submission (default Hyp2Former)")
     return ap
 
 
@@ -77,13 +86,30 @@ def _main(args: argparse.Namespace) -> int:
 
     files = [Path(p) for p in args.images]
     if len(files) == 1 and files[0].is_dir():
-        files = sorted(p for p in files[0].iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg"))
+        found = files[0].rglob("*") if args.recursive else files[0].iterdir()
+        files = sorted(p for p in found if p.is_file() and p.suffix.lower() in (".png", ".jpg", ".jpeg", ".webp"))
+        if not files:
+            hint = "" if args.recursive else " (--recursive reads its subfolders)"
+            print(f"error: no images in {args.images[0]}{hint}", file=sys.stderr)
+            return 2
     missing = [str(p) for p in files if not p.is_file()]
     if missing:
         print(f"error: no such image file(s): {missing}", file=sys.stderr)
         return 2
     runtime = PanopticRuntime(args.model, providers=args.providers, threads=args.threads)
     out = Path(args.output)
+    if args.smiyc:
+        if "anomaly" not in runtime.spec["postprocess_outputs"]:
+            print(f"error: {args.model} gives no anomaly map; export it with --opts "
+                  "MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense for --smiyc", file=sys.stderr)
+            return 2
+        ids: dict[str, Path] = {}
+        for p in files:  # two images of one frame id would overwrite each other's file
+            clash = ids.setdefault(frame_id(p), p)
+            if clash != p:
+                print(f"error: {clash} and {p} have one SegmentMeIfYouCan frame id, {frame_id(p)!r}", file=sys.stderr)
+                return 2
+        submission_path(out, args.method, args.smiyc, files[0])  # the names are checked before any work
     writer = PredictionWriter(out, runtime.dataset_ids())
     if args.draw:
         (out / "drawn").mkdir(parents=True, exist_ok=True)
@@ -97,6 +123,8 @@ def _main(args: argparse.Namespace) -> int:
         writer.add(path.stem, str(path), result["panoptic_seg"], result["segments_info"])
         if "anomaly_map" in result:
             write_anomaly_png(out / "anomaly" / f"{path.stem}.png", result["anomaly_map"])
+            if args.smiyc:
+                write_frame(submission_path(out, args.method, args.smiyc, path), result["anomaly_map"])
         if args.draw:
             cv2.imwrite(str(out / "drawn" / f"{path.stem}.png"), draw(image, result, runtime.colors()))
         now = time.perf_counter() - start
@@ -106,4 +134,7 @@ def _main(args: argparse.Namespace) -> int:
                   flush=True)
             last = now
     print(f"[runtime] wrote {writer.write()} and {writer.png_dir}/ ({len(files)} images)")
+    if args.smiyc:
+        print(f"[runtime] SegmentMeIfYouCan submission: {out / 'anomaly_p' / args.method / args.smiyc}/ "
+              f"({len(files)} frames)")
     return 0

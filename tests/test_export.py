@@ -327,7 +327,37 @@ def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root
 
     written = read_anomaly_png(tmp_path / "rt" / "anomaly" / f"{_images()[0].stem}.png")
     assert np.array_equal(written, amap.astype(np.float16).astype(np.float64))  # float16, the metrics' precision
+    if fmt == "torchscript":  # the SegmentMeIfYouCan submission (one format suffices: it writes the runtime's map)
+        _check_smiyc_submission(tmp_path, tmp_path / "exp", image, amap)
     segment = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "segment"],
                        base="configs/shapes_ow/hyp2former_mnv2.yaml")
     with pytest.raises(ValueError, match="dense anomaly map only"):
         export_model(build_model(segment).eval(), segment, meta, tmp_path / "seg", fmt, sizes=[(64, 64)])
+
+
+def _check_smiyc_submission(tmp_path: Path, export: Path, image: np.ndarray, amap: np.ndarray) -> None:
+    """Lost&Found's layout (leftImg8bit/test/<scene>/<frame>_leftImg8bit.png): --recursive reads it,
+    each frame becomes anomaly_p/<method>/<dataset>/<frame id>.hdf5 holding ``value``, the map as
+    float16, gzip-compressed, as the benchmark's Evaluation.save_output writes it; two images of
+    one frame id are refused (exit 2) before any is written."""
+    import h5py
+
+    from hyp2former_runtime.predict_cli import main as runtime_main
+
+    frames = ["04_Maurener_Weg_8_000000_000030", "13_Elly_Beinhorn_Str_000001_000080"]
+    for fid in frames:
+        scene = fid.rsplit("_", 2)[0]
+        (tmp_path / "laf" / "leftImg8bit" / "test" / scene).mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(tmp_path / "laf" / "leftImg8bit" / "test" / scene / f"{fid}_leftImg8bit.png"), image)
+    out = tmp_path / "sub"
+    assert runtime_main([str(export), str(tmp_path / "laf"), "--recursive", "--output", str(out), "--smiyc",
+                         "LostAndFound-test", "--method", "Hyp2Former"]) == 0
+    for fid in frames:
+        with h5py.File(out / "anomaly_p" / "Hyp2Former" / "LostAndFound-test" / f"{fid}.hdf5", "r") as f:
+            value = f["value"]
+            assert value.dtype == np.float16 and value.compression == "gzip" and value.compression_opts == 9
+            assert np.array_equal(value[:], amap.astype(np.float16))
+    (tmp_path / "laf" / "leftImg8bit" / "test" / "x").mkdir()
+    cv2.imwrite(str(tmp_path / "laf" / "leftImg8bit" / "test" / "x" / f"{frames[0]}.png"), image)
+    assert runtime_main([str(export), str(tmp_path / "laf"), "--recursive", "--output", str(out / "2"), "--smiyc",
+                         "LostAndFound-test"]) == 2
