@@ -105,7 +105,7 @@ class ImageStats:
         """The per-image sums an accumulator holds, with the slots and groups of its report's
         ``per_image`` block (:meth:`from_report` of that block gives the same)."""
         spec = acc.spec
-        cats = sorted(spec.known | ({spec.unknown} if spec.unknown is not None else set()))
+        cats = sorted(spec.categories)
         kinds = sorted(KINDS)
         slot = {c: i for i, c in enumerate(cats)}
         sums = np.zeros((len(acc.per_image), len(cats) + len(kinds), 4), np.float64)

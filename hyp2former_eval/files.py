@@ -154,7 +154,7 @@ def _annotations(data: object, path: str | os.PathLike, what: str) -> dict:
 def _score(args: tuple) -> OpenSetAccumulator:
     spec, pairs, anomaly = args
     acc = OpenSetAccumulator(spec, None if anomaly is None else AnomalyAccumulator(anomaly.rules))
-    categories = spec.known | ({spec.unknown} if spec.unknown is not None else set())
+    categories = spec.categories
     for gt_png, gt_segs, pred_png, pred_segs, where, size, image_id in pairs:
         gt_ids, pred_ids = read_id_png(gt_png), read_id_png(pred_png)
         amap = None
@@ -223,7 +223,7 @@ def score_files(
     pred = _load_json(pred_json, "prediction")
     gt_anns = _annotations(gt, gt_json, "GT")
     spec = _spec(gt, gt_json, unknown, require_unknown)
-    known_cats = spec.known | ({spec.unknown} if spec.unknown is not None else set())
+    known_cats = spec.categories
     preds = _annotations(pred, pred_json, "prediction")
     stray = sorted(set(preds) - set(gt_anns))
     if stray:

@@ -99,6 +99,11 @@ class OpenSetSpec:
     def known(self) -> frozenset[int]:
         return self.things | self.stuff
 
+    @property
+    def categories(self) -> frozenset[int]:
+        """Every scored category: the known ones and ``unknown`` (when the split has it)."""
+        return self.known | ({self.unknown} if self.unknown is not None else frozenset())
+
 
 def _kind_of(seg: dict, spec: OpenSetSpec) -> str | None:
     if "unknown_kind" in seg:
@@ -268,7 +273,7 @@ class OpenSetAccumulator:
                             "categories": avg["n"]}
             for key in ("pq", "sq", "rq"):
                 fraction[f"{key.upper()}_{suffix}"] = avg[key]
-        ids = sorted(spec.known | ({spec.unknown} if spec.unknown is not None else set()))
+        ids = sorted(spec.categories)
         per_class = {}
         for cid, v in self.stat.per_category(ids).items():
             c = self.stat.cats[cid]
@@ -315,7 +320,7 @@ class OpenSetAccumulator:
         index, TP, FP, FN, IoU sum]`` and ``kind_stats`` rows ``[image index, TP, FP, FN, IoU
         sum]`` of the unknown category per kind; only non-zero entries are listed."""
         spec = self.spec
-        cats = sorted(spec.known | ({spec.unknown} if spec.unknown is not None else set()))
+        cats = sorted(spec.categories)
         index = {c: i for i, c in enumerate(cats)}
         groups = {}
         for name, (stat, ids) in self._groups().items():

@@ -109,7 +109,7 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         with open(meta.panoptic_json) as f:
             gt = json.load(f)
         self._gt = {a["image_id"]: a for a in gt["annotations"]}
-        self._categories = self.spec.known | ({self.spec.unknown} if self.spec.unknown is not None else set())
+        self._categories = self.spec.categories
         rules = getattr(meta, "anomaly_rules", "SegEval-ObstacleTrack")
         if rules not in RULES:
             raise ValueError(f"{dataset_name}: metadata anomaly_rules {rules!r} is not one of {sorted(RULES)}")
