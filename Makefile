@@ -36,6 +36,7 @@ bench: setup  ## benchmarks (tables on stdout, JSON in output/bench/)
 	$(PY) -W ignore benchmarks/bench_bootstrap.py --json output/bench/bootstrap.json
 	$(PY) -W ignore benchmarks/bench_evaluator.py --json output/bench/evaluator.json
 	$(PY) -W ignore benchmarks/bench_anomaly.py --json output/bench/anomaly.json
+	$(PY) -W ignore benchmarks/bench_results_page.py --json output/bench/results_page.json
 	$(PY) -W ignore benchmarks/bench_threads.py --json output/bench/threads.json
 	$(PY) -W ignore benchmarks/bench_export.py --threads 2 --reps 7 --json output/bench/export.json
 	$(PY) -W ignore benchmarks/bench_onnx_options.py --reps 5 --json output/bench/onnx_options.json

@@ -39,7 +39,8 @@ setup(
             "data/splits/*.yaml",
             "model_zoo/configs/**/*.yaml",
             "model_zoo/checkpoints/*/*",
-        ]
+        ],
+        "hyp2former_eval": ["page_assets/*"],  # the results page's script and style
     },
     install_requires=[
         "torch",
@@ -51,7 +52,7 @@ setup(
         "PyYAML",
     ],
     extras_require={
-        "test": ["pytest", "hypothesis", "ruff", "geoopt", "scikit-image", "hotcoco", "scikit-learn"],
+        "test": ["pytest", "hypothesis", "ruff", "geoopt", "scikit-image", "hotcoco", "scikit-learn", "selenium"],
         "cityscapes": ["cityscapesscripts"],
         # benchmarks/bench_inference_hf.py: the Hugging Face Mask2Former it is compared with
         "bench": ["transformers>=4.40,<5"],

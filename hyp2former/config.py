@@ -76,6 +76,9 @@ def add_hyp2former_config(cfg: CN) -> CN:
       "every PQ/SQ/RQ total (0: none; 1000 takes about a second)")
     d(bs, "SEED", 0, "the resampling's random seed (same seed, same intervals)")
     d(bs, "CI", 0.95, "the intervals' coverage")
+    d(cfg.TEST, "PREDICTIONS_DIR", "", "open-set evaluator: also write each evaluated dataset's predictions to "
+      "<dir>/<dataset>/ (COCO panoptic PNGs + predictions.json, dataset ids: the input of python -m hyp2former_eval "
+      "and tools/results_page.py); '': none")
 
     # ---------------------------------------------------------------- SOLVER
     sol = cfg.SOLVER

@@ -86,6 +86,7 @@ RULES: dict[str, Rule] = {
     "TEST.BOOTSTRAP.RESAMPLES": _int(0),
     "TEST.BOOTSTRAP.SEED": _int(0),
     "TEST.BOOTSTRAP.CI": _num(0.0, 1.0, lo_open=True, hi_open=True),
+    "TEST.PREDICTIONS_DIR": _str(),
     "INPUT.AUGMENTATION": _choice("lsj", "multiscale_crop"),
     "INPUT.IMAGE_SIZE": _int(1),
     "INPUT.MIN_SCALE": _num(0.0, lo_open=True),

@@ -14,7 +14,10 @@ Modules, one responsibility each: :mod:`.pq` (panopticapi's matching of one imag
 a GT map), :mod:`.bootstrap` (intervals), :mod:`.table` (the one table), :mod:`.files` (scoring
 PNG folders in worker processes), :mod:`.cli` (the command), :mod:`.command` and
 :mod:`.user_errors` (the shape and the error convention of every Hyp2Former command),
-:mod:`.jsonio` (strict JSON).
+:mod:`.jsonio` (strict JSON), :mod:`.anomaly` (SegmentMeIfYouCan's metrics), :mod:`.drawing`
+(the runtime's OpenCV overlays) and the results page: :mod:`.page` (building it),
+:mod:`.page_data` (its numbers), :mod:`.page_draw` (its pictures; detectron2's Visualizer where
+installed), :mod:`.page_html` (the static file) and :mod:`.page_cli` (``tools/results_page.py``).
 """
 
 from .bootstrap import Bootstrap, BootstrapInputError, ImageStats

@@ -6,6 +6,7 @@
         [--min PQ_unk=25 --min PQ_known=55 ...] [--compare STORED.json --tolerance 1.0] \\
         [--bootstrap 1000 [--seed 0] [--ci 0.95] [--gate-by-interval]]
         [--anomaly [--anomaly-maps MAPS] [--anomaly-rules SegEval-ObstacleTrack]]
+        [--page DIR [--page-name NAME] [--page-against NAME PRED.json PRED_PNGS] [--page-images IMAGES]]
 
 Scores COCO-panoptic-format predictions (dataset category ids) against GT of the same format,
 with no model and no dataset catalog, writes one JSON report (``percent`` and ``fraction``
@@ -26,6 +27,11 @@ prediction PNGs, 16 bits holding each score's float16 bit pattern) the pixel met
 at 95 % TPR, AUROC) and the components of the map at its best pixel-F1 threshold; intervals with ``--bootstrap`` (the PQ
 intervals' resamples); ``anomaly`` in the report, a second table printed, and ``--min`` takes
 their keys (``anomaly/segments/mean_F1``, ``anomaly/pixel/AUPRC``, ...).
+
+Results page: ``--page DIR`` writes the static page of ``tools/results_page.py`` for this run
+(``--page-name``, default ``predictions``), against another with ``--page-against NAME PRED.json
+PRED_PNGS`` (differences: this run − that one), pictures drawn on ``--page-images`` (the input
+images); its intervals use ``--bootstrap N`` (1000 when not given) and ``--seed`` / ``--ci``.
 
 Gates: every ``--min KEY=VALUE`` (a percent metric of the report, e.g. ``PQ_unk``) must hold;
 ``--compare`` fails when a PQ total of the stored report's ``percent`` block dropped by more than
@@ -53,6 +59,8 @@ from .anomaly import RULES, format_anomaly_table
 from .bootstrap import Bootstrap, ImageStats, significant_drops
 from .command import command_parser, run_command
 from .files import AnomalyFiles, PanopticFilesError, score_files
+from .page import Run, build_page
+from .page_cli import add_page_options, summary_line
 from .report import check_gates, compare_reports
 from .table import format_table
 
@@ -171,7 +179,23 @@ def parser() -> argparse.ArgumentParser:
                     help="anomaly-map PNGs named as the prediction PNGs: adds the pixel metrics (implies --anomaly)")
     ap.add_argument("--anomaly-rules", default="SegEval-ObstacleTrack", choices=sorted(RULES),
                     help="the benchmark's component size filters (default: the obstacle track's, 50 / 10 pixels)")
+    ap.add_argument("--page", metavar="DIR", help="also write the results page of this run (tools/results_page.py)")
+    ap.add_argument("--page-name", default="predictions", help="this run's name on the page (default predictions)")
+    ap.add_argument("--page-against", nargs=3, metavar=("NAME", "PRED_JSON", "PRED_FOLDER"),
+                    help="the run the page compares this one with")
+    add_page_options(ap)
     return ap
+
+
+def _write_page(args: argparse.Namespace, acc: object, unknown: int | str | None) -> None:
+    runs = [Run(args.page_name, args.pred_json, args.pred_folder)]
+    if args.page_against:
+        runs.insert(0, Run(*args.page_against))
+    info = build_page(args.gt_json, args.gt_folder, runs, args.page, images=args.page_images, unknown=unknown,
+                      bootstrap=args.bootstrap or 1000, seed=args.seed, ci=args.ci, size=args.page_picture_size,
+                      page_size=args.page_rows, drawer=args.page_drawer, workers=args.workers,
+                      title=args.page_title, scored={args.page_name: acc}, subset=args.subset)
+    print(summary_line(info))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -179,6 +203,8 @@ def run(args: argparse.Namespace) -> int:
         parser().error("--gate-by-interval needs --compare and --bootstrap N")  # argparse's usage line, exit 2
     if args.bootstrap < 0 or not 0 < args.ci < 1:
         parser().error("--bootstrap wants N >= 0 and --ci a coverage in (0, 1), e.g. 0.95")
+    if (args.page_against or args.page_images) and not args.page:
+        parser().error("--page-against / --page-images need --page DIR")
     unknown: int | str | None = "unknown" if args.unknown is None else args.unknown
     if unknown.lower() == "none":
         unknown = None
@@ -217,6 +243,8 @@ def run(args: argparse.Namespace) -> int:
         Path(args.output).parent.mkdir(parents=True, exist_ok=True)
         Path(args.output).write_text(jsonio.dumps(report, indent=2))
     print(table(report))
+    if args.page:
+        _write_page(args, acc, unknown)
     failed = check_gates(report["percent"], dict(args.gates))
     if stored is not None and args.gate_by_interval:
         failed += significant_drops(report["paired"], args.tolerance)

@@ -132,6 +132,11 @@ class OpenSetAccumulator:
         # Per image, in the order added: (image id, {category: [tp, fp, fn, iou]}, {kind: [tp, fp,
         # fn, iou] of the unknown category}); the PQ sums are sums of these (bootstrap.py).
         self.per_image: list[tuple[object, dict[int, list], dict[str, list]]] = []
+        # Per image, in the same order: which segments the counts above came from, for a results
+        # page that marks them (:mod:`.page`): ``false_unknowns`` [[predicted id, place]],
+        # ``claimed`` [GT unknown ids a predicted known segment took], ``held_out`` [[GT id,
+        # held-out class id, matched]]; empty on a closed-world split.
+        self.notes: list[dict[str, list]] = []
 
     def __iadd__(self, other: OpenSetAccumulator) -> OpenSetAccumulator:
         self.stat += other.stat
@@ -147,6 +152,7 @@ class OpenSetAccumulator:
         self.claimed = [a + b for a, b in zip(self.claimed, other.claimed)]
         self.images += other.images
         self.per_image += other.per_image
+        self.notes += other.notes
         if self.anomaly is not None and other.anomaly is not None:
             self.anomaly += other.anomaly
         return self
@@ -175,14 +181,19 @@ class OpenSetAccumulator:
         self.per_image.append((self.images if image_id is None else image_id,
                                {k: [c.tp, c.fp, c.fn, c.iou] for k, c in m.stat.cats.items()}, kind_sums))
         self.images += 1
+        notes: dict[str, list] = {"false_unknowns": [], "claimed": [], "held_out": []}
+        self.notes.append(notes)
         if spec.unknown is None:
             return
         gt_unknowns = [s for s in gt_segments if s["category_id"] == spec.unknown]
         for seg in gt_unknowns:
             if "original_category_id" in seg and not seg.get("iscrowd", 0):
-                r = self.recall.setdefault(int(seg["original_category_id"]), [0, 0])
-                r[0] += seg["id"] in m.gt_matched
+                cid = int(seg["original_category_id"])
+                r = self.recall.setdefault(cid, [0, 0])
+                matched = seg["id"] in m.gt_matched
+                r[0] += matched
                 r[1] += 1
+                notes["held_out"].append([seg["id"], cid, bool(matched)])
         kinds = {s["id"]: _kind_of(s, spec) for s in gt_unknowns}
         if not spec.held_out_kinds and not any(kinds.values()):
             kinds = {}  # no kinds in this dataset: the per-kind totals stay empty
@@ -195,18 +206,19 @@ class OpenSetAccumulator:
                 t = self.kind_stat[k].cats[spec.unknown]
                 t.tp, t.fp, t.fn, t.iou = t.tp + c.tp, t.fp + c.fp, t.fn + c.fn, t.iou + c.iou
                 kind_sums[k] = [c.tp, c.fp, c.fn, c.iou]
-        self._count_false_unknowns(m, gt_segments, pred_segments)
-        self._count_claimed(ov, gt_unknowns, pred_segments)
+        notes["false_unknowns"] = self._count_false_unknowns(m, gt_segments, pred_segments)
+        notes["claimed"] = self._count_claimed(ov, gt_unknowns, pred_segments)
         if self.anomaly is not None:
             labels = anomaly_labels(gt_ids, gt_segments, spec.unknown)
             unknown_ids = [s["id"] for s in pred_segments if s["category_id"] == spec.unknown]
             self.anomaly.add(self.per_image[-1][0], labels, anomaly_map,
                              components_from_segments(pred_ids, unknown_ids, labels))
 
-    def _count_claimed(self, ov, gt_unknowns: list[dict], pred_segments: list[dict]) -> None:
+    def _count_claimed(self, ov, gt_unknowns: list[dict], pred_segments: list[dict]) -> list[int]:
         """GT unknowns (not crowd) that a predicted *known* segment matches at IoU > 0.5 (PQ's
-        IoU, VOID pixels of the prediction left out): the known side took them."""
+        IoU, VOID pixels of the prediction left out): the known side took them. Returns their ids."""
         known = {s["id"] for s in pred_segments if s["category_id"] in self.spec.known}
+        claimed = []
         for g in gt_unknowns:
             if g.get("iscrowd", 0):
                 continue
@@ -217,10 +229,15 @@ class OpenSetAccumulator:
                     continue
                 if n / (ov.pred_area[p] + area - n - ov.intersections.get((VOID, p), 0)) > 0.5:
                     self.claimed[0] += 1
+                    claimed.append(g["id"])
                     break
+        return claimed
 
-    def _count_false_unknowns(self, m, gt_segments: list[dict], pred_segments: list[dict]) -> None:
+    def _count_false_unknowns(self, m, gt_segments: list[dict], pred_segments: list[dict]) -> list[list]:
+        """Counts each predicted ``unknown`` segment that is a false positive by the place its
+        largest overlap lies on; returns ``[[predicted id, place], ...]``."""
         spec = self.spec
+        found = []
         gt_cat = {s["id"]: s["category_id"] for s in gt_segments}
         best: dict[int, tuple[int, int]] = {}  # pred id -> (pixels, gt id) of its largest overlap
         for (g, p), n in m.intersections.items():
@@ -243,6 +260,8 @@ class OpenSetAccumulator:
             else:
                 place = "known_thing"
             self.false_unknowns[place] += 1
+            found.append([p, place])
+        return found
 
     # ------------------------------------------------------------------ report
     def _groups(self) -> dict[str, tuple[PQStat, set[int]]]:

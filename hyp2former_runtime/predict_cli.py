@@ -18,45 +18,19 @@ from pathlib import Path
 import numpy as np
 
 from hyp2former_eval.command import command_parser, run_command
+from hyp2former_eval.drawing import draw_segments
 from hyp2former_eval.files import write_anomaly_png
 
 from .predictions import PredictionWriter
 from .runtime import PanopticRuntime
 from .smiyc import frame_id, submission_path, write_frame
 
-UNKNOWN_OUTLINE = (0, 0, 255)  # BGR red
-
 
 def draw(image_bgr: np.ndarray, result: dict, colors: dict[int, tuple[int, int, int]]) -> np.ndarray:
     """The image with each segment blended in its class colour and labelled with its class name
-    (as ``tools/demo.py`` labels them); unknowns outlined in red."""
-    import cv2
-
-    pan = result["panoptic_seg"]
-    overlay = image_bgr.copy()
-    for s in result["segments_info"]:
-        mask = pan == s["id"]
-        rgb = colors.get(s["category_id"], (128, 128, 128))
-        overlay[mask] = np.asarray(rgb[::-1], dtype=np.uint8)
-    out = cv2.addWeighted(image_bgr, 0.5, overlay, 0.5, 0.0)
-    for s in result["segments_info"]:
-        if s["unknown"]:
-            contours, _ = cv2.findContours((pan == s["id"]).astype(np.uint8), cv2.RETR_EXTERNAL,
-                                           cv2.CHAIN_APPROX_NONE)
-            cv2.drawContours(out, contours, -1, UNKNOWN_OUTLINE, 1)
-    scale = max(0.3, min(out.shape[:2]) / 600)
-    for s in result["segments_info"]:
-        ys, xs = np.nonzero(pan == s["id"])
-        if not len(ys):
-            continue
-        label = str(s.get("name", s["category_id"]))
-        (tw, th), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
-        org = (int(np.clip(xs.mean() - tw / 2, 0, max(0, out.shape[1] - tw))),
-               int(np.clip(ys.mean() + th / 2, th, out.shape[0] - 1)))
-        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, scale,
-                    UNKNOWN_OUTLINE if s.get("unknown") else (255, 255, 255), 1, cv2.LINE_AA)
-    return out
+    (as ``tools/demo.py`` labels them); unknowns outlined in red (:func:`hyp2former_eval.drawing.
+    draw_segments`, which the results page draws with where detectron2 is absent)."""
+    return draw_segments(image_bgr, result["panoptic_seg"], result["segments_info"], colors)
 
 
 def parser() -> argparse.ArgumentParser:

@@ -205,16 +205,23 @@ def test_the_structure_checks_find_planted_defects(tmp_path):
 def test_the_evaluation_core_imports_neither_torch_nor_detectron2_nor_the_training_code():
     """``hyp2former_eval`` (the file evaluator and its command) runs with NumPy and OpenCV alone."""
     eval_pkg = REPO / "hyp2former_eval"
+    # The results page draws with detectron2's Visualizer where it is installed: those imports,
+    # and only those, sit inside the one class that uses them (never at module level).
+    optional = {"page_draw.py": {"torch", "detectron2.data.catalog", "detectron2.utils.visualizer"}}
     for path in eval_pkg.rglob("*.py"):
         tree = ast.parse(path.read_text())
         names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and not n.level}
         heavy = sorted(n for n in names if n.split(".")[0] in ("torch", "detectron2", "hyp2former", "fvcore"))
-        assert not heavy, (path.name, heavy)
+        allowed = optional.get(path.name, set())
+        assert not [n for n in heavy if n not in allowed], (path.name, heavy)
+        top = {a.name for n in tree.body if isinstance(n, ast.Import) for a in n.names}
+        top |= {n.module or "" for n in tree.body if isinstance(n, ast.ImportFrom)}
+        assert not top & allowed, (path.name, top & allowed)
     import subprocess
     import sys
 
-    code = ("import sys; import hyp2former_eval.cli, hyp2former_eval.__main__; "
+    code = ("import sys; import hyp2former_eval.cli, hyp2former_eval.__main__, hyp2former_eval.page_cli; "
             "print(sorted(m for m in ('torch', 'detectron2', 'hyp2former') if m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]", r.stdout + r.stderr

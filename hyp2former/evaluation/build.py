@@ -24,8 +24,10 @@ def hyp2former_panoptic(cfg, dataset_name: str, output_dir: str | None) -> Datas
     """PQ/SQ/RQ of known things, known stuff, all known and ``unknown`` (panopticapi's
     definitions), plus unknown recall per held-out class."""
     b = cfg.TEST.BOOTSTRAP
+    predictions = cfg.TEST.PREDICTIONS_DIR
     return OpenSetPanopticEvaluator(dataset_name, output_dir, mining_mode=cfg.MODEL.HYP2FORMER.MINING.MODE,
-                                    bootstrap=b.RESAMPLES, bootstrap_seed=b.SEED, ci=b.CI)
+                                    bootstrap=b.RESAMPLES, bootstrap_seed=b.SEED, ci=b.CI,
+                                    predictions_dir=os.path.join(predictions, dataset_name) if predictions else None)
 
 
 @HYP2FORMER_EVALUATOR_REGISTRY.register()

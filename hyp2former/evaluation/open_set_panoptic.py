@@ -50,6 +50,7 @@ from hyp2former_eval.bootstrap import Bootstrap
 from hyp2former_eval.files import read_id_png
 from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
 from hyp2former_eval.table import EOPSN_ROWS, MODEL_ROWS, format_table, select_rows
+from hyp2former_runtime.predictions import PredictionWriter
 
 from .export import contiguous_to_dataset
 from .progress import INFERENCE_LOGGER
@@ -93,11 +94,16 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
             ``TEST.BOOTSTRAP.RESAMPLES``): results gain ``<key>/ci_low`` and ``<key>/ci_high``,
             the report ``intervals``, the printed table an interval column.
         bootstrap_seed / ci: the resampling's seed and the intervals' coverage.
+        predictions_dir: also write the predictions there in the COCO panoptic format
+            (``panoptic/<stem>.png`` + ``predictions.json``, dataset ids; ``TEST.PREDICTIONS_DIR``):
+            the input of ``python -m hyp2former_eval`` and of ``tools/results_page.py``.
     """
 
     def __init__(self, dataset_name: str, output_dir: str | None = None, mining_mode: str | None = None,
-                 bootstrap: int = 0, bootstrap_seed: int = 0, ci: float = 0.95) -> None:
+                 bootstrap: int = 0, bootstrap_seed: int = 0, ci: float = 0.95,
+                 predictions_dir: str | None = None) -> None:
         meta = MetadataCatalog.get(dataset_name)
+        self.predictions_dir = predictions_dir or None
         self.dataset_name = dataset_name
         self.mining_mode = mining_mode
         self.bootstrap, self.bootstrap_seed, self.ci = int(bootstrap), int(bootstrap_seed), float(ci)
@@ -126,6 +132,8 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         self.last_report: dict | None = None  # the full report of the last evaluate() (main process)
         self.last_anomaly: AnomalyAccumulator | None = None  # its anomaly metrics' frames, where reported
         self._acc = self._accumulator()
+        self._writer = (PredictionWriter(self.predictions_dir, self._contig_to_dataset)
+                        if self.predictions_dir else None)
         self._started = time.perf_counter()
         self._candidates: list[tuple[float, bool, str | None, bool, bool]] = []  # s, true, kind, consistent, on stuff
 
@@ -146,6 +154,8 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
             gt_png = self._panoptic_root / ann["file_name"]
             gt_ids = read_id_png(gt_png)
             where = f"{self.dataset_name}: {self._json}: image {inp['image_id']} ({inp.get('file_name', '?')})"
+            if self._writer is not None:
+                self._writer.add(inp["image_id"], inp.get("file_name", ann["file_name"]), pred_ids, infos)
             amap = out.get("anomaly_map")
             self._acc.add(gt_ids, ann["segments_info"], pred_ids, pred_segments, image_id=inp["image_id"], gt_check={
                 "png": str(gt_png), "where": where, "size": pred_ids.shape,
@@ -212,8 +222,12 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         comm.synchronize()
         accs = comm.gather(self._acc, dst=0)
         cands = comm.gather(self._candidates, dst=0)
+        written = comm.gather(self._writer.annotations if self._writer is not None else [], dst=0)
         if not comm.is_main_process():
             return OrderedDict()
+        if self._writer is not None:  # every process wrote its PNGs; the main one writes the JSON
+            self._writer.annotations = [a for part in written for a in part]
+            self._writer.write()
         total = self._accumulator()
         for a in accs:
             total += a

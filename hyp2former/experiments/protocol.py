@@ -116,7 +116,8 @@ def _configure(cfg, mode: str, dataset: str, top_k: int | None, scope: str | Non
 def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None, top_k: int | None = None,
              scope: str | None = None, beta: float | None = None, diagnostics: bool = False,
              object_threshold: float | None = None, reuse_forward: bool = True,
-             mining_opts: dict | None = None, loader_workers: int | None = None) -> dict:
+             mining_opts: dict | None = None, loader_workers: int | None = None,
+             predictions_dir: str | Path | None = None) -> dict:
     """Metrics (percent; counts for ``false_unknown/*`` and ``candidates/*``) of ``model``
     with mining ``mode`` on ``dataset``, seconds per image, and ``per_image``: the report's
     per-image PQ sums (:mod:`hyp2former_eval.bootstrap` resamples them).
@@ -132,14 +133,16 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     more ``MODEL.HYP2FORMER.MINING`` keys (``{"KNOWN_REJECTION.MEASURE": "entropy", ...}``); ``diagnostics``:
     also the AUROC of ``s`` and the candidate counts (for a split with unknowns);
     ``loader_workers``: data-loader worker processes (default: the config's
-    ``DATALOADER.NUM_WORKERS``; 0 loads in this process, which the metrics do not depend on).
+    ``DATALOADER.NUM_WORKERS``; 0 loads in this process, which the metrics do not depend on);
+    ``predictions_dir``: also write the predictions there (COCO panoptic PNGs + ``predictions.json``,
+    the input of ``tools/results_page.py``; a cached result is not reused then).
     """
     tag = f"{mode}{'' if top_k is None else f'_k{top_k}'}{'' if scope is None else '_' + scope}" \
           f"{'' if beta is None else f'_b{beta:g}'}{'' if object_threshold is None else f'_t{object_threshold:g}'}" \
           f"{''.join(f'_{k.lower()}-{v}' for k, v in sorted((mining_opts or {}).items()))}" \
           f"{'_diag' if diagnostics else ''}__{dataset}"
     cache = cache_dir / f"{tag}.json" if cache_dir is not None else None
-    if cache is not None and cache.is_file():
+    if cache is not None and cache.is_file() and predictions_dir is None:
         out = json.loads(cache.read_text())
         out["metrics"] = jsonio.nan_for_null(out["metrics"])
         return out
@@ -152,6 +155,10 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
 
     cfg = _configure(model_config(model), mode, dataset, top_k, scope, beta, diagnostics, object_threshold,
                      mining_opts)
+    if predictions_dir is not None:
+        cfg.defrost()
+        cfg.TEST.PREDICTIONS_DIR = str(predictions_dir)
+        cfg.freeze()
     net = build_model(cfg)
     model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
     net.eval()

@@ -27,6 +27,10 @@ thread barriers when another job shares the machine. With one, everything runs i
    unknown recall per held-out class. Beside it, the mean ± sd over the seeds of
    ``docs/paper_tables/tables.json`` (stored metrics of ``make paper-tables``).
 4. Pictures: overlays of ``val_open`` images (unknown in red) and one hierarchy-distance tree.
+5. The results page (``results_page/index.html``, :mod:`hyp2former_eval.page`): every ``val_open``
+   image's ground truth beside the baseline's (no hierarchy, all remaining) and Hyp2Former's (as
+   its config ships it) overlays, sorted by the paired ΔPQ_unk; their predictions are kept in
+   ``predictions/``.
 
 Writes ``summary.json`` and ``summary.md`` (with the pictures) in the output folder. A line per
 stage says what is being evaluated, on how many images, and how long it took; inside a stage,
@@ -47,6 +51,7 @@ from detectron2.data import DatasetCatalog
 from detectron2.utils.logger import setup_logger
 
 from hyp2former_eval.command import command_parser, run_command
+from hyp2former_eval.page_cli import summary_line
 from hyp2former_eval.user_errors import CommandError
 
 from .. import jsonio, model_zoo
@@ -63,6 +68,8 @@ from .zoo_report import (
     fmt,
     markdown,
     paired_to_first,
+    results_page,
+    shipped_row,
     split_task,
     stored_seed_rows,
     table5_rows,
@@ -102,6 +109,11 @@ def _main(args: argparse.Namespace) -> int:
     for split in (CLOSED, OPEN):
         DatasetCatalog.get(split)  # generated here, before any worker reads it
     table5 = table5_rows(args.hyp2former)
+    # the results page compares the baseline's row with Hyp2Former as shipped, on val_open
+    page_rows = {"baseline": 0, "hyp2former": shipped_row(table5, args.hyp2former)}
+    pred_root = out / "predictions"
+    for role, i in page_rows.items():
+        table5[i] = dict(table5[i], predictions_dir=str(pred_root / role))
     thresholds = {role: float(owp.model_config(name).MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD)
                   for role, name in roles.items()}
     budget = args.threads or torch.get_num_threads()
@@ -162,6 +174,12 @@ def _main(args: argparse.Namespace) -> int:
     summary["infer_s_per_image"] = first["infer_s_per_image"]
     if done["hyp2former", OPEN]["pictures"] is not None:
         summary["pictures"] = done["hyp2former", OPEN]["pictures"]
+    print("[demo] results page: the baseline against Hyp2Former on val_open, image by image", flush=True)
+    page = results_page(out, {"baseline": pred_root / "baseline", "hyp2former": pred_root / "hyp2former"})
+    print(summary_line(page), flush=True)
+    summary["results_page"] = {"href": "results_page/index.html", "images": page["images"],
+                               "title": "Hyp2Former against the baseline on val_open",
+                               "draw_s": round(page["draw_s"], 1), "bytes": page["bytes"]}
     (out / "summary.json").write_text(jsonio.dumps(summary, indent=2, default=str))
     md = markdown(summary)
     (out / "summary.md").write_text(md)

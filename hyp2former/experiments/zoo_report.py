@@ -22,7 +22,7 @@ from ..predictor import Predictor, draw_panoptic
 from . import protocol as owp
 
 __all__ = ["BASELINE", "CLOSED", "HYP2FORMER", "KEYS", "OPEN", "PAPER_K", "Stages", "fmt", "markdown", "pictures",
-           "split_task", "stored_seed_rows", "table5_rows", "worker_plan", "zoo_cfg"]
+           "results_page", "shipped_row", "split_task", "stored_seed_rows", "table5_rows", "worker_plan", "zoo_cfg"]
 
 REPO = Path(__file__).resolve().parents[2]  # the checkout (tools/, docs/)
 BASELINE = "shapes_ow/mask2former_mnv2"
@@ -61,6 +61,30 @@ def table5_rows(hyp_model: str, scope_record: Path = SCOPE_RECORD) -> list[dict]
         rows.append({"row": f"hierarchy, hierarchy mining, K = {k} (the config's)", "model": "hyp2former",
                      "hierarchy": True, "mining": "hierarchy", "top_k": k, "scope": scope})
     return rows
+
+
+def shipped_row(rows: list[dict], hyp_model: str) -> int:
+    """The index of the Table 5 row that runs Hyp2Former as its config ships it (hierarchy mining
+    with the config's K and K scope): the row the results page compares with the baseline."""
+    mining = owp.model_config(hyp_model).MODEL.HYP2FORMER.MINING
+    k, scope = int(mining.TOP_K), str(mining.TOP_K_SCOPE)
+    for i, r in enumerate(rows):
+        if r["mining"] == "hierarchy" and int(r.get("top_k", PAPER_K)) == k and r.get("scope") == scope:
+            return i
+    raise ValueError(f"no Table 5 row runs {hyp_model} with its config's K = {k} ({scope})")
+
+
+def results_page(out_dir: Path, passes: dict[str, Path], split: str = OPEN, **options) -> dict:
+    """The results page of ``tools/results_page.py`` for ``passes`` (run name -> the folder its
+    evaluator wrote its predictions to, first the baseline) on ``split``: ``out_dir/results_page/``;
+    ``options``: more arguments of :func:`hyp2former_eval.page.build_page` (``drawer``, ...)."""
+    from hyp2former_eval.page import Run, build_page
+
+    meta = MetadataCatalog.get(split)
+    runs = [Run(name, str(Path(d) / split / "predictions.json"), str(Path(d) / split / "panoptic"))
+            for name, d in passes.items()]
+    return build_page(meta.panoptic_json, meta.panoptic_root, runs, str(out_dir / "results_page"),
+                      images=meta.image_root, title=f"{' against '.join(reversed(passes))} on {split}", **options)
 
 
 def zoo_cfg(name: str, mining: str, dataset: str):
@@ -142,10 +166,13 @@ def split_task(role: str, name: str, split: str, specs: list[dict], threads: int
         k, scope = spec.get("top_k"), spec.get("scope")
         what = f"{role}, {spec['mining']}{'' if k is None else f' K={k}'}{'' if scope is None else f' ({scope})'}, " \
                f"{short}"
-        # val_open: the dense anomaly map too, for SegmentMeIfYouCan's pixel metrics beside PQ
+        # val_open: the dense anomaly map too, for SegmentMeIfYouCan's pixel metrics beside PQ; and
+        # the predictions of the rows the results page compares
         opts = {"ANOMALY_MAP": "dense"} if split == OPEN else None
-        out["passes"].append(stages.run(what, n, lambda m=spec["mining"], k=k, sc=scope, o=opts: owp.evaluate(
-            name, m, split, top_k=k, scope=sc, diagnostics=split == OPEN, loader_workers=workers, mining_opts=o)))
+        preds = spec.get("predictions_dir") if split == OPEN else None
+        out["passes"].append(stages.run(what, n, lambda m=spec["mining"], k=k, sc=scope, o=opts, pd=preds: owp.evaluate(
+            name, m, split, top_k=k, scope=sc, diagnostics=split == OPEN, loader_workers=workers, mining_opts=o,
+            predictions_dir=pd)))
     if pictures_dir:
         out["pictures"] = stages.run(f"pictures ({role}, hierarchy mining, val_open)", num_vis,
                                      lambda: pictures(Path(pictures_dir), name, num_vis))
@@ -357,6 +384,11 @@ def markdown(s: dict) -> str:
             cells = [owp.format_mean_sd(sm[k], d)
                      for k, d in (("PQ_unk", 1), ("PQ_known", 1), ("delta_PQ", 2), ("AUROC_s", 1))]
             lines.append(f"| {label} | {', '.join(map(str, sm['seeds']))} | " + " | ".join(cells) + " |")
+    page = s.get("results_page")
+    if page:
+        lines += ["", "## Results page", "",
+                  f"[{page['title']}]({page['href']}): every `val_open` image's ground truth and both runs' overlays "
+                  f"side by side, sorted by the paired ΔPQ_unk ({page['images']} images; `tools/results_page.py`)."]
     pics = s.get("pictures", {})
     if pics:
         lines += ["", "## Pictures (input | prediction, unknown in red)", ""]
