@@ -58,6 +58,13 @@ def add_hyp2former_config(cfg: CN) -> CN:
     d(cfg.DATASETS, "REGISTER", [], "dataset description files (.yaml/.json, docs/CUSTOM_DATASET.md) or importable "
       "modules; every tool registers them when it loads the config (hyp2former.data.core.description)")
 
+    d(cfg.MODEL, "PRECISION", "float32", "inference precision of the network: float32, or bfloat16 (torch.autocast "
+      "around backbone, pixel decoder and decoder; the hyperbolic branch, the distances and the post-processing "
+      "stay float32; docs/BENCHMARKS.md and docs/RESULTS.md give its speed and accuracy). Training: SOLVER.AMP")
+    d(cfg.MODEL, "COMPILE", False, "inference: torch.compile the backbone and the head (pixel decoder + decoder) on "
+      "first use (CPU inductor: minutes to compile, again for each new input size until torch turns to dynamic "
+      "shapes; outputs equal to eager within float round-off; docs/BENCHMARKS.md says when it pays)")
+
     # ---------------------------------------------------------------- INPUT
     inp = cfg.INPUT
     d(inp, "DATASET_MAPPER_NAME", "PanopticDatasetMapper", "name in HYP2FORMER_MAPPER_REGISTRY")

@@ -87,6 +87,8 @@ RULES: dict[str, Rule] = {
     "TEST.BOOTSTRAP.SEED": _int(0),
     "TEST.BOOTSTRAP.CI": _num(0.0, 1.0, lo_open=True, hi_open=True),
     "TEST.PREDICTIONS_DIR": _str(),
+    "MODEL.PRECISION": _choice("float32", "bfloat16"),
+    "MODEL.COMPILE": _bool(),
     "INPUT.AUGMENTATION": _choice("lsj", "multiscale_crop"),
     "INPUT.IMAGE_SIZE": _int(1),
     "INPUT.MIN_SCALE": _num(0.0, lo_open=True),

@@ -69,3 +69,23 @@ def test_pixel_decoder_outputs_are_contiguous_nchw(tiny_root):
         feats = model.backbone(model.preprocess(_inputs(1)).tensor)
         mask_features, low, scales = model.sem_seg_head.pixel_decoder.forward_features(feats)
     assert all(t.is_contiguous() for t in [mask_features, low, *scales])
+
+
+def test_compiled_network_equals_eager_within_round_off(tiny_root):
+    """``MODEL.COMPILE True``: torch.compile (CPU inductor) of the backbone and the head; the
+    network's outputs equal eager float32's within float round-off, the panoptic result is the
+    same, and the state dict keeps the modules' own keys."""
+    eager = _model(tiny_root)
+    compiled = _model(tiny_root, "MODEL.COMPILE", "True")
+    compiled.load_state_dict(eager.state_dict())
+    assert list(compiled.state_dict()) == list(eager.state_dict())
+    x = _inputs(1, 64, 96)
+    images = eager.preprocess(x)
+    with torch.inference_mode():
+        a, b = eager.network_outputs(images), compiled.network_outputs(images)
+        pa, pb = eager(x)[0]["panoptic_seg"], compiled(x)[0]["panoptic_seg"]
+    assert compiled._compiled is not None
+    for key in ("pred_logits", "pred_masks"):
+        assert torch.allclose(a[key], b[key], rtol=1e-4, atol=1e-4), (key, (a[key] - b[key]).abs().max())
+    assert torch.equal(pa[0], pb[0]) and [s["category_id"] for s in pa[1]] == [s["category_id"] for s in pb[1]]
+    assert list(compiled.state_dict()) == list(eager.state_dict())

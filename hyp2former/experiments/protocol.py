@@ -45,10 +45,11 @@ MEMO_MODELS = 2
 _MEMO: dict[tuple, dict] = {}
 
 
-def memo_for(model: str, weights: str, dataset: str) -> dict:
-    """The memo of network outputs of ``model`` (its weights file as it is now) on ``dataset``."""
+def memo_for(model: str, weights: str, dataset: str, precision: str = "float32") -> dict:
+    """The memo of network outputs of ``model`` (its weights file as it is now) on ``dataset``
+    in ``precision`` (``MODEL.PRECISION``)."""
     w = Path(weights)
-    state = (w.stat().st_mtime_ns, w.stat().st_size) if w.is_file() else None
+    state = (w.stat().st_mtime_ns, w.stat().st_size, precision) if w.is_file() else (None, precision)
     key = (model, weights, state, dataset)
     if key not in _MEMO:
         models = list(dict.fromkeys(k[:3] for k in _MEMO))
@@ -117,7 +118,7 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
              scope: str | None = None, beta: float | None = None, diagnostics: bool = False,
              object_threshold: float | None = None, reuse_forward: bool = True,
              mining_opts: dict | None = None, loader_workers: int | None = None,
-             predictions_dir: str | Path | None = None) -> dict:
+             predictions_dir: str | Path | None = None, precision: str | None = None) -> dict:
     """Metrics (percent; counts for ``false_unknown/*`` and ``candidates/*``) of ``model``
     with mining ``mode`` on ``dataset``, seconds per image, and ``per_image``: the report's
     per-image PQ sums (:mod:`hyp2former_eval.bootstrap` resamples them).
@@ -135,11 +136,14 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
     ``loader_workers``: data-loader worker processes (default: the config's
     ``DATALOADER.NUM_WORKERS``; 0 loads in this process, which the metrics do not depend on);
     ``predictions_dir``: also write the predictions there (COCO panoptic PNGs + ``predictions.json``,
-    the input of ``tools/results_page.py``; a cached result is not reused then).
+    the input of ``tools/results_page.py``; a cached result is not reused then); ``precision``:
+    overrides ``MODEL.PRECISION`` (``bfloat16``: the network under autocast; its outputs are
+    memoised apart from float32's).
     """
     tag = f"{mode}{'' if top_k is None else f'_k{top_k}'}{'' if scope is None else '_' + scope}" \
           f"{'' if beta is None else f'_b{beta:g}'}{'' if object_threshold is None else f'_t{object_threshold:g}'}" \
           f"{''.join(f'_{k.lower()}-{v}' for k, v in sorted((mining_opts or {}).items()))}" \
+          f"{'' if precision is None else '_' + precision}" \
           f"{'_diag' if diagnostics else ''}__{dataset}"
     cache = cache_dir / f"{tag}.json" if cache_dir is not None else None
     if cache is not None and cache.is_file() and predictions_dir is None:
@@ -155,14 +159,17 @@ def evaluate(model: str, mode: str, dataset: str, cache_dir: Path | None = None,
 
     cfg = _configure(model_config(model), mode, dataset, top_k, scope, beta, diagnostics, object_threshold,
                      mining_opts)
-    if predictions_dir is not None:
+    if predictions_dir is not None or precision is not None:
         cfg.defrost()
-        cfg.TEST.PREDICTIONS_DIR = str(predictions_dir)
+        if predictions_dir is not None:
+            cfg.TEST.PREDICTIONS_DIR = str(predictions_dir)
+        if precision is not None:
+            cfg.MODEL.PRECISION = precision
         cfg.freeze()
     net = build_model(cfg)
     model_zoo.load_checkpoint(net, cfg.MODEL.WEIGHTS)
     net.eval()
-    memo = memo_for(model, cfg.MODEL.WEIGHTS, dataset) if reuse_forward else None
+    memo = memo_for(model, cfg.MODEL.WEIGHTS, dataset, cfg.MODEL.PRECISION) if reuse_forward else None
     before = 0 if memo is None else len(memo)
     runner = MemoizedModel(net, memo)
     loader = build_detection_test_loader(cfg, dataset, mapper=build_mapper(cfg, False),

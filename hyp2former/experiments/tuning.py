@@ -146,7 +146,8 @@ def leaf_distance_quantiles(model: str, dataset: str = TUNING_SPLIT, quantiles=L
     pp = net.postprocess
     leaf = KnownRejection("leaf_distance", 0.0, pp.is_thing[: pp.num_classes])
     values = []
-    runner = MemoizedModel(net, protocol.memo_for(model, cfg.MODEL.WEIGHTS, dataset))  # the sweep's passes reuse them
+    # the sweep's passes reuse the network's outputs
+    runner = MemoizedModel(net, protocol.memo_for(model, cfg.MODEL.WEIGHTS, dataset, cfg.MODEL.PRECISION))
     with torch.inference_mode():
         for batch in build_detection_test_loader(cfg, dataset, mapper=build_mapper(cfg, False)):
             _, out = runner.network_outputs(batch)

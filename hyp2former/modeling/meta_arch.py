@@ -21,7 +21,21 @@ from .criterion import SetCriterion
 from .matcher import HungarianMatcher
 from .postprocess import PostProcessor
 
-__all__ = ["Hyp2Former", "build_criterion"]
+__all__ = ["PRECISIONS", "Hyp2Former", "build_criterion"]
+
+# MODEL.PRECISION -> the dtype the network runs in at inference
+PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+
+
+def _as_float32(x):
+    """Every floating tensor of a (nested) dict / list of network outputs in float32."""
+    if isinstance(x, Tensor):
+        return x.float() if x.is_floating_point() else x
+    if isinstance(x, dict):
+        return {k: _as_float32(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_as_float32(v) for v in x)
+    return x
 
 
 def build_criterion(cfg, num_classes: int, extra_losses: dict | None = None) -> SetCriterion:
@@ -70,6 +84,12 @@ class Hyp2Former(nn.Module):
         pixel_mean, pixel_std: per-channel normalisation (BGR/RGB as the config says).
         deep_supervision: whether aux stages enter the loss.
         hyperbolic: Hyp2Former's hyperbolic branch (``None``: the Mask2Former baseline).
+        precision: ``float32``, or ``bfloat16``: at inference the backbone, pixel decoder and
+            decoder run under ``torch.autocast`` in bfloat16 and their outputs are cast back to
+            float32 (the hyperbolic branch, distances and post-processing stay float32);
+            training is left to ``SOLVER.AMP``.
+        compile_network: at inference, ``torch.compile`` the backbone and the head on first use
+            (the modules themselves and their state dicts are unchanged).
     """
 
     @configurable
@@ -86,8 +106,16 @@ class Hyp2Former(nn.Module):
         pixel_std: tuple[float, ...],
         deep_supervision: bool = True,
         hyperbolic: HyperbolicBranch | None = None,
+        precision: str = "float32",
+        compile_network: bool = False,
     ) -> None:
         super().__init__()
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision {precision!r}: one of {', '.join(PRECISIONS)}")
+        self.precision = precision
+        self.compile_network = compile_network
+        # the compiled forwards, kept outside the module tree (state_dict keys stay the modules')
+        self.__dict__["_compiled"] = None
         self.backbone = backbone
         self.sem_seg_head = sem_seg_head
         self.criterion = criterion
@@ -149,6 +177,8 @@ class Hyp2Former(nn.Module):
             "pixel_mean": tuple(cfg.MODEL.PIXEL_MEAN),
             "pixel_std": tuple(cfg.MODEL.PIXEL_STD),
             "deep_supervision": mf.DEEP_SUPERVISION,
+            "precision": cfg.MODEL.PRECISION,
+            "compile_network": cfg.MODEL.COMPILE,
         }
 
     @property
@@ -211,7 +241,17 @@ class Hyp2Former(nn.Module):
         """The decoder's outputs for a preprocessed batch (``pred_logits [B, Q, K+1]``,
         ``pred_masks [B, Q, h, w]``, ``aux_outputs``, and with the hyperbolic branch ``hyp_embed
         [B, Q, D]`` and ``hyp_proxies [P, D]``)."""
-        outputs = self.sem_seg_head(self.backbone(images.tensor))
+        backbone, head = self.backbone, self.sem_seg_head
+        if self.compile_network and not self.training:
+            if self._compiled is None:
+                self.__dict__["_compiled"] = (torch.compile(backbone), torch.compile(head))
+            backbone, head = self._compiled
+        if self.training or self.precision == "float32":
+            outputs = head(backbone(images.tensor))
+        else:
+            with torch.autocast(device_type=self.device.type, dtype=PRECISIONS[self.precision]):
+                outputs = head(backbone(images.tensor))
+            outputs = _as_float32(outputs)
         return outputs if self.hyperbolic is None else self.hyperbolic(outputs)
 
     def query_distances(self, outputs: dict) -> Tensor | None:
