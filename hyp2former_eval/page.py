@@ -95,7 +95,7 @@ def build_page(gt_json: str, gt_folder: str, runs: Sequence[Run], output: str, i
 
     Args:
         gt_json, gt_folder: the ground truth (COCO panoptic).
-        runs: the prediction sets; differences are last − first.
+        runs: the prediction sets; differences are the second − the first.
         output: the page's folder (``index.html``, ``pictures/``, ``page.json``).
         images: the input images' folder (named as the GT JSON's ``images``); ``None``: the
             overlays are drawn on grey and the input column is left out.

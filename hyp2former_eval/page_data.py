@@ -5,8 +5,8 @@ and the run-level table with intervals (:mod:`.page` draws and writes it).
 Per image, a run's ``PQ_unk`` is the unknown category's PQ on that image (``IoU sum / (TP +
 FP / 2 + FN / 2)``, percent) and its ``PQ_known`` the mean PQ of the known categories present
 in the GT or the run's prediction; ``None`` where the image has none of them (no GT unknown and
-no predicted unknown: nothing to find and nothing claimed falsely). A difference (last run −
-first run) counts such a ``None`` as 100 when the other run has a value, so a false unknown on
+no predicted unknown: nothing to find and nothing claimed falsely). A difference (the second
+prediction set − the first) counts such a ``None`` as 100 when the other run has a value, so a false unknown on
 an image without unknowns is a drop, and is ``None`` when both are.
 """
 
@@ -58,7 +58,7 @@ def page_rows(accs: Sequence[OpenSetAccumulator], file_names: dict) -> list[dict
     Returns:
         ``[{"id", "name", "classes": [held-out class names], "runs": [{"PQ_known", "PQ_unk",
         "TP_unk", "FP_unk", "FN_unk", "false_unknowns": {place: n}, "claimed": n, "found":
-        [held-out names matched]}, ...], "d_unk", "d_known"}]`` (differences: last run − first).
+        [held-out names matched]}, ...], "d_unk", "d_known"}]`` (differences: the second prediction set − the first).
     """
     spec = accs[0].spec
     index = [{img: i for i, (img, _, _) in enumerate(a.per_image)} for a in accs]
@@ -91,7 +91,7 @@ def run_table(accs: Sequence[OpenSetAccumulator], names: Sequence[str], bootstra
     """The run-level table: ``{"keys": [[key, label], ...] of TABLE_KEYS present, "runs": [{"name", "values": {key: v},
     "intervals": {key: [low, high]}, "recall": {class: [matched, total]}, "false_unknowns",
     "claimed": [n, total]}], "paired": {key: {"difference", "low", "high", "sign_changes"}} or
-    None, "bootstrap": {...} or None}`` (percent; paired: last run − first, same resamples)."""
+    None, "bootstrap": {...} or None}`` (percent; paired: the second prediction set − the first, same resamples)."""
     reports = [a.report(bootstrap, anomaly=False) for a in accs]
     keys = {k: v for k, v in TABLE_KEYS.items() if k in reports[0]["percent"]}
     if accs[0].spec.unknown is None or not sum(reports[0]["images_with_unknowns_of_kind"].values()):

@@ -256,7 +256,7 @@ def test_bad_page_inputs_exit_2_with_one_line(tmp_path):
 
 
 def _browser():
-    """A headless Chromium session through Selenium, or a skip naming what is missing."""
+    """Headless Chromium driven by Selenium, or a skip naming what is missing."""
     missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.is_file()]
     try:
         from selenium import webdriver
