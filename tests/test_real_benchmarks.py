@@ -187,6 +187,11 @@ def _train_and_evaluate(config: Path, root: Path, out: Path) -> tuple[Path, str]
     (out / "eval.log").write_text(ev.stdout + ev.stderr)
     if ev.returncode != 0:
         return out, f"{config.name}: --eval-only failed\n{ev.stderr[-3000:]}"
+    # An R50 checkpoint with its optimiser state is some 270 MB: keep only the weights the demo
+    # and export test reads, so that the suite's temporary folder stays small.
+    if config.stem not in DEMO_RUNS:
+        for ckpt in out.glob("*.pth"):
+            ckpt.unlink()
     return out, ""
 
 
@@ -229,8 +234,11 @@ FORCE_UNKNOWN = ["MODEL.HYP2FORMER.MINING.MODE", "all_remaining", "MODEL.MASK_FO
 
 
 # Both export formats, one per dataset (an R50 ONNX export takes about two minutes here).
-@pytest.mark.parametrize("config,fmt", [("cityscapes/hyp2former_R50_h4", "onnx"),
-                                        ("coco/hyp2former_R50_ow", "torchscript")])
+DEMO_EXPORTS = [("cityscapes/hyp2former_R50_h4", "onnx"), ("coco/hyp2former_R50_ow", "torchscript")]
+DEMO_RUNS = {config.split("/")[1] for config, _ in DEMO_EXPORTS}
+
+
+@pytest.mark.parametrize("config,fmt", DEMO_EXPORTS)
 def test_demo_and_export_name_unknown_segments(trained, replica, tmp_path, config, fmt):
     group, stem = config.split("/")
     cfg = REPO / "configs" / group / f"{stem}.yaml"
