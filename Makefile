@@ -41,7 +41,7 @@ bench: setup  ## benchmarks (tables on stdout, JSON in output/bench/)
 	$(PY) -W ignore benchmarks/bench_limit.py --models r50_512x1024 zoo_128 --reps 3 --compile --profile --json output/bench/limit.json
 	$(PY) -W ignore benchmarks/bench_limit.py --models r50_1024x2048 --precision float32 --reps 3 --profile --json output/bench/limit_1024x2048.json
 	$(PY) -W ignore benchmarks/bench_precision.py --json output/bench/precision.json
-	$(PY) -W ignore benchmarks/bench_export.py --threads 2 --reps 7 --json output/bench/export.json
+	$(PY) -W ignore benchmarks/bench_export.py --threads 2 --reps 7 --compile --json output/bench/export.json
 	$(PY) -W ignore benchmarks/bench_onnx_options.py --reps 5 --json output/bench/onnx_options.json
 	$(VENV)/bin/pip install -q "transformers>=4.40,<5"  # setup.py's `bench` extra: the HF Mask2Former compared with
 	$(PY) -W ignore benchmarks/bench_inference_hf.py --reps 9 --warmup 1 --profile --json output/bench/inference_hf.json

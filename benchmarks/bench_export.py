@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Exported network speed: eager PyTorch vs TorchScript vs ONNX Runtime, side by side.
 
-    python benchmarks/bench_export.py [--threads 2] [--reps 7] [--cases zoo_128,r50_512x1024] [--json PATH]
+    python benchmarks/bench_export.py [--threads 2] [--reps 7] [--cases zoo_128,r50_512x1024] [--compile]
+                                      [--json PATH]
 
 For each case the network (:class:`hyp2former.export.ExportableNetwork`: normalised padded
 image -> per-query outputs) is exported to both formats in a temporary folder, then the three
@@ -9,7 +10,9 @@ engines run the same input in ABBA order (eager, TorchScript, ONNX Runtime, then
 ``--reps`` rounds after three warm-up rounds, each engine's time in a round the median of a
 block of calls (10 for the small model, 1 for R50); the table shows each engine's median over
 the rounds and its ratio to eager. ``--threads`` sets torch's threads and ONNX Runtime's intra-op threads (default: each
-engine's own default). Cases:
+engine's own default). ``--compile`` adds a fourth engine, the same network under
+``torch.compile`` (CPU inductor, what ``MODEL.COMPILE True`` runs): its first call, the
+compilation, is timed apart and printed. Cases:
 
 * ``zoo_128``: the zoo model ``shapes_ow/hyp2former_mnv2`` at 128 x 128, and its whole
   runtime (NumPy preparation, network, post-processing with the mining) beside
@@ -81,7 +84,7 @@ def abba(engines: dict, reps: int, block: int, warmup: int = 3) -> dict[str, lis
     return times
 
 
-def run_case(case: str, reps: int, threads: int | None) -> list[dict]:
+def run_case(case: str, reps: int, threads: int | None, compiled: bool = False) -> list[dict]:
     cfg, model, meta, hw = build(case)
     net = ExportableNetwork(model).eval()
     x = torch.randn((1, 3, *hw), generator=torch.Generator().manual_seed(0))
@@ -100,8 +103,16 @@ def run_case(case: str, reps: int, threads: int | None) -> list[dict]:
                 "torchscript": lambda: backends["torchscript"].network(xn),
                 "onnxruntime": lambda: backends["onnx"].network(xn),
             }
+            compile_s = None
+            if compiled:
+                fast = torch.compile(net)
+                t0 = time.perf_counter()
+                fast(x)
+                compile_s = time.perf_counter() - t0
+                print(f"[bench] {case}: torch.compile's first call (compilation) {compile_s:.0f} s", flush=True)
+                engines["compiled"] = lambda: fast(x)
             times = abba(engines, reps, BLOCK[case])
-        rows.append(_row(case, "network", hw, times))
+        rows.append(_row(case, "network", hw, times) | ({"compile_s": compile_s} if compiled else {}))
         if case == "zoo_128":
             rows.append(_row(case, "image -> panoptic", hw, _end_to_end(cfg, Path(tmp) / "onnx", reps, threads)))
     return rows
@@ -131,25 +142,30 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None, help="torch and ONNX Runtime threads (default: theirs)")
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--compile", action="store_true", help="also time the network under torch.compile")
     ap.add_argument("--json", default="")
     args = ap.parse_args()
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     rows = []
     for case in args.cases.split(","):
-        rows += run_case(case, args.reps, args.threads)
+        rows += run_case(case, args.reps, args.threads, args.compile)
     import onnxruntime
 
     print(f"threads: {torch.get_num_threads()} (ONNX Runtime: {args.threads or 'its default'}), torch "
           f"{torch.__version__}, onnxruntime {onnxruntime.__version__}; medians of {args.reps} ABBA rounds")
-    print(f"{'case':<14} {'part':<18} {'size':>9} {'eager s':>9} {'TorchScript s':>14} {'ORT s':>8} "
-          f"{'TS/eager':>9} {'ORT/eager':>10}")
+    labels = {"eager": "eager", "torchscript": "TorchScript", "onnxruntime": "ORT", "compiled": "compiled"}
+    order = [n for n in labels if any(n in r["median_s"] for r in rows)]
+    print(f"{'case':<14} {'part':<18} {'size':>9} " + " ".join(f"{labels[n] + ' s':>14}" for n in order) + " "
+          + " ".join(f"{labels[n] + '/eager':>15}" for n in order[1:]))
     for r in rows:
         m, q = r["median_s"], r["ratio_to_eager"]
-        ts = f"{m['torchscript']:>14.4f}" if "torchscript" in m else f"{'-':>14}"
-        tsr = f"{q['torchscript']:>9.3f}" if "torchscript" in q else f"{'-':>9}"
-        print(f"{r['case']:<14} {r['part']:<18} {r['size'][0]}x{r['size'][1]:<5} {m['eager']:>9.4f} {ts} "
-              f"{m['onnxruntime']:>8.4f} {tsr} {q['onnxruntime']:>10.3f}")
+        cells = " ".join(f"{m[n]:>14.4f}" if n in m else f"{'-':>14}" for n in order)
+        ratios = " ".join(f"{q[n]:>15.3f}" if n in q else f"{'-':>15}" for n in order[1:])
+        print(f"{r['case']:<14} {r['part']:<18} {r['size'][0]}x{r['size'][1]:<5} {cells} {ratios}")
+    for r in rows:
+        if r.get("compile_s") is not None:
+            print(f"{r['case']}: torch.compile's first call {r['compile_s']:.1f} s")
     write_json(args.json, {"rows": rows, "onnxruntime": onnxruntime.__version__})
 
 

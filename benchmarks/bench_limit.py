@@ -3,7 +3,8 @@
 multiply-adds per stage, each stage's time and efficiency, and the forward's time ÷ its floor.
 
     python benchmarks/bench_limit.py [--reps 3] [--matmul 4096] [--precision float32 bfloat16]
-        [--models r50_512x1024 r50_1024x2048 zoo_128] [--compile] [--profile] [--json PATH]
+        [--models r50_512x1024 r50_1024x2048 zoo_128] [--compile] [--profile] [--slow-bfloat16]
+        [--json PATH]
 
 * **Machine**: the median rate of an ``N × N`` matrix product (``--matmul``, 4096) with torch's
   default kernels and threads, in multiply-adds per second, for each ``--precision`` (a precision
@@ -26,7 +27,8 @@ multiply-adds per stage, each stage's time and efficiency, and the forward's tim
   stage's operators by their own CPU time, where the gap to the floor goes.
 
 A bfloat16 matrix product far slower than float32's (a CPU without bfloat16 units, AVX2 only)
-skips the R50 models' bfloat16 timing and says so.
+skips the R50 models' bfloat16 timing and says so; ``--slow-bfloat16`` times them anyway, one
+call of each stage and no warm-up (a slow path compiles nothing: its first call is its speed).
 """
 
 from __future__ import annotations
@@ -171,9 +173,10 @@ def _hyperbolic_macs(branch: nn.Module, outputs: dict) -> float:
 
 
 def time_stages(model: nn.Module, inputs: dict[str, tuple], reps: int, dtype: torch.dtype,
-                compiled: bool = False, compile_s: dict | None = None) -> dict[str, float]:
-    """Best-of-``reps`` seconds of each stage alone (autocast to ``dtype`` unless float32;
-    ``compiled``: each stage through ``torch.compile``, its compile time into ``compile_s``)."""
+                compiled: bool = False, compile_s: dict | None = None, warmup: bool = True) -> dict[str, float]:
+    """Best-of-``reps`` seconds of each stage alone after one warm-up call (autocast to ``dtype``
+    unless float32; ``compiled``: each stage through ``torch.compile``, its compile time into
+    ``compile_s``; ``warmup=False``: no warm-up call)."""
     ctx = (contextlib.nullcontext() if dtype == torch.float32
            else torch.autocast("cpu", dtype=dtype))
     out = {}
@@ -194,10 +197,11 @@ def time_stages(model: nn.Module, inputs: dict[str, tuple], reps: int, dtype: to
                 return mod(*args)
         times = []
         with torch.inference_mode(), ctx:
-            t0 = time.perf_counter()
-            fn()
-            if compile_s is not None:
-                compile_s[stage] = time.perf_counter() - t0
+            if warmup:
+                t0 = time.perf_counter()
+                fn()
+                if compile_s is not None:
+                    compile_s[stage] = time.perf_counter() - t0
             for _ in range(reps):
                 t0 = time.perf_counter()
                 fn()
@@ -236,6 +240,9 @@ def main() -> int:
     ap.add_argument("--compile", action="store_true",
                     help="also float32 with each stage through torch.compile (MODEL.COMPILE's route), compile time")
     ap.add_argument("--profile", action="store_true", help="also each float32 stage's top operators by CPU time")
+    ap.add_argument("--slow-bfloat16", action="store_true",
+                    help="time the R50 stages in bfloat16 even where its products take a slow path (one call "
+                         "each, no warm-up: minutes per forward on a CPU without bfloat16 units)")
     ap.add_argument("--json", default="")
     args = ap.parse_args()
     print(cpu_line(), flush=True)
@@ -268,12 +275,16 @@ def main() -> int:
                                        "efficiency": {s: (macs[s] * 1e9 / t[s] / rates["float32"]) if t[s] else None
                                                       for s in STAGES}}
                 continue
-            if p != "float32" and "float32" in rates and rates[p] < 0.1 * rates["float32"] and key == "r50":
+            slow = p != "float32" and "float32" in rates and rates[p] < 0.1 * rates["float32"] and key == "r50"
+            if slow and args.slow_bfloat16:
+                print(f"{name}: {p} matrix products run at {rates[p] / 1e9:.1f} G/s here: timing one call of each "
+                      f"stage, no warm-up (minutes)", flush=True)
+            elif slow:
                 # no bfloat16 matrix unit (e.g. AVX2 only): a slow path, minutes per R50 forward
                 print(f"{name}: {p} matrix products run at {rates[p] / 1e9:.1f} G/s here, under a tenth of "
                       f"float32's: its R50 stages are not timed (the zoo model's are)", flush=True)
                 continue
-            t = time_stages(model, inputs, args.reps, DTYPES[p])
+            t = time_stages(model, inputs, 1 if slow else args.reps, DTYPES[p], warmup=not slow)
             seconds = sum(t.values())
             floor = total * 1e9 / rates[p]
             res["precision"][p] = {"seconds": t, "total_s": seconds, "floor_s": floor, "x_floor": seconds / floor,

@@ -54,6 +54,9 @@ class PanopticRuntime:
         self.folder = Path(folder)
         self.spec = load_spec(self.folder)
         self.backend = load_backend(self.folder, self.spec, providers, threads)
+        # The network's precision (a TorchScript export of MODEL.PRECISION bfloat16 runs its
+        # backbone and head in bfloat16, with the casts in the graph); outputs are float32.
+        self.precision = str(self.spec.get("precision", "float32"))
         unknown = self.spec.get("unknown")
         self.unknown_id = None if unknown is None else int(unknown["contiguous_id"])
         self.names = {c["contiguous_id"]: c["name"] for c in self.spec["classes"]}

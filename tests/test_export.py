@@ -127,6 +127,43 @@ def test_export_rejects_sizes_that_are_not_multiples(tiny_root, tmp_path):
     assert r.returncode == 2 and "multiples of the size divisibility" in r.stderr, r.stderr[-2000:]
 
 
+def test_bfloat16_network_exports_to_torchscript_with_its_casts(tiny_root, tmp_path):
+    """MODEL.PRECISION bfloat16: the traced network keeps autocast's casts (its outputs equal the
+    eager bfloat16 network's, float32, and differ from the float32 network's), the spec and the
+    runtime name the precision, the runtime gives DefaultPredictor's segments; ONNX is refused
+    with one line naming the way out."""
+    torch.manual_seed(0)
+    base = "configs/shapes_ow/hyp2former_mnv2.yaml"
+    opts = ["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.3"]
+    fp32 = build_model(tiny_cfg(opts, base=base)).eval()
+    cfg = tiny_cfg(opts + ["MODEL.PRECISION", "bfloat16"], base=base)
+    bf16 = build_model(cfg).eval()
+    bf16.load_state_dict(fp32.state_dict())
+    meta = MetadataCatalog.get(cfg.DATASETS.TEST[0])
+    spec = export_model(bf16, cfg, meta, tmp_path / "ts", "torchscript", sizes=[(64, 64), (96, 64)])
+    assert spec["precision"] == "bfloat16"
+    backend = load_backend(tmp_path / "ts", spec)
+    x = torch.randn((1, 3, 64, 96), generator=torch.Generator().manual_seed(5))  # a size it never saw
+    with torch.no_grad():
+        eager, eager32 = ExportableNetwork(bf16)(x), ExportableNetwork(fp32)(x)
+    got = backend.network(x.numpy())
+    for name, g, e, e32 in zip(spec["network_outputs"], got, eager, eager32):
+        assert g.dtype == np.float32, name
+        assert float((torch.as_tensor(g) - e).abs().max()) < TOL, name
+        if name != "hyp_proxies":  # (the proxies do not depend on the image)
+            assert float((torch.as_tensor(g) - e32).abs().max()) > 10 * TOL, name  # it did run in bfloat16
+    runtime = PanopticRuntime(tmp_path / "ts")
+    assert runtime.precision == "bfloat16"
+    predictor = DefaultPredictor(cfg)
+    predictor.model = bf16
+    files = _images(4)
+    assert _compare(predictor, runtime, files) == []
+    assert sum(len(runtime(cv2.imread(str(f)))["segments_info"]) for f in files) > 0
+    with pytest.raises(ValueError, match="--format torchscript"):
+        export_model(bf16, cfg, meta, tmp_path / "onnx", "onnx", sizes=[(64, 64)])
+    assert not (tmp_path / "onnx").exists()
+
+
 # ---------------------------------------------------------------- the zoo models, end to end
 
 @pytest.fixture(scope="module")

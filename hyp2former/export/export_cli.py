@@ -1,4 +1,4 @@
-"""Export a model for deployment: ONNX (dynamic sizes) or TorchScript (fixed sizes).
+"""Export a model for deployment: ONNX or TorchScript, either taking any padded size.
 
     python tools/export_model.py --config-file zoo://shapes_ow/hyp2former_mnv2 --format onnx \
         --output output/export/hyp2former_mnv2 [--sizes 128x128 256x320] [--opts KEY VALUE ...]
@@ -9,9 +9,9 @@ As detectron2's ``tools/deploy/export_model.py``: ``--config-file`` is a YAML pa
 Hyp2Former the query embeddings and proxies; ``postprocess``: those -> panoptic map and
 segments, with the model's unknown mining) and ``runtime.json`` (classes, colours, hierarchy,
 thresholds, mining settings, normalisation, what each graph takes). ``--sizes``: padded input
-sizes, multiples of the size divisibility; TorchScript files are written for exactly these,
-ONNX graphs take any such size and are checked at these. Run the result with
-``python -m hyp2former_runtime OUTPUT IMAGE... --output DIR``.
+sizes, multiples of the size divisibility: the first is traced, all are checked against the
+eager model. ``--opts MODEL.PRECISION bfloat16`` exports the network in bfloat16 (TorchScript
+only). Run the result with ``python -m hyp2former_runtime OUTPUT IMAGE... --output DIR``.
 """
 
 from __future__ import annotations
@@ -78,7 +78,8 @@ def _main(args: argparse.Namespace) -> int:
             worst = max(row["network_max_abs_diff"].values())
             print(f"[export] {row['size'][0]}x{row['size'][1]}: largest |exported - eager| of the network outputs "
                   f"{worst:.2e}")
-        print(f"[export] wrote {args.output}: {', '.join(spec['files'].values())}, runtime.json")
+        precision = "" if spec["precision"] == "float32" else f" (the network in {spec['precision']})"
+        print(f"[export] wrote {args.output}: {', '.join(spec['files'].values())}, runtime.json{precision}")
     if args.verify_dataset:
         import tempfile
         from pathlib import Path

@@ -6,6 +6,10 @@
   (the post-processing takes its two sizes as empty ``[H, W, 0]`` tensors), so the traced
   graphs follow the input size too.
 
+A model built with ``MODEL.PRECISION bfloat16`` exports its network in bfloat16 (the casts of
+``torch.autocast`` are traced into the graph; outputs stay float32): TorchScript only, as
+ONNX's ``Conv`` takes no bfloat16 at opset 18.
+
 After writing, every graph is run at every requested size beside the eager model and the
 largest absolute difference of each output is recorded in ``runtime.json`` (``checked``).
 """
@@ -125,6 +129,9 @@ def export_model(model: nn.Module, cfg, meta, output_dir: str | Path, fmt: str =
     """
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {FORMATS}, got {fmt!r}")
+    if fmt == "onnx" and model.precision != "float32":
+        raise ValueError(f"MODEL.PRECISION {model.precision}: ONNX (opset {OPSET}) has no {model.precision} "
+                         "convolution; export it with --format torchscript, or export MODEL.PRECISION float32")
     model = model.eval()
     div = int(model.size_divisibility)
     if sizes is None:

@@ -17,6 +17,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from ..modeling.meta_arch import run_network
+
 __all__ = ["ExportableNetwork", "ExportablePostprocess", "NETWORK_OUTPUTS", "POSTPROCESS_OUTPUTS",
            "postprocess_inputs", "postprocess_outputs"]
 
@@ -50,7 +52,9 @@ class ExportableNetwork(nn.Module):
     ``forward(image)``: ``image`` ``[1, 3, H, W]`` float32, normalised (``(x - mean) / std`` in
     the model's input format) and zero-padded to a multiple of the size divisibility. Returns
     ``pred_logits [1, Q, K+1]``, ``pred_masks [1, Q, H/4, W/4]`` and, with the hyperbolic branch,
-    ``hyp_embed [1, Q, D]`` (Lorentz space components) and ``hyp_proxies [P, D]``.
+    ``hyp_embed [1, Q, D]`` (Lorentz space components) and ``hyp_proxies [P, D]``, all float32.
+    With the model's ``MODEL.PRECISION bfloat16`` the backbone and head run in bfloat16 as in the
+    model (:func:`~hyp2former.modeling.meta_arch.run_network`); a traced graph keeps the casts.
     """
 
     def __init__(self, model: nn.Module) -> None:
@@ -58,6 +62,7 @@ class ExportableNetwork(nn.Module):
         self.backbone = model.backbone
         self.sem_seg_head = model.sem_seg_head
         self.hyperbolic = model.hyperbolic
+        self.precision = str(model.precision)
         if self.hyperbolic is not None:
             with torch.no_grad():
                 proxies = self.hyperbolic.proxies(self.hyperbolic.curvature()).detach().clone()
@@ -68,7 +73,7 @@ class ExportableNetwork(nn.Module):
         return NETWORK_OUTPUTS if self.hyperbolic is not None else NETWORK_OUTPUTS[:2]
 
     def forward(self, image: Tensor) -> tuple[Tensor, ...]:
-        outputs = self.sem_seg_head(self.backbone(image))
+        outputs = run_network(self.backbone, self.sem_seg_head, image, self.precision)
         if self.hyperbolic is None:
             return outputs["pred_logits"], outputs["pred_masks"]
         emb = self.hyperbolic.embed_head(outputs["query_embed"], self.hyperbolic.curvature())

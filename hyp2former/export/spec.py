@@ -61,6 +61,7 @@ def runtime_spec(cfg, model: nn.Module, meta, files: dict[str, str], fmt: str, m
     return {
         "spec_version": SPEC_VERSION,
         "format": fmt,
+        "precision": str(model.precision),  # the network's (MODEL.PRECISION); its outputs are float32
         "files": files,
         "network_outputs": list(NETWORK_OUTPUTS if hierarchy is not None else NETWORK_OUTPUTS[:2]),
         "postprocess_inputs": list(postprocess_inputs(hierarchy is not None)),

@@ -21,7 +21,7 @@ from .criterion import SetCriterion
 from .matcher import HungarianMatcher
 from .postprocess import PostProcessor
 
-__all__ = ["PRECISIONS", "Hyp2Former", "build_criterion"]
+__all__ = ["PRECISIONS", "Hyp2Former", "build_criterion", "run_network"]
 
 # MODEL.PRECISION -> the dtype the network runs in at inference
 PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
@@ -36,6 +36,17 @@ def _as_float32(x):
     if isinstance(x, (list, tuple)):
         return type(x)(_as_float32(v) for v in x)
     return x
+
+
+def run_network(backbone: nn.Module, head: nn.Module, images: Tensor, precision: str = "float32") -> dict:
+    """``head(backbone(images))`` for a padded batch ``images [B, 3, H, W]``; with ``precision``
+    ``bfloat16`` both run under ``torch.autocast`` and every floating output is cast back to
+    float32. The one rule of ``MODEL.PRECISION``, for the model and its exported network."""
+    if precision == "float32":
+        return head(backbone(images))
+    with torch.autocast(device_type=images.device.type, dtype=PRECISIONS[precision]):
+        outputs = head(backbone(images))
+    return _as_float32(outputs)
 
 
 def build_criterion(cfg, num_classes: int, extra_losses: dict | None = None) -> SetCriterion:
@@ -246,12 +257,7 @@ class Hyp2Former(nn.Module):
             if self._compiled is None:
                 self.__dict__["_compiled"] = (torch.compile(backbone), torch.compile(head))
             backbone, head = self._compiled
-        if self.training or self.precision == "float32":
-            outputs = head(backbone(images.tensor))
-        else:
-            with torch.autocast(device_type=self.device.type, dtype=PRECISIONS[self.precision]):
-                outputs = head(backbone(images.tensor))
-            outputs = _as_float32(outputs)
+        outputs = run_network(backbone, head, images.tensor, "float32" if self.training else self.precision)
         return outputs if self.hyperbolic is None else self.hyperbolic(outputs)
 
     def query_distances(self, outputs: dict) -> Tensor | None:
