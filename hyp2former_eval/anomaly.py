@@ -417,12 +417,14 @@ class AnomalyAccumulator:
         """``{key: {"value", "low", "high"}}``: each total and its central ``ci`` percentile
         interval over the resamples ``weights [B, N]`` (:func:`~.bootstrap.resample_weights`;
         the same draws as the PQ intervals of the same images, so the two are paired)."""
+        from .bootstrap import percentile_interval  # (bootstrap imports the report, which imports this)
+
         point, boot = self.report(), self.totals(weights)
         out = {}
         for k, v in point.items():
-            finite = boot[k][np.isfinite(boot[k])]
-            lo, hi = np.quantile(finite, [(1 - ci) / 2, (1 + ci) / 2]) if finite.size else (np.nan, np.nan)
-            out[k] = {"value": v, "low": float(lo), "high": float(hi)}
+            finite = boot[k][np.isfinite(boot[k])]  # (a resample without an anomaly pixel has none)
+            lo, hi = percentile_interval(finite, ci) if finite.size else (np.nan, np.nan)
+            out[k] = {"value": v, "low": lo, "high": hi}
         return out
 
 

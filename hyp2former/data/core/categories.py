@@ -18,8 +18,8 @@ from pathlib import Path
 
 from ...user_errors import UserInputError
 
-__all__ = ["OpenWorldSpecError", "read_class_list", "read_coco_json", "read_held_out", "resolve_unknown",
-           "with_held_out"]
+__all__ = ["OpenWorldSpecError", "is_unknown_category", "read_class_list", "read_coco_json", "read_held_out",
+           "resolve_unknown", "with_held_out"]
 
 
 class OpenWorldSpecError(UserInputError, ValueError):
@@ -63,6 +63,14 @@ def read_held_out(data: dict, source: str) -> list[dict]:
                                      '{"id": <int, the class\'s original_category_id>, "name": <str>}')
         out.append({**c, "isthing": 1})
     return out
+
+
+def is_unknown_category(category: dict, name: str = "unknown") -> bool:
+    """Whether a ``categories`` entry is the open-set unknown category: a *thing* named ``name``
+    (an open JSON lists it; it is no class of the hierarchy). A stuff category of that name is
+    an ordinary class here, refused where the unknown category is declared
+    (:func:`~hyp2former.data.core.openworld.openworld_metadata`)."""
+    return category["name"] == name and bool(category.get("isthing"))
 
 
 def with_held_out(categories: Sequence[dict], held_out: Sequence[dict], source: str) -> list[dict]:

@@ -28,7 +28,14 @@ from functools import lru_cache
 from pathlib import Path
 
 from ...hyperbolic.hierarchy import HierarchyError, hierarchy_path, load_hierarchy
-from .categories import OpenWorldSpecError, read_coco_json, read_held_out, resolve_unknown, with_held_out
+from .categories import (
+    OpenWorldSpecError,
+    is_unknown_category,
+    read_coco_json,
+    read_held_out,
+    resolve_unknown,
+    with_held_out,
+)
 from .panoptic import UNKNOWN_CATEGORY, DatasetFiles, panoptic_metadata, register_panoptic_dataset
 
 __all__ = ["SPLIT_ROLES", "OpenWorldSpecError", "openworld_metadata", "register_openworld_panoptic"]
@@ -59,7 +66,7 @@ def _unknown_of(cats: Sequence[dict], unknown_category: dict | None) -> dict | N
     else the given (a stuff category of that name is refused by :func:`openworld_metadata`)."""
     if unknown_category is None:
         return None
-    listed = [c for c in cats if c["name"] == unknown_category["name"] and c.get("isthing")]
+    listed = [c for c in cats if is_unknown_category(c, unknown_category["name"])]
     return {**unknown_category, **listed[0]} if listed else unknown_category
 
 

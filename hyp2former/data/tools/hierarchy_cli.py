@@ -41,6 +41,7 @@ from ...hyperbolic.hierarchy_tools import (
 )
 from ..core.categories import (
     OpenWorldSpecError,
+    is_unknown_category,
     read_class_list,
     read_coco_json,
     read_held_out,
@@ -81,11 +82,12 @@ def run(args: argparse.Namespace):
     data = read_coco_json(cpath, "--categories", ("categories",))
     held = read_held_out(data, f"--categories {cpath}")
     # the open-set `unknown` category of an open JSON is no class of the tree
-    cats = [c for c in data["categories"] if not (c["name"] == UNKNOWN_CATEGORY["name"] and c.get("isthing"))]
+    cats = [c for c in data["categories"] if not is_unknown_category(c, UNKNOWN_CATEGORY["name"])]
+    every = with_held_out(cats, held, str(cpath))  # the held-out classes can be named too
     unknown = read_class_list(Path(args.unknown_list)) if args.unknown_list else list(args.unknown)
     unknown += [c["name"] for c in held if c["name"] not in unknown]
     if unknown:
-        resolve_unknown(with_held_out(cats, held, str(cpath)), unknown, str(cpath))
+        resolve_unknown(every, unknown, str(cpath))
     if args.check:
         target, text = Path(args.check), None
     else:
@@ -93,7 +95,7 @@ def run(args: argparse.Namespace):
             tree = mark_held_out(normalize_tree(_read_tree(Path(args.tree)), args.tree), unknown)
             header = f"Completed by tools/make_hierarchy.py from {args.tree}."
         else:
-            tree = draft_from_categories(with_held_out(cats, held, str(cpath)), unknown, args.levels)
+            tree = draft_from_categories(every, unknown, args.levels)
             header = (f"Drafted by tools/make_hierarchy.py from the categories of {cpath.name} "
                       f"({args.levels} levels{', supercategory groups' if args.levels == 4 else ''}).")
         text = dump_tree(tree, header + "\nEdit freely; check again with: python tools/make_hierarchy.py --check FILE "
