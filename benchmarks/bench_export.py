@@ -11,8 +11,8 @@ engines run the same input in ABBA order (eager, TorchScript, ONNX Runtime, then
 block of calls (10 for the small model, 1 for R50); the table shows each engine's median over
 the rounds and its ratio to eager. ``--threads`` sets torch's threads and ONNX Runtime's intra-op threads (default: each
 engine's own default). ``--compile`` adds a fourth engine, the same network under
-``torch.compile`` (CPU inductor, what ``MODEL.COMPILE True`` runs): its first call, the
-compilation, is timed apart and printed. Cases:
+``torch.compile`` (CPU inductor, as ``MODEL.COMPILE True`` compiles the backbone and head): its
+first call, the compilation, is timed apart and printed. Cases:
 
 * ``zoo_128``: the zoo model ``shapes_ow/hyp2former_mnv2`` at 128 x 128, and its whole
   runtime (NumPy preparation, network, post-processing with the mining) beside

@@ -54,9 +54,9 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 from benchmarks_common import register_coco133, write_json  # noqa: E402
+from hyp2former.modeling.meta_arch import PRECISIONS as DTYPES  # noqa: E402  (MODEL.PRECISION's dtypes)
 
 STAGES = ("backbone", "pixel_decoder", "transformer_decoder", "hyperbolic")
-DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
 def cpu_line() -> str:
@@ -231,6 +231,14 @@ def profile_stages(model: nn.Module, inputs: dict[str, tuple], top: int = 6) -> 
 MODELS = {"r50_512x1024": (512, 1024), "r50_1024x2048": (1024, 2048), "zoo_128": (128, 128)}
 
 
+def _against_rate(t: dict[str, float], macs: dict[str, float], rate: float) -> dict:
+    """One variant's stage seconds ``t`` against the machine's ``rate`` (multiply-adds/s):
+    total, floor, × floor and each stage's efficiency."""
+    total_s, floor = sum(t.values()), sum(macs.values()) * 1e9 / rate
+    return {"seconds": t, "total_s": total_s, "floor_s": floor, "x_floor": total_s / floor,
+            "efficiency": {s: (macs[s] * 1e9 / t[s] / rate) if t[s] else None for s in STAGES}}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=3)
@@ -269,11 +277,7 @@ def main() -> int:
             compile_s: dict[str, float] = {}
             if p == "float32+compile":
                 t = time_stages(model, inputs, args.reps, torch.float32, compiled=True, compile_s=compile_s)
-                floor = total * 1e9 / rates["float32"]
-                res["precision"][p] = {"seconds": t, "total_s": sum(t.values()), "floor_s": floor,
-                                       "x_floor": sum(t.values()) / floor, "compile_s": compile_s,
-                                       "efficiency": {s: (macs[s] * 1e9 / t[s] / rates["float32"]) if t[s] else None
-                                                      for s in STAGES}}
+                res["precision"][p] = _against_rate(t, macs, rates["float32"]) | {"compile_s": compile_s}
                 continue
             slow = p != "float32" and "float32" in rates and rates[p] < 0.1 * rates["float32"] and key == "r50"
             if slow and args.slow_bfloat16:
@@ -285,11 +289,7 @@ def main() -> int:
                       f"float32's: its R50 stages are not timed (the zoo model's are)", flush=True)
                 continue
             t = time_stages(model, inputs, 1 if slow else args.reps, DTYPES[p], warmup=not slow)
-            seconds = sum(t.values())
-            floor = total * 1e9 / rates[p]
-            res["precision"][p] = {"seconds": t, "total_s": seconds, "floor_s": floor, "x_floor": seconds / floor,
-                                   "efficiency": {s: (macs[s] * 1e9 / t[s] / rates[p]) if t[s] else None
-                                                  for s in STAGES}}
+            res["precision"][p] = _against_rate(t, macs, rates[p])
         if args.profile:
             res["profile"] = profile_stages(model, inputs)
         results[name] = res
