@@ -32,12 +32,13 @@ setup(
     packages=find_packages(include=("hyp2former", "hyp2former.*", "hyp2former_eval", "hyp2former_eval.*",
                                     "hyp2former_runtime", "hyp2former_runtime.*")),
     include_package_data=True,
+    # Every data file the packages read (tests/test_install.py compares the wheel with the tracked
+    # files): the hierarchies, splits, category lists and the zoo's folders.
     package_data={
         "hyp2former": [
-            "data/hierarchies/*.yaml",
-            "data/splits/*.txt",
-            "data/splits/*.yaml",
-            "model_zoo/configs/**/*.yaml",
+            "data/**/*.json",
+            "data/**/*.yaml",
+            "data/**/*.txt",
             "model_zoo/checkpoints/*/*",
         ],
         "hyp2former_eval": ["page_assets/*"],  # the results page's script and style

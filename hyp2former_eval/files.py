@@ -31,6 +31,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from hyp2former_runtime.image_ids import frame_key
+
 from .anomaly import F16_ONE, OBSTACLE_TRACK, AnomalyAccumulator, ComponentRules, bin_value, quantise
 from .bootstrap import Bootstrap
 from .ground_truth import PanopticFilesError, check_ground_truth
@@ -151,6 +153,20 @@ def _annotations(data: object, path: str | os.PathLike, what: str) -> dict:
     return out
 
 
+def _stray_message(stray: list, preds: dict, gt: dict, gt_anns: dict, pred_json, gt_json) -> str:
+    """Predictions for image ids the GT lacks: where their file names are the GT's images (ids
+    written as file stems, e.g. by the runtime without ``--gt-json``), say so and name the fix;
+    images are never paired by file name here."""
+    keys = {frame_key(str(img.get("file_name", ""))) for img in gt.get("images", []) if isinstance(img, dict)}
+    keys |= {frame_key(str(a["file_name"])) for a in gt_anns.values()} | {str(i) for i in gt_anns}
+    named = [i for i in stray if frame_key(str(preds[i]["file_name"])) in keys or frame_key(str(i)) in keys]
+    if named:
+        return (f"{pred_json}: its image ids ({stray[:3]}) are not the GT's, but {len(named)} of the {len(stray)} "
+                f"name GT images by file: write the dataset's ids with python -m hyp2former_runtime ... --gt-json "
+                f"{gt_json} (or set each prediction's image_id to the GT's)")
+    return f"{pred_json}: predictions for images not in the GT: {stray[:5]}"
+
+
 def _score(args: tuple) -> OpenSetAccumulator:
     spec, pairs, anomaly = args
     acc = OpenSetAccumulator(spec, None if anomaly is None else AnomalyAccumulator(anomaly.rules))
@@ -225,9 +241,9 @@ def score_files(
     spec = _spec(gt, gt_json, unknown, require_unknown)
     known_cats = spec.categories
     preds = _annotations(pred, pred_json, "prediction")
-    stray = sorted(set(preds) - set(gt_anns))
+    stray = sorted(set(preds) - set(gt_anns), key=str)
     if stray:
-        raise PanopticFilesError(f"{pred_json}: predictions for images not in the GT: {stray[:5]}")
+        raise PanopticFilesError(_stray_message(stray, preds, gt, gt_anns, pred_json, gt_json))
     sizes = {img["id"]: (img["height"], img["width"]) for img in gt.get("images", [])
              if isinstance(img, dict) and {"id", "height", "width"} <= set(img)}
     pairs = []

@@ -43,9 +43,10 @@ class Run:
     pred_folder: str
 
 
-def _input_images(gt: dict, folder: str | None) -> dict:
-    """Image id -> input image path: ``folder / images[].file_name``, else the one file under
-    ``folder`` (any depth) with that name or its stem and an image suffix."""
+def _input_images(gt: dict, folder: str | None, scored: Sequence, subset: bool) -> dict:
+    """Image id -> input image path for the ``scored`` image ids: ``folder / images[].file_name``,
+    else the one file under ``folder`` (any depth) with that name or its stem and an image suffix
+    (``subset``: the scoring had ``--subset``, which a missing image's message names)."""
     if folder is None:
         return {}
     root = Path(folder)
@@ -53,8 +54,9 @@ def _input_images(gt: dict, folder: str | None) -> dict:
         raise PanopticFilesError(f"--images {folder} is not a folder (the input images, named as the GT JSON's "
                                  "'images' entries)")
     out, index = {}, None
+    wanted = {str(i) for i in scored}
     for img in gt.get("images", []):
-        if not isinstance(img, dict) or "id" not in img or "file_name" not in img:
+        if not isinstance(img, dict) or "id" not in img or "file_name" not in img or str(img["id"]) not in wanted:
             continue
         path = root / img["file_name"]
         if not path.is_file():
@@ -67,8 +69,10 @@ def _input_images(gt: dict, folder: str | None) -> dict:
             name = Path(img["file_name"])
             path = index.get(name.name) or index.get(name.stem)
         if path is None:
+            hint = "" if subset else ("; with --subset only the images that have predictions are scored and "
+                                      "drawn")
             raise PanopticFilesError(f"--images {folder}: no input image for GT image {img['id']} "
-                                     f"({img['file_name']})")
+                                     f"({img['file_name']}){hint}")
         out[img["id"]] = str(path)
     return out
 
@@ -131,7 +135,9 @@ def build_page(gt_json: str, gt_folder: str, runs: Sequence[Run], output: str, i
     start = time.perf_counter()
     gt = _load_json(gt_json, "GT")
     gt_anns = _annotations(gt, gt_json, "GT")
-    pictures_of = _input_images(gt, images)
+    if images is not None and not Path(images).is_dir():
+        raise PanopticFilesError(f"--images {images} is not a folder (the input images, named as the GT JSON's "
+                                 "'images' entries)")
     accs = []
     for r in runs:
         acc = (scored or {}).get(r.name)
@@ -145,6 +151,7 @@ def build_page(gt_json: str, gt_folder: str, runs: Sequence[Run], output: str, i
             raise PanopticFilesError(f"run {r.name!r} scores other images than run {runs[0].name!r}: a comparison "
                                      "needs predictions for the same images")
     score_s = time.perf_counter() - start
+    pictures_of = _input_images(gt, images, ids, subset)
     spec = accs[0].spec
     boot = Bootstrap(bootstrap, seed, ci) if bootstrap else None
     table = run_table(accs, [r.name for r in runs], boot)

@@ -12,10 +12,11 @@ NumPy and ONNX Runtime (or TorchScript), without detectron2 or the training code
 ``python -m hyp2former_runtime`` runs it on image files from the command line.
 """
 
+from .errors import ModelFolderError
 from .panoptic_codec import id2rgb, rgb2id
 from .preprocess import prepare, resize_bilinear, shortest_edge_size
 from .runtime import PanopticRuntime, load_spec
 from .segments import segments_info
 
-__all__ = ["PanopticRuntime", "id2rgb", "load_spec", "prepare", "resize_bilinear", "rgb2id", "segments_info",
-           "shortest_edge_size"]
+__all__ = ["ModelFolderError", "PanopticRuntime", "id2rgb", "load_spec", "prepare", "resize_bilinear", "rgb2id",
+           "segments_info", "shortest_edge_size"]

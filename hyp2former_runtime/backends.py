@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import folder_error
+
 __all__ = ["OnnxBackend", "TorchScriptBackend", "load_backend", "size_carrier"]
 
 
@@ -47,8 +49,8 @@ class OnnxBackend:
             opts.intra_op_num_threads = int(threads)
         prov = list(providers) if providers else ["CPUExecutionProvider"]
         files = spec["files"]
-        self.net = ort.InferenceSession(str(folder / files["network"]), opts, providers=prov)
-        self.post = ort.InferenceSession(str(folder / files["postprocess"]), opts, providers=prov)
+        self.net = _load_graph(lambda p: ort.InferenceSession(p, opts, providers=prov), folder / files["network"])
+        self.post = _load_graph(lambda p: ort.InferenceSession(p, opts, providers=prov), folder / files["postprocess"])
         self.providers = self.net.get_providers()
         self.post_inputs = [i.name for i in self.post.get_inputs()]
 
@@ -75,8 +77,8 @@ class TorchScriptBackend:
         if threads is not None:
             torch.set_num_threads(int(threads))
         files = spec["files"]
-        self.net = torch.jit.load(str(folder / files["network"]), map_location="cpu").eval()
-        self.post = torch.jit.load(str(folder / files["postprocess"]), map_location="cpu").eval()
+        self.net = _load_graph(lambda p: torch.jit.load(p, map_location="cpu"), folder / files["network"]).eval()
+        self.post = _load_graph(lambda p: torch.jit.load(p, map_location="cpu"), folder / files["postprocess"]).eval()
 
     def network(self, image: np.ndarray) -> list[np.ndarray]:
         with self.torch.inference_mode():
@@ -93,6 +95,16 @@ class TorchScriptBackend:
         return [o.numpy() for o in outs]
 
 
+def _load_graph(load, path: Path):
+    """``load(str(path))``; a file the engine cannot read (truncated, another format) is a
+    :class:`~.runtime.ModelFolderError` naming it."""
+    try:
+        return load(str(path))
+    except Exception as e:  # noqa: BLE001  (ONNX Runtime's InvalidProtobuf / Fail derive from Exception only)
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise folder_error(path, f"the engine cannot read this graph ({first[:200]})") from e
+
+
 def load_backend(folder: str | Path, spec: dict, providers: Sequence[str] | None = None,
                  threads: int | None = None):
     """The backend for ``spec["format"]`` (``onnx`` or ``torchscript``)."""
@@ -101,4 +113,4 @@ def load_backend(folder: str | Path, spec: dict, providers: Sequence[str] | None
         return OnnxBackend(folder, spec, providers, threads)
     if spec["format"] == "torchscript":
         return TorchScriptBackend(folder, spec, threads)
-    raise ValueError(f"{folder / 'runtime.json'}: unknown format {spec['format']!r} (onnx or torchscript)")
+    raise folder_error(folder / "runtime.json", f"unknown format {spec['format']!r} (onnx or torchscript)")

@@ -6,7 +6,12 @@ patterns: ``python -m hyp2former_eval --anomaly-maps DIR/anomaly``), with ``--sm
 NAME`` the same maps as a SegmentMeIfYouCan submission (``DIR/anomaly_p/NAME/DATASET/<frame>.hdf5``,
 :mod:`.smiyc`; needs h5py) and, with ``--draw``, overlays (``drawn/``). A folder is read with its
 subfolders under ``--recursive`` (Lost&Found's ``leftImg8bit/test/<scene>/``). Needs NumPy, OpenCV
-and the export's engine only."""
+and the export's engine only.
+
+``--gt-json GT.json`` (the dataset's panoptic JSON) writes each image under the dataset's own image
+id, matched by file name with each family's naming rule (:mod:`.image_ids`), so that
+``python -m hyp2former_eval`` and ``tools/results_page.py`` score the predictions against that
+ground truth; without it, an image's id is its file stem."""
 
 from __future__ import annotations
 
@@ -20,7 +25,10 @@ import numpy as np
 from hyp2former_eval.command import command_parser, run_command
 from hyp2former_eval.drawing import draw_segments
 from hyp2former_eval.files import write_anomaly_png
+from hyp2former_eval.user_errors import CommandError
 
+from .errors import ModelFolderError
+from .image_ids import ImageIdError, match_image_ids
 from .predictions import PredictionWriter
 from .runtime import PanopticRuntime
 from .smiyc import frame_id, submission_path, write_frame
@@ -42,6 +50,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--threads", type=int, default=None, help="intra-op threads (default: the engine's)")
     ap.add_argument("--providers", nargs="*", default=None,
                     help="ONNX Runtime execution providers, in order (default: CPUExecutionProvider)")
+    ap.add_argument("--gt-json", metavar="JSON",
+                    help="the dataset's panoptic JSON: write its image ids (matched by file name), so that the "
+                         "predictions score against it; default: each image's file stem")
     ap.add_argument("--recursive", action="store_true", help="a folder's images in its subfolders too")
     ap.add_argument("--smiyc", metavar="DATASET",
                     help="also write a SegmentMeIfYouCan submission for this benchmark dataset name "
@@ -70,7 +81,18 @@ def _main(args: argparse.Namespace) -> int:
     if missing:
         print(f"error: no such image file(s): {missing}", file=sys.stderr)
         return 2
-    runtime = PanopticRuntime(args.model, providers=args.providers, threads=args.threads)
+    gt_images: dict[str, dict] = {}
+    if args.gt_json:
+        try:
+            gt_images = match_image_ids(files, args.gt_json)
+        except ImageIdError as e:
+            raise CommandError(str(e)) from e
+    try:
+        runtime = PanopticRuntime(args.model, providers=args.providers, threads=args.threads)
+    except ModelFolderError as e:
+        if args.debug:
+            raise
+        raise CommandError(str(e)) from e
     out = Path(args.output)
     if args.smiyc:
         if "anomaly" not in runtime.spec["postprocess_outputs"]:
@@ -93,8 +115,14 @@ def _main(args: argparse.Namespace) -> int:
         if image is None:
             print(f"error: {path} is not an image OpenCV can read", file=sys.stderr)
             return 2
+        entry = gt_images.get(str(path))
+        if entry is not None and {"height", "width"} <= set(entry) and \
+                image.shape[:2] != (int(entry["height"]), int(entry["width"])):
+            raise CommandError(f"{path} is {image.shape[1]}x{image.shape[0]}, image {entry['id']!r} of --gt-json "
+                               f"{args.gt_json} {entry['width']}x{entry['height']}: not the dataset's image")
         result = runtime(image)
-        writer.add(path.stem, str(path), result["panoptic_seg"], result["segments_info"])
+        image_id = path.stem if entry is None else entry["id"]
+        writer.add(image_id, str(path), result["panoptic_seg"], result["segments_info"])
         if "anomaly_map" in result:
             write_anomaly_png(out / "anomaly" / f"{path.stem}.png", result["anomaly_map"])
             if args.smiyc:

@@ -14,25 +14,42 @@ from pathlib import Path
 import numpy as np
 
 from .backends import load_backend
+from .errors import ModelFolderError, folder_error
 from .preprocess import Prepared, prepare
 from .segments import segments_info
 
-__all__ = ["PanopticRuntime", "SPEC_VERSION", "load_spec"]
+__all__ = ["ModelFolderError", "PanopticRuntime", "SPEC_VERSION", "load_spec"]
 
 SPEC_VERSION = 1
-
-
 def load_spec(folder: str | Path) -> dict:
-    """``folder/runtime.json``, checked for the fields the runtime reads."""
+    """``folder/runtime.json``, checked for the fields the runtime reads.
+
+    Raises:
+        ModelFolderError: no such folder or file, not valid JSON, another spec version or a
+            field missing.
+    """
     path = Path(folder) / "runtime.json"
+    if not Path(folder).is_dir():
+        raise folder_error(Path(folder), "no such export folder")
     if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: give the folder that tools/export_model.py wrote")
-    spec = json.loads(path.read_text())
+        raise folder_error(path, "not found (give the folder that tools/export_model.py wrote)")
+    try:
+        spec = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise folder_error(path, f"not valid JSON ({e})") from e
+    if not isinstance(spec, dict):
+        raise folder_error(path, f"the top level is a {type(spec).__name__}, not an object")
     if spec.get("spec_version") != SPEC_VERSION:
-        raise ValueError(f"{path}: spec_version {spec.get('spec_version')!r}, this runtime reads {SPEC_VERSION}")
+        raise folder_error(path, f"spec_version {spec.get('spec_version')!r}, this runtime reads {SPEC_VERSION}")
     for key in ("format", "files", "input", "classes", "postprocess_outputs"):
         if key not in spec:
-            raise ValueError(f"{path}: missing field {key!r}")
+            raise folder_error(path, f"missing field {key!r}")
+    files = spec["files"]
+    for key in ("network", "postprocess"):
+        if not isinstance(files, dict) or not isinstance(files.get(key), str):
+            raise folder_error(path, f"'files' names no {key} graph")
+        if not (Path(folder) / files[key]).is_file():
+            raise folder_error(Path(folder) / files[key], f"the {key} graph that runtime.json names does not exist")
     return spec
 
 

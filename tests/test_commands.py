@@ -135,3 +135,75 @@ def test_the_runtime_command_takes_the_tools_thread_policy(preset):
     code = "import os, hyp2former_runtime.__main__; print(os.environ['OMP_WAIT_POLICY'])"
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, check=True)
     assert r.stdout.strip() == (preset or "PASSIVE")
+
+
+def _export_folder(root, case: str):
+    """An export folder broken one way: ``no_spec``, ``bad_spec`` (not JSON), ``truncated``
+    (``network.onnx`` cut short), ``no_postprocess`` (the graph runtime.json names is absent)."""
+    import json
+
+    root.mkdir()
+    if case == "no_spec":
+        return root, "runtime.json"
+    if case == "bad_spec":
+        (root / "runtime.json").write_text('{"spec_version": 1, "format": ')
+        return root, "runtime.json"
+    spec = {"spec_version": 1, "format": "onnx",
+            "files": {"network": "network.onnx", "postprocess": "postprocess.onnx"}, "input": {},
+            "classes": [], "postprocess_outputs": []}
+    (root / "runtime.json").write_text(json.dumps(spec))
+    (root / "network.onnx").write_bytes(b"\x08\x07\x12\x04onnx" + b"\x00" * 7)  # a protobuf cut short
+    if case == "truncated":
+        (root / "postprocess.onnx").write_bytes(b"\x08\x07")
+        return root, "network.onnx"
+    return root, "postprocess.onnx"
+
+
+@pytest.mark.parametrize("case", ["no_spec", "bad_spec", "truncated", "no_postprocess"])
+def test_the_runtime_names_the_broken_file_of_an_export_folder(case, tmp_path):
+    """``python -m hyp2former_runtime`` on a broken export folder: one ``error:`` line naming the
+    file and the export command, exit status 2; ``--debug`` gives the traceback."""
+    folder, name = _export_folder(tmp_path / "export", case)
+    image = tmp_path / "x.png"
+    import cv2
+    import numpy as np
+
+    cv2.imwrite(str(image), np.zeros((8, 8, 3), np.uint8))
+    cmd = [sys.executable, "-m", "hyp2former_runtime", str(folder), str(image), "--output", str(tmp_path / "out")]
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: "), (case, r.returncode, r.stderr)
+    assert name in lines[0] and "tools/export_model.py" in lines[0], lines
+    dbg = subprocess.run(cmd + ["--debug"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert dbg.returncode != 0 and "Traceback" in dbg.stderr
+
+
+CONFIG = str(REPO / "configs" / "shapes_ow" / "hyp2former_mnv2.yaml")
+# Every command that takes a config: its arguments before the config's overrides, and how it takes them.
+CONFIG_COMMANDS = {
+    "tools/train_net.py": (["--eval-only"], []),
+    "tools/demo.py": (["--input", "x.png", "--output", "out"], ["--opts"]),
+    "tools/export_model.py": (["--output", "out"], ["--opts"]),
+    "tools/diagnose_mining.py": (["--output", "out"], ["--opts"]),
+}
+
+
+@pytest.mark.parametrize("case", ["zoo_typo", "missing_weights"])
+@pytest.mark.parametrize("cmd", sorted(CONFIG_COMMANDS))
+def test_a_misspelt_zoo_name_or_missing_weights_is_one_line_before_anything_is_built(cmd, case, tmp_path):
+    """``--config-file zoo://shapes_ow/nope`` names the zoo's models; ``MODEL.WEIGHTS missing.pth``
+    names the path and the key: one ``error:`` line, exit status 2, no config printed."""
+    before, opts_flag = CONFIG_COMMANDS[cmd]
+    if case == "zoo_typo":
+        args = ["--config-file", "zoo://shapes_ow/nope", *before]
+    else:
+        args = ["--config-file", CONFIG, *before, *opts_flag, "MODEL.WEIGHTS", "missing.pth"]
+    r = subprocess.run([sys.executable, "-W", "ignore", str(REPO / cmd), *args], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: "), (cmd, r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr and len(r.stdout.splitlines()) < 5, r.stdout[-2000:]
+    if case == "zoo_typo":
+        assert "zoo://shapes_ow/nope" in lines[0] and "shapes_ow/hyp2former_mnv2" in lines[0], lines
+    else:
+        assert "missing.pth" in lines[0] and "MODEL.WEIGHTS" in lines[0], lines

@@ -530,6 +530,21 @@ def test_registration_reads_held_out_categories_and_the_datas_unknown_id(fruit_r
                                     unknown_classes=["kiwi"], categories=base / "annotations/panoptic_val_open.json")
 
 
+def test_a_pre_split_training_json_without_categories_names_the_key_and_the_open_json(fruit_root, tmp_path):
+    """The training JSON of pre-split data lacks the held-out class the hierarchy marks: the
+    message names the missing ``categories:`` key and the open JSON to point it at."""
+    base = fruit_root / "stall"
+    h = tmp_path / "h3.yaml"
+    assert _tool("make_hierarchy").main(["--categories", str(base / "annotations/panoptic_val_open.json"),
+                                         "--levels", "3", "--output", str(h)]) == 0
+    with pytest.raises(HierarchyError) as e:
+        register_openworld_panoptic(_fresh("t_stall_nocats"), base / "images/train", base / "panoptic/train",
+                                    base / "annotations/panoptic_train.json", hierarchy=str(h))
+    msg = str(e.value)
+    assert f"'{UNKNOWN}'" in msg and "'categories:'" in msg and "held_out_categories" in msg and "val_open" in msg
+    assert "panoptic_train.json" in msg and "\n" not in msg
+
+
 @pytest.mark.parametrize("held,needle", [
     ([{"id": "5", "name": "plum"}], "held_out_categories[0] is"),
     ([{"id": 1, "name": "plum"}], "names id 1 'plum', its categories 'apple'"),

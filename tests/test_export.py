@@ -5,6 +5,9 @@ torch, and the NumPy resize against Pillow's. Each comparison has a negative con
 from __future__ import annotations
 
 import json
+import os
+import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -28,7 +31,7 @@ from hyp2former.export import export_model
 from hyp2former.export.exporter import OPSET
 from hyp2former.export.modules import ExportableNetwork
 from hyp2former.export.verify import runtime_predictions
-from hyp2former.model_zoo.regression import open_world_gt, subset_dataset
+from hyp2former.model_zoo.regression import open_world_gt, stored_reports, subset_dataset
 from hyp2former_runtime import PanopticRuntime, resize_bilinear, shortest_edge_size
 from hyp2former_runtime.backends import load_backend
 
@@ -166,11 +169,91 @@ def test_bfloat16_network_exports_to_torchscript_with_its_casts(tiny_root, tmp_p
 
 # ---------------------------------------------------------------- the zoo models, end to end
 
+DEPLOY_DOC = REPO / "docs" / "DEPLOY.md"
+DOC_MODEL = "shapes_ow/hyp2former_mnv2"  # the model docs/DEPLOY.md exports
+
+
 @pytest.fixture(scope="module")
-def zoo_exports(tmp_path_factory):
-    """Both zoo models exported once to ONNX with the documented command."""
-    out = {}
+def deploy_doc(tmp_path_factory) -> Path:
+    """Every ``bash`` block of docs/DEPLOY.md, in order, in one shell, from a folder laid out as
+    the repository root (its tools, configs and .venv), with ``$DETECTRON2_DATASETS/shapes_ow``
+    holding the first 32 ``val_open`` images (byte-identical to the full split's) and
+    ``IMG_OR_FOLDER`` a folder of three images. Returns the folder."""
+    work = tmp_path_factory.mktemp("deploy_user")
+    for part in ("tools", "configs"):
+        (work / part).symlink_to(REPO / part)
+    (work / ".venv").symlink_to(Path(sys.executable).parent.parent)
+    meta = MetadataCatalog.get(subset_dataset("val_open"))
+    DatasetCatalog.get(subset_dataset("val_open"))  # generated on first use
+    data = work / "data" / "shapes_ow"
+    for src, dst in ((meta.image_root, "images/val_open"), (meta.panoptic_root, "panoptic/val_open")):
+        shutil.copytree(src, data / dst)
+    (data / "annotations").mkdir()
+    shutil.copy(meta.panoptic_json, data / "annotations" / "panoptic_val_open.json")
+    images = work / "some_images"
+    images.mkdir()
+    for f in sorted(Path(meta.image_root).glob("*.png"))[:3]:
+        shutil.copy(f, images)
+    blocks = re.findall(r"^```bash\n(.*?)^```", DEPLOY_DOC.read_text(), flags=re.S | re.M)
+    assert len(blocks) >= 2, "docs/DEPLOY.md lost its commands"
+    script = "".join(blocks).replace("IMG_OR_FOLDER", str(images))
+    env = dict(os.environ, DETECTRON2_DATASETS=str(work / "data"),
+               PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    r = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=work, env=env, capture_output=True,
+                       text=True, timeout=1200)
+    assert r.returncode == 0, f"docs/DEPLOY.md's commands failed:\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}"
+    return work
+
+
+def test_the_documented_deploy_chain_scores_the_runtime_as_the_eager_model(deploy_doc):
+    """docs/DEPLOY.md as written: export, the runtime with the dataset's image ids, the evaluator
+    and the page. The evaluator's PQ totals equal the eager model's report on the same 32 images
+    (stored beside the zoo weights, ``regression.json``) within the export's 1e-3."""
+    out = deploy_doc / "out"
+    assert len(list((out / "panoptic").glob("*.png"))) == 3 and len(list((out / "drawn").glob("*.png"))) == 3
+    preds = json.loads((out / "val_open" / "predictions.json").read_text())["annotations"]
+    gt = json.loads((deploy_doc / "data/shapes_ow/annotations/panoptic_val_open.json").read_text())
+    by_file = {Path(i["file_name"]).stem: i["id"] for i in gt["images"]}
+    assert sorted(a["image_id"] for a in preds) == sorted(by_file.values())  # the dataset's ids, all of them
+    assert all(a["image_id"] == by_file[Path(a["file_name"]).stem] for a in preds)
+    report = json.loads((out / "val_open" / "report.json").read_text())["percent"]
+    cfg = model_zoo.get_config(DOC_MODEL)
+    stored = stored_reports(DOC_MODEL)["reports"][
+        f"val_open/{cfg.MODEL.HYP2FORMER.MINING.MODE}"]
+    assert stored["images"] == len(preds) == 32
+    keys = [k for k in ("PQ_all", "PQ_known", "PQ_known_th", "PQ_known_st", "PQ_unk") if k in stored["percent"]]
+    assert "PQ_unk" in keys
+    for k in keys:
+        assert report[k] == pytest.approx(stored["percent"][k], abs=1e-3), k
+    page = json.loads((out / "val_open" / "page" / "page.json").read_text())
+    assert len(page["rows"]) == 32 and (out / "val_open" / "page" / "index.html").is_file()
+
+
+def test_predictions_named_by_file_stem_are_refused_with_the_option_that_fixes_them(deploy_doc, tmp_path):
+    """The runtime without --gt-json names images by file stem: the evaluator does not pair them
+    with the GT's images by name, it says what happened and names --gt-json."""
+    from hyp2former_eval.files import PanopticFilesError, score_files
+
+    out = deploy_doc / "out" / "val_open"
+    data = json.loads((out / "predictions.json").read_text())
+    for a in data["annotations"]:
+        a["image_id"] = Path(a["file_name"]).stem
+    stems = tmp_path / "stems.json"
+    stems.write_text(json.dumps(data))
+    gt = deploy_doc / "data/shapes_ow/annotations/panoptic_val_open.json"
+    with pytest.raises(PanopticFilesError) as e:
+        score_files(gt, deploy_doc / "data/shapes_ow/panoptic/val_open", stems, out / "panoptic", workers=0)
+    assert "--gt-json" in str(e.value) and "name GT images by file" in str(e.value)
+
+
+@pytest.fixture(scope="module")
+def zoo_exports(deploy_doc, tmp_path_factory):
+    """Both zoo models exported once to ONNX with the documented command (the one docs/DEPLOY.md
+    exports, by its own block)."""
+    out = {DOC_MODEL: deploy_doc / "output" / "export" / "hyp2former_mnv2"}
     for name in MODELS:
+        if name in out:
+            continue
         folder = tmp_path_factory.mktemp(name.replace("/", "_"))
         r = subprocess.run([sys.executable, "-W", "ignore", "tools/export_model.py", "--config-file", f"zoo://{name}",
                             "--format", "onnx", "--output", str(folder), "--sizes", *ZOO_SIZES], cwd=REPO,
@@ -314,8 +397,13 @@ else:
 from hyp2former_runtime.__main__ import main
 raise SystemExit(main({[str(zoo_exports[name]), *files, "--output", str(tmp_path / "rt"), "--draw"]!r}))
 """
+    # what docs/DEPLOY.md says the command needs: the two folders (and NumPy, OpenCV, ONNX Runtime)
+    alone = tmp_path / "deploy_path"
+    alone.mkdir()
+    for pkg in ("hyp2former_runtime", "hyp2former_eval"):
+        shutil.copytree(REPO / pkg, alone / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     r = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=600,
-                       env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+                       env={"PYTHONPATH": str(alone), "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     preds = json.loads((tmp_path / "rt" / "predictions.json").read_text())["annotations"]
     assert len(preds) == 4 and len(list((tmp_path / "rt" / "drawn").glob("*.png"))) == 4
@@ -335,7 +423,7 @@ from hyp2former_runtime import PanopticRuntime
 PanopticRuntime({str(zoo_exports[name])!r})
 """
     r = subprocess.run([sys.executable, "-c", blocked], cwd=tmp_path, capture_output=True, text=True, timeout=300,
-                       env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+                       env={"PYTHONPATH": str(alone), "PATH": "/usr/bin:/bin"})
     assert r.returncode != 0 and "pip install onnxruntime" in r.stderr
 
 

@@ -34,6 +34,7 @@ from ..config import add_hyp2former_config, config_file_path, merge_into
 from ..data.core.catalog_check import require_registered
 from ..data.core.description import register_datasets_from_cfg
 from ..model_zoo import load_checkpoint
+from ..model_zoo.paths import check_config_file, check_weights
 from .launch import launch
 from .trainer import Trainer
 
@@ -43,8 +44,11 @@ __all__ = ["main", "parse_args", "parser", "setup"]
 def setup(args):
     """The frozen config of ``args`` (``--config-file``, a path or ``zoo://NAME``, then the opts)."""
     args.config_file = config_file_path(args.config_file)  # zoo://NAME -> zoo://NAME/config.yaml
+    check_config_file(args.config_file)
     cfg = add_hyp2former_config(get_cfg())
     merge_into(cfg, args.config_file, args.opts)
+    if args.eval_only or not args.resume:  # a resumed run starts from its own last checkpoint
+        check_weights(cfg.MODEL.WEIGHTS)
     register_datasets_from_cfg(cfg, config_file_path(args.config_file) if args.config_file else None)
     cfg.freeze()
     for key in ("TRAIN", "TEST"):  # before anything is built: a misspelt name, with the closest ones

@@ -18,7 +18,7 @@ from iopath.common.file_io import PathHandler
 
 from ..user_errors import MissingInputError
 
-__all__ = ["PREFIX", "ZooPathHandler", "register_zoo_handler", "resolve"]
+__all__ = ["PREFIX", "ZooPathHandler", "check_config_file", "check_weights", "register_zoo_handler", "resolve"]
 
 PREFIX = "zoo://"
 ROOT = Path(__file__).resolve().parent / "checkpoints"
@@ -58,6 +58,32 @@ def resolve(uri: str) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"{uri}: the zoo model has no file {path.name} ({path})")
     return path
+
+
+def check_config_file(path: str) -> None:
+    """A ``zoo://NAME/config.yaml`` that names no zoo model is an error listing the zoo's names
+    (before detectron2's ``Config file ... does not exist!`` assertion); other paths pass."""
+    if path.startswith(PREFIX):
+        resolve(path)
+
+
+def check_weights(weights: str) -> None:
+    """``MODEL.WEIGHTS`` names something that exists: a local file, a ``zoo://`` model, or a
+    remote path detectron2 fetches (``detectron2://``, ``https://``); ``""`` is random weights.
+
+    Raises:
+        MissingInputError: a local file or zoo model that does not exist (the message names the
+            path and the key), before any model is built.
+    """
+    weights = str(weights or "")
+    if weights.startswith(PREFIX):
+        try:
+            resolve(weights)
+        except FileNotFoundError as e:
+            raise MissingInputError(f"MODEL.WEIGHTS {e}") from e
+    elif weights and "://" not in weights and not Path(weights).is_file():
+        raise MissingInputError(f"MODEL.WEIGHTS {weights} does not exist (looked in {Path.cwd()}); set MODEL.WEIGHTS "
+                                "to a checkpoint file, zoo://NAME, or '' for random weights")
 
 
 class ZooPathHandler(PathHandler):

@@ -13,7 +13,7 @@ from ..config import add_hyp2former_config, config_file_path, merge_into
 from ..data.core.description import register_datasets_from_cfg
 from ..user_errors import UserInputError
 from .paths import PREFIX as URI
-from .paths import WEIGHTS_FILE, list_models, register_zoo_handler, resolve
+from .paths import WEIGHTS_FILE, check_config_file, check_weights, list_models, register_zoo_handler, resolve
 from .paths import folder as _folder
 
 __all__ = ["ZOO_MODELS", "ZooModelNotFoundError", "get", "get_checkpoint_path", "get_checkpoint_url", "get_config",
@@ -73,11 +73,16 @@ def load_config(config_file: str, opts: list[str] | None = None):
     Raises:
         UnknownConfigKeyError: a key in the file or ``opts`` does not exist; the message
             says to call ``add_hyp2former_config`` when building the cfg by hand.
+        MissingInputError: a ``zoo://`` name the zoo lacks (the message lists its names), or a
+            ``MODEL.WEIGHTS`` file that does not exist.
     """
     from detectron2.config import get_cfg
 
+    if config_file:
+        check_config_file(config_file_path(config_file))
     cfg = add_hyp2former_config(get_cfg())
     merge_into(cfg, config_file, opts or [])
+    check_weights(cfg.MODEL.WEIGHTS)
     register_datasets_from_cfg(cfg, config_file_path(config_file) if config_file else None)
     return cfg
 

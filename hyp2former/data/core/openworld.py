@@ -174,7 +174,16 @@ def register_openworld_panoptic(
     # the file is named for what it is: the categories the registration was given, or the dataset's JSON
     cats, held = (_categories_from(files.panoptic_json, f"dataset '{name}': its panoptic JSON (no categories given)")
                   if categories is None else _categories_from(categories, f"dataset '{name}': the categories file"))
-    meta = openworld_metadata(cats, hierarchy, unknown_classes, unknown_category, name, held_out=held)
+    try:
+        meta = openworld_metadata(cats, hierarchy, unknown_classes, unknown_category, name, held_out=held)
+    except HierarchyError as e:
+        if categories is not None or "held-out marker(s)" not in str(e):
+            raise
+        # the commonest cause: data that comes already split, its description without `categories:`
+        raise HierarchyError(
+            f"{e}; the categories were read from the dataset's own JSON {files.panoptic_json}, which does not list "
+            "the held-out classes: set 'categories:' in the dataset description (categories= in Python) to the open "
+            "JSON whose held_out_categories names them (e.g. the val_open JSON)") from None
     meta.update(metadata or {})
     if split_role:
         meta["split_role"] = split_role
