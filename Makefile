@@ -24,8 +24,10 @@ paper-tables: setup  ## the paper's ablations on shapes_ow v2 (resumable; days o
 lint: setup
 	$(VENV)/bin/ruff check .
 
+# Files run in parallel on every core (pytest-xdist; a file stays on one worker, so its shared
+# fixtures are built once); the 20 slowest tests are listed at the end (docs/BENCHMARKS.md, "The test suite").
 test: setup lint  ## ruff + the whole pytest suite (CPU)
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n auto --dist loadfile --durations=20 tests
 
 bench: setup  ## benchmarks (tables on stdout, JSON in output/bench/)
 	$(PY) -W ignore benchmarks/bench_train_step.py --json output/bench/train_step.json

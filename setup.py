@@ -53,7 +53,8 @@ setup(
         "PyYAML",
     ],
     extras_require={
-        "test": ["pytest", "hypothesis", "ruff", "geoopt", "scikit-image", "hotcoco", "scikit-learn", "selenium"],
+        "test": ["pytest", "pytest-xdist", "hypothesis", "ruff", "geoopt", "scikit-image", "hotcoco", "scikit-learn",
+                 "selenium"],
         "cityscapes": ["cityscapesscripts"],
         # benchmarks/bench_inference_hf.py: the Hugging Face Mask2Former it is compared with
         "bench": ["transformers>=4.40,<5"],

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(REPO), str(REPO / "tests")]
+sys.path.insert(0, str(REPO))
 
 from hyp2former_eval.command import thread_policy  # noqa: E402
 
@@ -38,13 +38,12 @@ from hyp2former.experiments.zoo_report import BASELINE, HYP2FORMER, OPEN, result
 
 def open_in_browser(page: Path, reps: int) -> list[float] | None:
     """Seconds from navigation until the page says it is rendered (Selenium + Debian's Chromium)."""
+    from hyp2former_eval.page_browser import BrowserMissing, headless_chromium
+
     try:
-        from test_results_page import CHROMEDRIVER, CHROMIUM, _browser
-    except ImportError:
+        driver = headless_chromium()
+    except BrowserMissing:
         return None
-    if not (CHROMIUM.is_file() and CHROMEDRIVER.is_file()):
-        return None
-    driver = _browser()
     try:
         times = []
         for _ in range(reps):

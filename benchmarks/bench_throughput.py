@@ -37,10 +37,13 @@ def _train_case(root: Path, out: Path, iters: int, processes: int, threads: int)
 import resource, sys, time
 sys.argv = ["train_worker.py", {str(root)!r}, {str(out)!r}, {str(iters)!r}, "--processes", "{processes}",
             "MODEL.MASK_FORMER.NUM_OBJECT_QUERIES", "20", "SOLVER.IMS_PER_BATCH", "8", "INPUT.IMAGE_SIZE", "64"]
-sys.path.insert(0, {str(REPO / 'tests')!r})
-import train_worker
+import runpy
 t = time.perf_counter()
-train_worker.main(sys.argv[1:])
+try:
+    runpy.run_path({str(REPO / 'tests' / 'train_worker.py')!r}, run_name="__main__")  # the script, as a command
+except SystemExit as e:
+    if e.code:
+        raise
 print("SECONDS", time.perf_counter() - t)
 r = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 print("MAXRSS_KB", r)
@@ -92,9 +95,7 @@ def main() -> int:
     from detectron2.data import DatasetCatalog
 
     from hyp2former.data import register_shapes_ow
-
-    sys.path.insert(0, str(REPO / "tests"))
-    from conftest import TINY_PREFIX, TINY_SPEC  # the copy tests/train_worker.py trains on
+    from hyp2former.testing import TINY_PREFIX, TINY_SPEC  # the copy tests/train_worker.py trains on
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "data"

@@ -62,9 +62,8 @@ def amp_training(device: str, iters: int, dry: bool) -> dict:
             "TEST.EVAL_PERIOD", "0", "SOLVER.CHECKPOINT_PERIOD", str(10 ** 9), "DATALOADER.NUM_WORKERS", "2",
             "OUTPUT_DIR", str(REPO / "output" / "gpu_check" / "train")]
     if dry:
-        sys.path.insert(0, str(REPO / "tests"))
-        from conftest import TINY_PREFIX, TINY_SPEC, tiny_opts
         from hyp2former.data import register_shapes_ow
+        from hyp2former.testing import TINY_PREFIX, TINY_SPEC, tiny_opts
 
         register_shapes_ow(TINY_PREFIX, root=REPO / "output" / "gpu_check" / "tiny_data", spec=TINY_SPEC)
         opts = tiny_opts() + opts

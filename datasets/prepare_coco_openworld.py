@@ -6,6 +6,8 @@ The options: ``--help``; the code: :mod:`hyp2former.data.tools.prepare_coco_cli`
 
 from __future__ import annotations
 
+import hyp2former_eval.early_help  # noqa: F401  (next: --help answered without loading torch)
+
 import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
 
 from hyp2former.data.tools.prepare_coco_cli import main

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -34,11 +35,12 @@ import numpy as np
 from hyp2former_eval.command import command_parser, run_command
 from hyp2former_eval.files import write_anomaly_png
 
-from .data.dataset_mappers.dataset_mapper import read_image_checked
-from .data.dataset_mappers.panoptic_codec import id2rgb
-from .model_zoo import load_config
-from .predictor import Predictor, class_name, draw_anomaly, draw_panoptic
 from .user_errors import MissingInputError
+
+# The model's modules (torch, detectron2) are imported by the functions that run it, so that the
+# command's --help answers at once (hyp2former_eval.early_help).
+if TYPE_CHECKING:
+    from .predictor import Predictor
 
 IMAGE_EXTS = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 
@@ -61,6 +63,8 @@ def list_inputs(inputs: list[str]) -> list[Path]:
 def predict(predictor: Predictor, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[dict], np.ndarray | None]:
     """``image`` ``[H, W, 3]`` in the config's format -> (overlay RGB, segment ids ``[H, W]``,
     segment entries, the anomaly map ``[H, W]`` or ``None`` when the model gives none)."""
+    from .predictor import class_name, draw_panoptic
+
     cfg = predictor.cfg
     out = predictor(image)
     pan, segments = out["panoptic_seg"]
@@ -77,6 +81,10 @@ def predict(predictor: Predictor, image: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def run(predictor: Predictor, path: Path, out_dir: Path) -> dict:
+    from .data.dataset_mappers.dataset_mapper import read_image_checked
+    from .data.dataset_mappers.panoptic_codec import id2rgb
+    from .predictor import draw_anomaly
+
     image = read_image_checked(str(path), predictor.cfg.INPUT.FORMAT)
     overlay, pan, info, amap = predict(predictor, image)
     stem = path.stem
@@ -140,6 +148,9 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from .model_zoo import load_config
+    from .predictor import Predictor
+
     if args.confidence_threshold is not None and not 0.0 <= args.confidence_threshold <= 1.0:
         parser().error(f"--confidence-threshold must be in [0, 1], got {args.confidence_threshold}")
     opts = list(args.opts)

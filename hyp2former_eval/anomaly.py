@@ -26,14 +26,19 @@ it as the public benchmark code does (``SegmentMeIfYouCan/road-anomaly-benchmark
   (``anomaly_p > thresh_p``) with void pixels removed, its 8-connected components under
   ``min_pred`` pixels dropped; both are then restricted to the region of interest. For a ground
   truth component ``k`` and the predicted components ``K̂`` that meet it, sIoU = ``|k ∩ K̂| /
-  (|K̂| + |k| - |k ∩ K̂| - |K̂ ∩ other GT components|)``; a predicted component is scored by the
-  same rule with the roles swapped (the benchmark's ``sIoU_pred``, its leaderboard's PPV
-  column). At each sIoU threshold ``t`` of 0.25, 0.30, ..., 0.75: TP = ground-truth components
-  with sIoU >= t, FN = the others, FP = predicted components with sIoU_pred < t, summed over the
-  frames; F1(t) = 2 TP / (2 TP + FN + FP); mean F1 is the average over the 11 thresholds, and
-  the mean sIoU / PPV pool every component of every frame. Size filters (``MetricSegment.configs``):
-  ``SegEval-ObstacleTrack`` 50 / 10 pixels (:data:`OBSTACLE_TRACK`, Lost&Found's and
-  RoadObstacle's), ``SegEval-AnomalyTrack`` 500 / 100 (:data:`ANOMALY_TRACK`).
+  (|K̂| + |k| - |k ∩ K̂| - |K̂ ∩ other GT components|)``. A predicted component ``p`` is scored
+  by its **precision**, the share of its pixels that lie on ground-truth components
+  (``segment_metrics``: ``prec_pred = intersection / |p|``), and FP = predicted components with
+  precision < ``t`` (``fp = count_nonzero(prec_pred < t)``, since the benchmark's commit "use
+  precision for determine false positive components"; before it, the same rule as the ground
+  truth's with the roles swapped, ``sIoU_pred``, which we keep as the extra column
+  ``sIoU_pred``). At each sIoU threshold ``t`` of 0.25, 0.30, ..., 0.75: TP = ground-truth
+  components with sIoU >= t, FN = the others, FP as above, summed over the frames; F1(t) = 2 TP
+  / (2 TP + FN + FP); mean F1 is the average over the 11 thresholds (``MetricSegment.aggregate``).
+  The mean sIoU pools every ground-truth component of every frame, and PPV, the leaderboard's
+  column (``fields_for_table``: ``prec_pred``), every predicted component's precision. Size
+  filters (``MetricSegment.configs``): ``SegEval-ObstacleTrack`` 50 / 10 pixels
+  (:data:`OBSTACLE_TRACK`, Lost&Found's and RoadObstacle's), ``SegEval-AnomalyTrack`` 500 / 100 (:data:`ANOMALY_TRACK`).
 * **From segments** (no threshold): an open-set panoptic model already gives instances, so its
   predicted ``unknown`` segments can be scored as the components directly, as the benchmark
   scores a submitted mask (``anomaly_instances_from_mask``: void removed, the ground truth's
@@ -49,17 +54,20 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 
-from .pq import _positions
+from .intervals import percentile_interval
+from .pq import segment_positions
 from .user_errors import UserInputError
 
 __all__ = [
     "ANOMALY_TRACK", "OBSTACLE_TRACK", "RULES", "SIOU_THRESHOLDS", "VOID", "AnomalyAccumulator", "AnomalyInputError",
-    "ComponentRules", "anomaly_labels", "component_sious", "components_from_scores", "components_from_segments",
-    "bin_value", "format_anomaly_table", "ground_truth_components", "pixel_metrics", "quantise",
+    "ComponentRules", "ComponentScores", "anomaly_labels", "component_sious", "components_from_scores",
+    "components_from_segments", "bin_value", "format_anomaly_table", "ground_truth_components", "pixel_metrics",
+    "quantise",
 ]
 
 VOID = 255
@@ -98,7 +106,7 @@ RULES = {r.name: r for r in (OBSTACLE_TRACK, ANOMALY_TRACK)}  # by the benchmark
 def anomaly_labels(gt_ids: np.ndarray, segments: Sequence[dict], unknown_id: int) -> np.ndarray:
     """``[H, W]`` uint8 labels of a panoptic ground truth: 1 on segments whose ``category_id`` is
     ``unknown_id``, 0 on every other listed segment, :data:`VOID` elsewhere (id 0, unlisted ids).
-    One table lookup per pixel (:func:`~.pq._positions`)."""
+    One table lookup per pixel (:func:`~.pq.segment_positions`)."""
     ids = np.asarray(gt_ids)
     keys = np.array(sorted({int(s["id"]) for s in segments}), np.int64)
     if not keys.size:
@@ -106,7 +114,7 @@ def anomaly_labels(gt_ids: np.ndarray, segments: Sequence[dict], unknown_id: int
     table = np.zeros(len(keys) + 1, np.uint8)
     table[0] = VOID
     table[1 + np.searchsorted(keys, [int(s["id"]) for s in segments if s["category_id"] == unknown_id])] = 1
-    return table[_positions(ids.reshape(-1), keys)].reshape(ids.shape)
+    return table[segment_positions(ids.reshape(-1), keys)].reshape(ids.shape)
 
 
 def _check_pair(scores: np.ndarray | None, labels: np.ndarray) -> None:
@@ -228,15 +236,25 @@ def components_from_segments(pred_ids: np.ndarray, unknown_segment_ids: Sequence
     keys = np.array(sorted({int(i) for i in unknown_segment_ids}), np.int64)
     if not keys.size:
         return np.zeros(ids.shape, np.int32)
-    out = _positions(ids.reshape(-1), keys).reshape(ids.shape).astype(np.int32)  # 1..n by id, 0 elsewhere
+    out = segment_positions(ids.reshape(-1), keys).reshape(ids.shape).astype(np.int32)  # 1..n by id, 0 elsewhere
     out[labels == VOID] = 0
     return _components(out > 0) if merge_touching else out
 
 
-def component_sious(gt: np.ndarray, pred: np.ndarray, roi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(sIoU of each ground-truth component ``[G]``, sIoU of each predicted component ``[P]``),
-    both taken inside ``roi`` (module docstring). Labels are component numbers ``0..n`` (0: none);
-    a number with no pixel in the ROI is no component. One ``bincount`` of the label pairs."""
+class ComponentScores(NamedTuple):
+    """One frame's component scores (module docstring): ``siou_gt [G]`` of each ground-truth
+    component, ``siou_pred [P]`` and ``precision [P]`` of each predicted one."""
+
+    siou_gt: np.ndarray
+    siou_pred: np.ndarray
+    precision: np.ndarray
+
+
+def component_sious(gt: np.ndarray, pred: np.ndarray, roi: np.ndarray) -> ComponentScores:
+    """The sIoU of each ground-truth component ``[G]``, and the sIoU and the precision of each
+    predicted component ``[P]``, taken inside ``roi`` (module docstring). Labels are component
+    numbers ``0..n`` (0: none); a number with no pixel in the ROI is no component. One
+    ``bincount`` of the label pairs."""
     ng, np_ = int(gt.max(initial=0)) + 1, int(pred.max(initial=0)) + 1
     code = gt.astype(np.int64) * np_ + pred
     code[~roi] = ng * np_  # outside the ROI: one extra bin, dropped
@@ -254,16 +272,13 @@ def component_sious(gt: np.ndarray, pred: np.ndarray, roi: np.ndarray) -> tuple[
     union_g = meet.T @ size_g[1:]
     adjust_p = meet.T @ (size_g[1:] - c[1:, 0]) - inter_p
     siou_pred = inter_p / (union_g + size_p[1:] - inter_p - adjust_p)
-    return siou_gt, siou_pred
+    return ComponentScores(siou_gt, siou_pred, inter_p / size_p[1:])
 
 
 # ----------------------------------------------------------------------------- the accumulator
 
 
-@dataclass
-class _Frame:
-    siou_gt: np.ndarray
-    siou_pred: np.ndarray
+_Frame = ComponentScores
 
 
 class AnomalyAccumulator:
@@ -392,7 +407,8 @@ class AnomalyAccumulator:
         """Every total under image ``weights [B, N]`` (``None``: each frame once, as ``[1]``):
         pixel ``AUPRC``, ``AUROC``, ``FPR95``, ``best_F1``, ``threshold`` (percent but the
         threshold), and per component source (``map`` at the full set's best-F1 threshold,
-        ``segments``) ``sIoU``, ``PPV``, ``mean_F1``, ``F1_25`` / ``F1_50`` / ``F1_75``."""
+        ``segments``) ``sIoU``, ``PPV`` (mean precision of the predicted components), ``sIoU_pred``,
+        ``mean_F1``, ``F1_25`` / ``F1_50`` / ``F1_75``."""
         n = len(self.image_ids)
         w = np.ones((1, n)) if weights is None else np.asarray(weights, np.float64)
         out: dict[str, np.ndarray] = {}
@@ -417,8 +433,6 @@ class AnomalyAccumulator:
         """``{key: {"value", "low", "high"}}``: each total and its central ``ci`` percentile
         interval over the resamples ``weights [B, N]`` (:func:`~.bootstrap.resample_weights`;
         the same draws as the PQ intervals of the same images, so the two are paired)."""
-        from .bootstrap import percentile_interval  # (bootstrap imports the report, which imports this)
-
         point, boot = self.report(), self.totals(weights)
         out = {}
         for k, v in point.items():
@@ -476,20 +490,21 @@ def _component_totals(frames: list[_Frame | None], w: np.ndarray, source: str) -
     t = np.array(SIOU_THRESHOLDS)
     n = len(frames)
     tp, fn, fp = np.zeros((n, len(t))), np.zeros((n, len(t))), np.zeros((n, len(t)))
-    s_gt, n_gt, s_pr, n_pr = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    s_gt, n_gt, s_pr, s_prec, n_pr = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
     for i, f in enumerate(frames):
         if f is None:
             continue
         tp[i] = (f.siou_gt[:, None] >= t).sum(0)
         fn[i] = (f.siou_gt[:, None] < t).sum(0)
-        fp[i] = (f.siou_pred[:, None] < t).sum(0)
-        s_gt[i], n_gt[i], s_pr[i], n_pr[i] = f.siou_gt.sum(), len(f.siou_gt), f.siou_pred.sum(), len(f.siou_pred)
+        fp[i] = (f.precision[:, None] < t).sum(0)  # the benchmark's rule: a component's precision
+        s_gt[i], n_gt[i] = f.siou_gt.sum(), len(f.siou_gt)
+        s_pr[i], s_prec[i], n_pr[i] = f.siou_pred.sum(), f.precision.sum(), len(f.precision)
     TP, FN, FP = w @ tp, w @ fn, w @ fp  # [B, T]
     denom = 2 * TP + FN + FP
     with np.errstate(invalid="ignore", divide="ignore"):
         f1 = np.where(denom > 0, 2 * TP / np.where(denom > 0, denom, 1), np.nan)
-        out = {f"{source}/sIoU": 100 * (w @ s_gt) / (w @ n_gt), f"{source}/PPV": 100 * (w @ s_pr) / (w @ n_pr),
-               f"{source}/mean_F1": 100 * f1.mean(1)}
+        out = {f"{source}/sIoU": 100 * (w @ s_gt) / (w @ n_gt), f"{source}/PPV": 100 * (w @ s_prec) / (w @ n_pr),
+               f"{source}/sIoU_pred": 100 * (w @ s_pr) / (w @ n_pr), f"{source}/mean_F1": 100 * f1.mean(1)}
     for k, thr in ((25, 0.25), (50, 0.5), (75, 0.75)):
         out[f"{source}/F1_{k}"] = 100 * f1[:, int(np.argmin(np.abs(t - thr)))]
     return out

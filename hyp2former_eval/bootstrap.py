@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .intervals import percentile_interval
 from .report import KINDS, TOTALS, OpenSetAccumulator
 from .user_errors import UserInputError
 
@@ -183,12 +184,6 @@ def totals(stats: ImageStats, weights: np.ndarray | None = None) -> dict[str, np
                 total = np.where(use, per[m], 0.0).sum(1)
                 out[f"{m}_{g}"][start:start + len(w)] = 100 * np.where(count > 0, total / np.maximum(count, 1), 0.0)
     return out
-
-
-def percentile_interval(values: np.ndarray, ci: float) -> tuple[float, float]:
-    """The central ``ci`` percentile interval of resampled ``values``."""
-    lo, hi = np.quantile(values, [(1 - ci) / 2, (1 + ci) / 2])
-    return float(lo), float(hi)
 
 
 def _check(resamples: int, ci: float) -> None:

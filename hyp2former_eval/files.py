@@ -38,8 +38,8 @@ from .bootstrap import Bootstrap
 from .ground_truth import PanopticFilesError, check_ground_truth
 from .report import OpenSetAccumulator, OpenSetSpec
 
-__all__ = ["AnomalyFiles", "PanopticFilesError", "evaluate_files", "read_anomaly_png", "read_id_png", "score_files",
-           "write_anomaly_png"]
+__all__ = ["AnomalyFiles", "PanopticFilesError", "evaluate_files", "load_json", "read_annotations", "read_anomaly_png",
+           "read_id_png", "score_files", "write_anomaly_png"]
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,8 @@ def read_id_png(path: str | os.PathLike) -> np.ndarray:
     return words.view("<u4")[..., 0]
 
 
-def _load_json(path: str | os.PathLike, what: str) -> dict:
+def load_json(path: str | os.PathLike, what: str) -> dict:
+    """A JSON file (``what`` names it in the errors: ``GT``, ``prediction``)."""
     try:
         with open(path) as f:
             return json.load(f)
@@ -126,7 +127,7 @@ def _spec(gt: dict, gt_json: str | os.PathLike, unknown: int | str | None, requi
         raise PanopticFilesError(f"GT JSON {gt_json}: {e}") from e
 
 
-def _annotations(data: object, path: str | os.PathLike, what: str) -> dict:
+def read_annotations(data: object, path: str | os.PathLike, what: str) -> dict:
     """``{image_id: annotation}`` of a COCO panoptic JSON, every field a scorer reads checked."""
     if not isinstance(data, dict):
         raise PanopticFilesError(f"{what} JSON {path}: the top level is a {type(data).__name__}; expected an "
@@ -235,12 +236,12 @@ def score_files(
             images, a GT image without prediction (unless ``subset``), a GT area that disagrees
             with its PNG, or ids inconsistent with a PNG.
     """
-    gt = _load_json(gt_json, "GT")
-    pred = _load_json(pred_json, "prediction")
-    gt_anns = _annotations(gt, gt_json, "GT")
+    gt = load_json(gt_json, "GT")
+    pred = load_json(pred_json, "prediction")
+    gt_anns = read_annotations(gt, gt_json, "GT")
     spec = _spec(gt, gt_json, unknown, require_unknown)
     known_cats = spec.categories
-    preds = _annotations(pred, pred_json, "prediction")
+    preds = read_annotations(pred, pred_json, "prediction")
     stray = sorted(set(preds) - set(gt_anns), key=str)
     if stray:
         raise PanopticFilesError(_stray_message(stray, preds, gt, gt_anns, pred_json, gt_json))

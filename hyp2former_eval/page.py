@@ -22,9 +22,9 @@ from pathlib import Path
 
 from . import jsonio
 from .bootstrap import Bootstrap
-from .files import PanopticFilesError, _annotations, _load_json, score_files
+from .files import PanopticFilesError, load_json, read_annotations, score_files
 from .page_data import page_rows, run_table
-from .page_draw import ImagePictures, Palette, _Visualizer, draw_pictures, resolve_drawer
+from .page_draw import PICTURE_SIZE, D2Drawer, ImagePictures, Palette, draw_pictures, resolve_drawer
 from .page_html import render_page
 from .report import OpenSetAccumulator
 
@@ -79,7 +79,7 @@ def _input_images(gt: dict, folder: str | None, scored: Sequence, subset: bool) 
 
 def _draw_chunk(args: tuple) -> list[dict]:
     items, out_dir, palette, size, drawer = args
-    vis = _Visualizer(palette) if drawer == "detectron2" else None
+    vis = D2Drawer(palette) if drawer == "detectron2" else None
     return [draw_pictures(item, out_dir, palette, size, drawer, vis) for item in items]
 
 
@@ -92,7 +92,7 @@ def _progress(what: str, done: int, total: int, start: float) -> None:
 
 def build_page(gt_json: str, gt_folder: str, runs: Sequence[Run], output: str, images: str | None = None,
                unknown: int | str | None = "unknown", bootstrap: int = 1000, seed: int = 0, ci: float = 0.95,
-               size: int = 384, page_size: int = 25, drawer: str = "auto", workers: int | None = None,
+               size: int = PICTURE_SIZE, page_size: int = 25, drawer: str = "opencv", workers: int | None = None,
                title: str | None = None, scored: dict[str, OpenSetAccumulator] | None = None,
                subset: bool = False) -> dict:
     """Score ``runs`` (one or two) against the GT, draw every image and write the page.
@@ -105,9 +105,9 @@ def build_page(gt_json: str, gt_folder: str, runs: Sequence[Run], output: str, i
             overlays are drawn on grey and the input column is left out.
         unknown: the ``unknown`` category (name or id; ``None``: closed world).
         bootstrap, seed, ci: resamples of the run-level intervals (0: none).
-        size: each picture's longer side, pixels.
+        size: each picture's longer side, pixels (default: the size the page shows).
         page_size: rows per page of the table.
-        drawer: ``auto`` / ``detectron2`` / ``opencv`` (:func:`~.page_draw.resolve_drawer`).
+        drawer: ``opencv`` / ``detectron2`` / ``auto`` (:func:`~.page_draw.resolve_drawer`).
         workers: processes for scoring and drawing (default: all cores).
         scored: accumulators already made for some runs, by name (the evaluator's own run).
         subset: score only the GT images that have a prediction (every run must then predict the
@@ -133,8 +133,8 @@ def build_page(gt_json: str, gt_folder: str, runs: Sequence[Run], output: str, i
         raise PanopticFilesError(f"--size {size} / --page-size {page_size}: a picture needs 16 px or more, a page "
                                  "a row")
     start = time.perf_counter()
-    gt = _load_json(gt_json, "GT")
-    gt_anns = _annotations(gt, gt_json, "GT")
+    gt = load_json(gt_json, "GT")
+    gt_anns = read_annotations(gt, gt_json, "GT")
     if images is not None and not Path(images).is_dir():
         raise PanopticFilesError(f"--images {images} is not a folder (the input images, named as the GT JSON's "
                                  "'images' entries)")
@@ -157,7 +157,7 @@ def build_page(gt_json: str, gt_folder: str, runs: Sequence[Run], output: str, i
     table = run_table(accs, [r.name for r in runs], boot)
     rows = page_rows(accs, {img: gt_anns[img]["file_name"] for img in ids})
 
-    preds = [_annotations(_load_json(r.pred_json, "prediction"), r.pred_json, "prediction") for r in runs]
+    preds = [read_annotations(load_json(r.pred_json, "prediction"), r.pred_json, "prediction") for r in runs]
     notes = [{img: a.notes[i] for i, (img, _, _) in enumerate(a.per_image)} for a in accs]
     items = []
     for i, img in enumerate(ids):

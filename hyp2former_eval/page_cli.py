@@ -2,8 +2,8 @@
 
     python tools/results_page.py --gt-json GT.json --gt-folder GT_PNGS [--images IMAGES] \\
         --run NAME PRED.json PRED_PNGS [--run NAME PRED.json PRED_PNGS] --output DIR \\
-        [--unknown unknown|ID] [--bootstrap 1000 --seed 0 --ci 0.95] [--size 384] \\
-        [--page-size 25] [--drawer auto|detectron2|opencv] [--workers N] [--title TEXT] [--subset]
+        [--unknown unknown|ID] [--bootstrap 1000 --seed 0 --ci 0.95] [--size 256] \\
+        [--page-size 25] [--drawer opencv|detectron2|auto] [--workers N] [--title TEXT] [--subset]
 
 Each run is a prediction set in the COCO panoptic format (dataset category ids), as the runtime
 (``python -m hyp2former_runtime``) and the evaluators write them; the second run is compared
@@ -17,8 +17,9 @@ known and unknown PQ in each run and their difference. Sort by any column (the p
 first), filter by held-out class, false unknowns, claimed unknowns, differing runs or image
 name; the view is kept in the address (``index.html#sort=d_unk&dir=asc``). Rows render a page at
 a time and pictures load as they scroll into view, so a split of thousands of images opens at
-once. Pictures are drawn with detectron2's Visualizer where detectron2 is installed and with the
-runtime's OpenCV drawing otherwise (``--drawer``). Needs NumPy and OpenCV only.
+once. Pictures are drawn with the runtime's OpenCV drawing at the size the page shows them (256 px
+on the longer side), or with detectron2's Visualizer (``--drawer detectron2``, about 12 times
+slower: docs/BENCHMARKS.md, "The results page"). Needs NumPy and OpenCV only.
 
 ``python -m hyp2former_eval ... --page DIR [--page-against NAME PRED.json PRED_PNGS]`` writes the
 same page for the run it evaluates (against another run).
@@ -30,7 +31,7 @@ import argparse
 
 from .command import command_parser, run_command
 from .page import Run, build_page
-from .page_draw import DRAWERS
+from .page_draw import DRAWERS, PICTURE_SIZE
 
 __all__ = ["add_page_options", "main", "parser", "run", "summary_line"]
 
@@ -57,12 +58,14 @@ def add_page_options(ap: argparse.ArgumentParser, prefix: str = "page-") -> None
     """The picture and layout options (the evaluator takes them as ``--page-size`` ...)."""
     ap.add_argument(f"--{prefix}images", dest="page_images", metavar="FOLDER",
                     help="the input images, named as the GT JSON's 'images' (any depth; default: overlays on grey)")
-    ap.add_argument(f"--{prefix}picture-size" if prefix else "--size", dest="page_picture_size", type=int, default=384,
-                    help="each picture's longer side in pixels (default 384)")
+    ap.add_argument(f"--{prefix}picture-size" if prefix else "--size", dest="page_picture_size", type=int,
+                    default=PICTURE_SIZE, help=f"each picture's longer side in pixels (default {PICTURE_SIZE}, the "
+                                               "size the page shows)")
     ap.add_argument(f"--{prefix}rows" if prefix else "--page-size", dest="page_rows", type=int, default=25,
                     help="rows per page of the table (default 25)")
-    ap.add_argument(f"--{prefix}drawer" if prefix else "--drawer", dest="page_drawer", default="auto", choices=DRAWERS,
-                    help="detectron2's Visualizer, OpenCV, or auto: detectron2 where installed (default)")
+    ap.add_argument(f"--{prefix}drawer" if prefix else "--drawer", dest="page_drawer", default="opencv",
+                    choices=DRAWERS, help="OpenCV (default), detectron2's Visualizer, or auto: detectron2 where "
+                                          "installed")
     ap.add_argument(f"--{prefix}title" if prefix else "--title", dest="page_title", help="the page's title")
     if not prefix:
         ap.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")

@@ -2,10 +2,10 @@
 unknowns in red, false unknowns outlined in yellow, claimed unknowns (a GT unknown a predicted
 known segment took) outlined in magenta on the run that claimed it.
 
-Drawn with detectron2's ``Visualizer`` where detectron2 is installed (``drawer="detectron2"``)
-and with the runtime's OpenCV drawing otherwise (``"opencv"``, :mod:`.drawing`); ``"auto"``
-picks the first available. Every picture is scaled so that its longer side is ``size`` pixels
-(segment maps nearest-neighbour) and written as JPEG.
+Drawn with the runtime's OpenCV drawing (``drawer="opencv"``, :mod:`.drawing`, the default) or
+detectron2's ``Visualizer`` (``"detectron2"``); ``"auto"`` picks detectron2 where installed.
+Every picture is scaled so that its longer side is ``size`` pixels (segment maps
+nearest-neighbour) and written as JPEG.
 """
 
 from __future__ import annotations
@@ -21,13 +21,15 @@ from .drawing import UNKNOWN_BGR, category_color, draw_segments, label, outline
 from .files import read_id_png
 from .ground_truth import PanopticFilesError
 
-__all__ = ["CLAIMED_BGR", "DRAWERS", "FALSE_UNKNOWN_BGR", "UNKNOWN_BGR", "ImagePictures", "Palette", "draw_pictures",
-           "resolve_drawer"]
+__all__ = ["CLAIMED_BGR", "DRAWERS", "FALSE_UNKNOWN_BGR", "PICTURE_SIZE", "UNKNOWN_BGR", "ImagePictures", "Palette",
+           "draw_pictures", "resolve_drawer"]
 
 DRAWERS = ("auto", "detectron2", "opencv")
 FALSE_UNKNOWN_BGR = (0, 230, 255)  # yellow
 CLAIMED_BGR = (255, 0, 255)  # magenta
-JPEG_QUALITY = 88
+JPEG_QUALITY = 70  # make demo's page (300 images x 4 pictures at 256 px): 13 MB; at 88, 22 MB
+# The pictures' longer side: the page shows them at most this wide (page_assets/page.css, `#rows img`).
+PICTURE_SIZE = 256
 
 
 def resolve_drawer(drawer: str) -> str:
@@ -103,7 +105,7 @@ def _segments(segments: list[dict], palette: Palette, gt: bool) -> list[dict]:
     return out
 
 
-class _Visualizer:
+class D2Drawer:
     """detectron2's Visualizer with metadata made from the palette (contiguous ids in id order)."""
 
     def __init__(self, palette: Palette) -> None:
@@ -153,7 +155,7 @@ def _draw_opencv(image_bgr: np.ndarray, pan: np.ndarray, segs: list[dict], palet
 
 
 def draw_pictures(item: ImagePictures, out_dir: str, palette: Palette, size: int, drawer: str,
-                  visualizer: _Visualizer | None = None) -> dict:
+                  visualizer: D2Drawer | None = None) -> dict:
     """Draw and write ``item``'s pictures; returns ``{"files": {"input"?, "gt", "run0", ...: file
     name}, "size": [h, w]}`` (the pictures' size)."""
     gt = read_id_png(item.gt_png)
@@ -171,7 +173,7 @@ def draw_pictures(item: ImagePictures, out_dir: str, palette: Palette, size: int
     else:
         base = np.full(shape + (3,), 96, np.uint8)
     if drawer == "detectron2" and visualizer is None:
-        visualizer = _Visualizer(palette)
+        visualizer = D2Drawer(palette)
 
     def render(pan: np.ndarray, segs: list[dict], marks: list) -> np.ndarray:
         if drawer == "detectron2":

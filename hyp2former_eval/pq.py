@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ImageMatch", "Overlaps", "PQStat", "match_image", "overlaps", "pq_image", "OFFSET", "VOID"]
+__all__ = ["ImageMatch", "Overlaps", "PQStat", "match_image", "overlaps", "pq_image", "segment_positions", "OFFSET",
+           "VOID"]
 
 OFFSET = 256 * 256 * 256
 VOID = 0
@@ -113,7 +114,7 @@ def _lut() -> np.ndarray:
     return _LUT[0]
 
 
-def _positions(ids: np.ndarray, keys: np.ndarray) -> np.ndarray:
+def segment_positions(ids: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """``[H·W]`` position of each pixel's id among the sorted ``keys``, plus one (0: an id that is
     not a key), from a lookup table: one gather per pixel, no search and no sort. Ids or keys
     outside ``[0, 2^24)``, or 2^16 keys or more, take a binary search instead."""
@@ -136,7 +137,7 @@ def _positions(ids: np.ndarray, keys: np.ndarray) -> np.ndarray:
 def overlaps(gt_ids: np.ndarray, gt_segments: list[dict], pred_ids: np.ndarray,
              pred_segments: list[dict]) -> Overlaps:
     """Count every (GT segment, predicted segment) overlap in one pass: each pixel's id is looked
-    up among the listed segments (a table, :func:`_positions`) and the pairs are counted with
+    up among the listed segments (a table, :func:`segment_positions`) and the pairs are counted with
     one ``bincount``; no pixel is sorted or searched.
 
     Raises:
@@ -147,8 +148,8 @@ def overlaps(gt_ids: np.ndarray, gt_segments: list[dict], pred_ids: np.ndarray,
         raise ValueError(f"GT {gt_ids.shape} and prediction {pred_ids.shape} sizes differ")
     gkeys = np.unique(np.array([VOID] + [s["id"] for s in gt_segments], np.int64))
     pkeys = np.unique(np.array([VOID] + [s["id"] for s in pred_segments], np.int64))
-    g = _positions(gt_ids.reshape(-1), gkeys)  # 0: a GT id missing from segments_info
-    p = _positions(pred_ids.reshape(-1), pkeys)
+    g = segment_positions(gt_ids.reshape(-1), gkeys)  # 0: a GT id missing from segments_info
+    p = segment_positions(pred_ids.reshape(-1), pkeys)
     cols = len(pkeys) + 1
     cells = (len(gkeys) + 1) * cols
     pair = g.astype(np.uint16 if cells <= 1 << 16 else np.int64)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import logging
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -12,53 +14,48 @@ torch.set_num_threads(1)
 os.environ.setdefault("DETECTRON2_DATASETS", str(Path(__file__).resolve().parent.parent / "datasets"))
 
 import hyp2former  # noqa: E402
-from hyp2former.data import ShapesOWSpec, register_shapes_ow  # noqa: E402
+from hyp2former.data import register_shapes_ow  # noqa: E402
+from hyp2former.testing import TINY_PREFIX, TINY_SPEC, tiny_opts  # noqa: E402, F401  (the tests import them from here)
 
 REPO = Path(__file__).resolve().parent.parent
 # Real data the tests need, inside the repository (a clone has no ../shared).
 TEST_DATA = REPO / "tests" / "data"
 COCO_CATEGORIES = REPO / "hyp2former" / "data" / "coco" / "panoptic_coco_categories.json"
-TINY_SPEC = ShapesOWSpec(
-    seed=7, image_size=64, num_images=(("train", 12), ("val_closed", 4), ("val_open", 4), ("val_open_tune", 3)),
-    min_scale=8.0, max_scale=16.0,
-)
-TINY_PREFIX = "shapes_ow_tiny"
+
+
+def _loggers() -> list[logging.Logger]:
+    manager = logging.Logger.manager
+    return [logging.getLogger()] + [lg for lg in list(manager.loggerDict.values()) if isinstance(lg, logging.Logger)]
+
+
+@pytest.fixture(autouse=True)
+def _no_logging_handler_outlives_its_test():
+    """Handlers a test attached (detectron2's ``setup_logger`` binds one to the ``sys.stdout`` of
+    the moment, which pytest closes after the test) are removed and closed after it, and
+    ``setup_logger``'s cache is cleared so that the next test that calls it gets its own."""
+    before = {id(lg): list(lg.handlers) for lg in _loggers()}
+    yield
+    for lg in _loggers():
+        for h in list(lg.handlers):
+            if h not in before.get(id(lg), ()):
+                lg.removeHandler(h)
+                h.close()
+    d2_logger = sys.modules.get("detectron2.utils.logger")
+    if d2_logger is not None and hasattr(d2_logger.setup_logger, "cache_clear"):
+        d2_logger.setup_logger.cache_clear()
 
 
 @pytest.fixture(scope="session")
 def tiny_root(tmp_path_factory) -> Path:
+    """The tiny shapes_ow copy, registered as ``shapes_ow_tiny_*`` and generated now (a test that
+    reads its files without loading a split first finds them)."""
+    from detectron2.data import DatasetCatalog
+
     root = tmp_path_factory.mktemp("data") / "shapes_ow_tiny"
     register_shapes_ow(TINY_PREFIX, root=root, spec=TINY_SPEC)
+    for split, _ in TINY_SPEC.num_images:
+        DatasetCatalog.get(f"{TINY_PREFIX}_{split}")
     return root
-
-
-def tiny_opts(output_dir: str = "", datasets: bool = True) -> list[str]:
-    """Overrides that turn the shapes recipe into a seconds-sized CPU model (``datasets``: on
-    the tiny shapes_ow copy; off: keep the config's dataset names, e.g. for subprocesses)."""
-    opts = [
-        "MODEL.BACKBONE.NAME", "build_mobilenet_v2_backbone",
-        "MODEL.MOBILENET_V2.PRETRAINED", "",
-        "MODEL.MOBILENET_V2.NORM", "BN",
-        "MODEL.SEM_SEG_HEAD.CONVS_DIM", "32",
-        "MODEL.SEM_SEG_HEAD.MASK_DIM", "32",
-        "MODEL.SEM_SEG_HEAD.TRANSFORMER_ENC_LAYERS", "1",
-        "MODEL.SEM_SEG_HEAD.DEFORMABLE_TRANSFORMER_ENCODER_DIM_FEEDFORWARD", "64",
-        "MODEL.MASK_FORMER.HIDDEN_DIM", "32",
-        "MODEL.MASK_FORMER.DIM_FEEDFORWARD", "64",
-        "MODEL.MASK_FORMER.NUM_OBJECT_QUERIES", "8",
-        "MODEL.MASK_FORMER.DEC_LAYERS", "3",
-        "MODEL.MASK_FORMER.TRAIN_NUM_POINTS", "256",
-        "INPUT.IMAGE_SIZE", "64",
-        "INPUT.MIN_SIZE_TEST", "64",
-        "SOLVER.IMS_PER_BATCH", "2",
-        "SOLVER.WARMUP_ITERS", "0",
-        "DATALOADER.NUM_WORKERS", "0",
-    ]
-    if datasets:
-        opts += ["DATASETS.TRAIN", f"('{TINY_PREFIX}_train',)", "DATASETS.TEST", f"('{TINY_PREFIX}_val_closed',)"]
-    if output_dir:
-        opts += ["OUTPUT_DIR", output_dir]
-    return opts
 
 
 def tiny_cfg(extra: list[str] | None = None, base: str = "configs/shapes_ow/mask2former_mnv2.yaml"):
@@ -86,3 +83,15 @@ def protocol_row(pq_unk: float, auroc: float) -> dict:
     r = {k: 1.0 for k in owp.ROW_KEYS}
     r.update(PQ_unk=pq_unk, AUROC_s=auroc, unknown_recall={"star3": pq_unk}, candidates={})
     return r
+
+
+# The files that take longest (docs/BENCHMARKS.md, "The test suite"), first: `make test` runs files
+# on every core (pytest-xdist, --dist loadfile), and the longest ones started first finish together.
+SLOW_FILES_FIRST = ("test_real_benchmarks.py", "test_export.py", "test_custom_dataset.py",
+                    "test_postprocess_hashes_hyp2former.py", "test_distributed.py", "test_commands.py",
+                    "test_postprocess_hashes.py", "test_docs.py", "test_tools.py")
+
+
+def pytest_collection_modifyitems(session, config, items) -> None:
+    rank = {name: i for i, name in enumerate(SLOW_FILES_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file's order kept

@@ -173,6 +173,24 @@ def compute(names=None, log=print) -> dict[str, dict[str, str]]:
     return out
 
 
+def check_recorded(prefix: str) -> None:
+    """Recompute the cases whose name starts with ``prefix`` and compare them with the record
+    (skipped, naming both, on a machine whose CPU kernels differ from the recording one's)."""
+    import pytest
+
+    stored = json.loads(STORE.read_text())
+    if stored["platform"] != platform_key():
+        pytest.skip(f"hashes recorded on {stored['platform']}, this machine is {platform_key()}: float results "
+                    "of the network differ between CPU kernels (tests/postprocess_hashes.py --write records them)")
+    assert set(stored["hashes"]) == set(CASES)
+    names = [n for n in CASES if n.startswith(prefix)]
+    assert names, prefix
+    got = compute(names, log=lambda *_: None)
+    wrong = {(case, split) for case in names for split, h in stored["hashes"][case].items()
+             if got[case].get(split) != h}
+    assert not wrong, sorted(wrong)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help=f"store the hashes in {STORE.relative_to(REPO)}")

@@ -10,7 +10,8 @@ labelled as the real ones are, for the tests of the real-benchmark path.
 * Lost&Found: location folders ``NN_<street>``, ``_leftImg8bit.png``, 8-bit ``_gtCoarse_labelIds.png``
   and 16-bit ``_gtCoarse_instanceIds.png``; an all-zero frame, obstacles of known classes (bicycle,
   kids), non-hazards, two same-class obstacles in one frame stored once as ``labelId*1000+k`` and
-  once as the plain labelId, and the children's location that SegmentMeIfYouCan leaves out.
+  once as the plain labelId, the children's location and a bicycle sequence that SegmentMeIfYouCan's
+  ``LostAndFound-testNoKnown`` leaves out, and a frame beside another left-out sequence that it keeps.
 * COCO panoptic: panopticapi's format (segment ids from category colours by panopticapi's
   ``IdGenerator``, PNGs by its ``id2rgb``), the real 133-category file, the two real val2017 images
   of ``tests/data``, generated images with unknown-class segments, a crowd segment, a grayscale
@@ -114,13 +115,21 @@ LOSTANDFOUND_FRAMES = [
      [(4, None, (30, 95, 55, 110)), (4, None, (160, 92, 190, 108)), (23, 23000, (100, 85, 120, 100))]),
     ("15_Rechbergstr_Deckenpfronn", "15_Rechbergstr_Deckenpfronn_000002_000040",
      [(41, 41000, (60, 70, 75, 110)), (7, 7000, (170, 95, 190, 110))]),
+    # a bicycle sequence that LostAndFound-testNoKnown leaves out by name, and the sequence after
+    # another one it leaves out (10_Schlossberg_9_000004), which it keeps
+    ("01_Hanns_Klemm_Str_45", "01_Hanns_Klemm_Str_45_000006_000050", [(23, 23000, (90, 85, 130, 110))]),
+    ("10_Schlossberg_9", "10_Schlossberg_9_000005_000030", [(5, 5000, (120, 90, 140, 105))]),
 ]
 LOSTANDFOUND_TRUTH = {  # unknown segments per protocol, for the frames kept by it
     "all_obstacles": {"02_Hanns_Klemm_Str_44_000000_000080": 3, "04_Maurener_Weg_8_000001_000030": 3,
-                      "15_Rechbergstr_Deckenpfronn_000002_000040": 2},
+                      "15_Rechbergstr_Deckenpfronn_000002_000040": 2, "01_Hanns_Klemm_Str_45_000006_000050": 1,
+                      "10_Schlossberg_9_000005_000030": 1},
     "no_known": {"02_Hanns_Klemm_Str_44_000000_000080": 2, "04_Maurener_Weg_8_000001_000030": 2,
-                 "15_Rechbergstr_Deckenpfronn_000002_000040": 1},
-    "smiyc_no_known": {"02_Hanns_Klemm_Str_44_000000_000080": 3, "04_Maurener_Weg_8_000001_000030": 3},
+                 "15_Rechbergstr_Deckenpfronn_000002_000040": 1, "01_Hanns_Klemm_Str_45_000006_000050": 0,
+                 "10_Schlossberg_9_000005_000030": 1},
+    # LostAndFound-testNoKnown: no all-zero frame, no children's location, no listed bicycle sequence
+    "smiyc_no_known": {"02_Hanns_Klemm_Str_44_000000_000080": 3, "04_Maurener_Weg_8_000001_000030": 3,
+                       "10_Schlossberg_9_000005_000030": 1},
 }
 
 

@@ -55,15 +55,40 @@ def test_a_split_obstacle():
     labels = np.zeros((20, 20), np.uint8)
     labels[_box(labels.shape, (0, 10), (0, 10))] = 1
     pred = _box(labels.shape, (0, 10), (0, 4)) | _box(labels.shape, (0, 10), (6, 10))
-    g, p = _sious(labels, pred)
+    g, p, prec = _sious(labels, pred)
     assert g.tolist() == pytest.approx([0.8]) and p.tolist() == pytest.approx([2 / 3, 2 / 3])
+    assert prec.tolist() == [1.0, 1.0]  # every pixel of each half lies on the obstacle
     acc = AnomalyAccumulator(NO_FILTER)
     acc.add(0, labels, segment_components=components_from_scores(pred.astype(float), labels, 0.5, NO_FILTER))
     r = acc.report()
-    # F1 = 1 while t <= 2/3 (9 thresholds: 0.25 ... 0.65); at 0.70 and 0.75 TP 1, FP 2 -> 2 / (2 + 2) = 0.5
-    assert r["segments/mean_F1"] == pytest.approx(100 * (9 + 2 * 0.5) / 11)
-    assert r["segments/F1_75"] == pytest.approx(50.0) and r["segments/F1_50"] == pytest.approx(100.0)
-    assert r["segments/sIoU"] == pytest.approx(80.0) and r["segments/PPV"] == pytest.approx(100 * 2 / 3)
+    # The benchmark's rule: an FP is a predicted component whose precision is below t; both halves
+    # have precision 1, so no FP at any t, TP 1 while the GT sIoU 0.8 >= t (all 11) -> F1 = 1.
+    # (Read with sIoU_pred instead, both halves would be FPs at 0.70 and 0.75: F1 2 / (2 + 2) =
+    # 0.5 there, mean F1 100 (9 + 2 * 0.5) / 11 = 90.9 and PPV 66.7: not the leaderboard's numbers.)
+    assert r["segments/mean_F1"] == pytest.approx(100.0) and r["segments/F1_75"] == pytest.approx(100.0)
+    assert r["segments/sIoU"] == pytest.approx(80.0) and r["segments/PPV"] == pytest.approx(100.0)
+    assert r["segments/sIoU_pred"] == pytest.approx(100 * 2 / 3)
+
+
+def test_which_component_is_a_false_positive_under_each_rule():
+    """A 10x10 obstacle; predicted: a 10x4 strip inside it (precision 1, sIoU_pred 40 / 100 =
+    0.4) and a 4x4 blob on the road (precision 0, sIoU_pred 0). By the benchmark's precision rule
+    the blob is an FP at every t and the strip at none: at t <= 0.40 (4 thresholds) TP 1, FP 1 ->
+    F1 2/3; above, TP 0, FN 1, FP 1 -> 0; mean F1 100 * 4 (2/3) / 11 = 24.2, PPV (1 + 0) / 2 = 50.
+    By sIoU_pred the strip would also be an FP above 0.40: F1 0 there, the same 2/3 below (TP 1,
+    FP 1) -> the same mean F1 here, PPV (0.4 + 0) / 2 = 20."""
+    labels = np.zeros((20, 30), np.uint8)
+    labels[_box(labels.shape, (0, 10), (0, 10))] = 1
+    strip, blob = _box(labels.shape, (0, 10), (0, 4)), _box(labels.shape, (12, 16), (20, 24))
+    g, p, prec = _sious(labels, strip | blob)
+    assert g.tolist() == pytest.approx([0.4]) and sorted(p.tolist()) == pytest.approx([0.0, 0.4])
+    assert sorted(prec.tolist()) == [0.0, 1.0]
+    acc = AnomalyAccumulator(NO_FILTER)
+    acc.add(0, labels, segment_components=components_from_scores((strip | blob).astype(float), labels, 0.5, NO_FILTER))
+    r = acc.report()
+    assert r["segments/mean_F1"] == pytest.approx(100 * 4 * (2 / 3) / 11)
+    assert r["segments/PPV"] == pytest.approx(50.0) and r["segments/sIoU_pred"] == pytest.approx(20.0)
+    assert r["segments/F1_25"] == pytest.approx(100 * 2 / 3) and r["segments/F1_50"] == pytest.approx(0.0)
 
 
 def test_two_obstacles_in_one_prediction():
@@ -72,7 +97,7 @@ def test_two_obstacles_in_one_prediction():
     both (100 pixels, none covered by another prediction) -> 100 / (100 + 130 - 100) = 10/13."""
     labels = np.zeros((12, 16), np.uint8)
     labels[_box(labels.shape, (0, 10), (0, 5)) | _box(labels.shape, (0, 10), (8, 13))] = 1
-    g, p = _sious(labels, _box(labels.shape, (0, 10), (0, 13)))
+    g, p, _ = _sious(labels, _box(labels.shape, (0, 10), (0, 13)))
     assert g.tolist() == pytest.approx([0.625, 0.625]) and p.tolist() == pytest.approx([10 / 13])
 
 
@@ -83,7 +108,7 @@ def test_void_inside_the_region_is_not_scored():
     labels[:, 10:] = VOID
     labels[0:4, 0:4] = 1  # one 16-pixel obstacle
     pred = _box(labels.shape, (0, 4), (0, 4)) | _box(labels.shape, (5, 9), (12, 18))  # second blob on void only
-    g, p = _sious(labels, pred)
+    g, p, _ = _sious(labels, pred)
     assert g.tolist() == [1.0] and p.tolist() == [1.0]
     scores = np.where(labels == VOID, 1.0, 0.0)  # the highest scores on void: they must not count
     scores[0:4, 0:4] = 0.9
@@ -103,11 +128,11 @@ def test_size_filters():
     assert gt.max() == 1 and not roi[20:22, 20:24].any()
     comps = components_from_scores(pred.astype(float), labels, 0.5, OBSTACLE_TRACK)
     assert comps.max() == 1  # the stray 30-pixel blob and the 8-pixel one (< 50) are gone
-    g, p = component_sious(gt, comps, roi)
+    g, p, _ = component_sious(gt, comps, roi)
     assert g.tolist() == [1.0] and p.tolist() == [1.0]
     # scored as segments there is no filter on predictions (the benchmark's submitted-mask rule): the stray is an FP
     segs = components_from_segments(np.where(pred, 7, 0), [7], labels, merge_touching=True)
-    g, p = component_sious(gt, segs, roi)
+    g, p, _ = component_sious(gt, segs, roi)
     assert g.tolist() == [1.0] and sorted(p.tolist()) == [0.0, 1.0]
 
 
@@ -120,9 +145,9 @@ def test_segments_stay_apart_unless_merged():
     ids = np.zeros((10, 10), np.int64)
     ids[0:4, 0:4], ids[0:4, 4:8] = 11, 12
     gt, roi = ground_truth_components(labels, NO_FILTER)
-    g, p = component_sious(gt, components_from_segments(ids, [11, 12], labels), roi)
+    g, p, _ = component_sious(gt, components_from_segments(ids, [11, 12], labels), roi)
     assert g.tolist() == [1.0] and p.tolist() == [1.0, 1.0]
-    g, p = component_sious(gt, components_from_segments(ids, [11, 12], labels, merge_touching=True), roi)
+    g, p, _ = component_sious(gt, components_from_segments(ids, [11, 12], labels, merge_touching=True), roi)
     assert g.tolist() == [1.0] and p.tolist() == [1.0]
 
 
@@ -216,11 +241,12 @@ def test_sious_lie_in_the_unit_interval_and_ignore_label_order(frames):
     for labels, scores in frames:
         gt, roi = ground_truth_components(labels, NO_FILTER)
         pred = components_from_scores(scores, labels, 0.5, NO_FILTER)
-        g, p = component_sious(gt, pred, roi)
+        g, p, prec = component_sious(gt, pred, roi)
         assert ((0 <= g) & (g <= 1)).all() and ((0 <= p) & (p <= 1)).all()
+        assert ((p <= prec + 1e-12) & (prec <= 1)).all()  # a component's sIoU never exceeds its precision
         perm = np.concatenate([[0], np.random.default_rng(0).permutation(np.arange(1, pred.max() + 1))]) \
             if pred.max() else np.array([0])
-        g2, p2 = component_sious(gt, perm[pred], roi)
+        g2, p2, _ = component_sious(gt, perm[pred], roi)
         assert np.allclose(g, g2) and np.allclose(np.sort(p), np.sort(p2))
 
 
@@ -263,3 +289,4 @@ def test_the_thresholded_map_uses_the_best_f1_threshold():
     assert r["pixel/threshold"] == float(np.float16(0.8))
     assert r["map/mean_F1"] == pytest.approx(100.0) and r["pixel/best_F1"] == pytest.approx(100.0)
     assert len(SIOU_THRESHOLDS) == 11 and SIOU_THRESHOLDS[0] == 0.25 and SIOU_THRESHOLDS[-1] == 0.75
+

@@ -207,3 +207,51 @@ def test_a_misspelt_zoo_name_or_missing_weights_is_one_line_before_anything_is_b
         assert "zoo://shapes_ow/nope" in lines[0] and "shapes_ow/hyp2former_mnv2" in lines[0], lines
     else:
         assert "missing.pth" in lines[0] and "MODEL.WEIGHTS" in lines[0], lines
+
+
+HELP_BLOCKER = """
+import runpy, sys
+class _Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in {"torch", "torchvision", "detectron2", "fvcore"}:
+            raise ImportError(f"{name} is blocked in this test")
+        return None
+sys.meta_path.insert(0, _Block())
+shim = sys.argv[1]
+sys.argv = [shim, "--help"]
+sys.path.insert(0, shim.rsplit("/", 1)[0])
+runpy.run_path(shim, run_name="__main__")
+"""
+
+
+@pytest.mark.parametrize("shim", sorted(f"{d}/{p.name}" for d in ("tools", "datasets") for p in (REPO / d).glob("*.py")
+                                        if p.name not in NOT_COMMANDS))
+def test_every_shim_answers_help_without_torch_or_detectron2(shim):
+    """``--help`` prints the command's own options before anything heavy loads
+    (``hyp2former_eval.early_help``): with torch and detectron2 blocked, it still answers, the
+    text its parser formats; ``--opts ... --help`` is left to the command."""
+    r = subprocess.run([sys.executable, "-c", HELP_BLOCKER, shim], cwd=REPO, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, (shim, r.stderr[-2000:])
+    module = re.search(r"^from ([\w.]+) import main$", (REPO / shim).read_text(), flags=re.M).group(1)
+    assert r.stdout == importlib.import_module(module).parser().format_help()
+    from hyp2former_eval.early_help import help_wanted
+
+    assert help_wanted(["--config-file", "x", "--help"]) and not help_wanted(["--opts", "A", "--help"])
+
+
+def test_train_net_takes_detectron2s_arguments():
+    """``tools/train_net.py`` declares detectron2's ``default_argument_parser`` arguments itself
+    (for a fast ``--help``): the same options, types and defaults."""
+    from detectron2.engine import default_argument_parser
+
+    from hyp2former.engine.train_cli import parser
+
+    ours = {a.dest: a for a in parser()._actions}
+    for a in default_argument_parser()._actions:
+        if a.dest == "help":
+            continue
+        assert a.dest in ours, a.dest
+        b = ours[a.dest]
+        assert (b.option_strings, b.nargs, b.type, b.default, b.const) == (a.option_strings, a.nargs, a.type, a.default,
+                                                                          a.const), a.dest

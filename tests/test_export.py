@@ -431,14 +431,27 @@ PanopticRuntime({str(zoo_exports[name])!r})
 def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root, tmp_path, fmt):
     """MINING.ANOMALY_MAP dense: the post-processing graph gains an ``anomaly`` output equal to
     the eager map at every checked size, the runtime returns it and writes it for the file
-    evaluator; the ``segment`` map, which has no fixed-shape form, is refused at export."""
+    evaluator; the ``segment`` map, which has no fixed-shape form, is refused at export.
+
+    The ONNX export also carries the mining extensions, mask quality and the ``leaf_distance``
+    known rejection (an ONNX export of a tiny model takes a minute and a half here: one serves
+    both; ``tests/test_mining_extensions.py`` exports the ``entropy`` rejection to TorchScript):
+    ``runtime.json`` records them and the panoptic output equals the eager model's."""
     torch.manual_seed(0)
+    extensions = (["MODEL.HYP2FORMER.MINING.MASK_QUALITY.POWER", "1.0",
+                   "MODEL.HYP2FORMER.MINING.MASK_QUALITY.MIN_SCORE", "0.05",
+                   "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.MEASURE", "leaf_distance",
+                   "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.THRESHOLD", "0.5"] if fmt == "onnx" else [])
     cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.3",
-                    "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "dense"], base="configs/shapes_ow/hyp2former_mnv2.yaml")
+                    "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "dense", *extensions],
+                   base="configs/shapes_ow/hyp2former_mnv2.yaml")
     model = build_model(cfg).eval()
     meta = MetadataCatalog.get(cfg.DATASETS.TEST[0])
     spec = export_model(model, cfg, meta, tmp_path / "exp", fmt, sizes=[(64, 64), (96, 64)])
     assert spec["postprocess_outputs"][-1] == "anomaly"
+    if extensions:
+        assert spec["mining"]["mask_quality"] == {"power": 1.0, "min_score": 0.05}
+        assert spec["mining"]["known_rejection"] == {"measure": "leaf_distance", "threshold": 0.5}
     for row in spec["checked"]:
         assert row["postprocess_max_abs_diff"]["anomaly"] < 1e-5 and row["postprocess_max_abs_diff"]["panoptic"] == 0
     image = cv2.imread(str(_images()[0]))

@@ -161,7 +161,9 @@ def test_a_high_min_score_drops_every_unknown_and_zero_changes_nothing(tiny_root
     assert neutral.postprocess.mining.mask_quality is None and torch.equal(pan, pan_base) and info == info_base
 
 
-@pytest.mark.parametrize("fmt,measure", [("torchscript", "entropy"), ("onnx", "leaf_distance")])
+# The ONNX export with the leaf_distance rejection is checked by tests/test_export.py's dense
+# anomaly-map test, whose one ONNX export carries both extensions (an ONNX export is the slow part).
+@pytest.mark.parametrize("fmt,measure", [("torchscript", "entropy")])
 def test_export_runs_the_extensions_as_the_eager_model(tiny_root, tmp_path, fmt, measure):
     if fmt == "onnx":
         pytest.importorskip("onnxruntime")

@@ -28,8 +28,8 @@ CONFIGS = (sorted((REPO / "configs" / "cityscapes").glob("*.yaml")) + sorted((RE
            + sorted((REPO / "configs" / "coco" / "eopsn").glob("*.yaml")))
 NAMES = {  # registered name -> images in the replica
     "cityscapes_fine_panoptic_train_ow": 4, "cityscapes_fine_panoptic_val_ow": 4,
-    "lostandfound_test_panoptic_all_obstacles": 3, "lostandfound_test_panoptic_no_known": 3,
-    "lostandfound_test_panoptic_smiyc_no_known": 2,
+    "lostandfound_test_panoptic_all_obstacles": 5, "lostandfound_test_panoptic_no_known": 5,
+    "lostandfound_test_panoptic_smiyc_no_known": 3,
     "coco_2017_train_panoptic_ow": 3, "coco_2017_val_panoptic_ow_open": 2, "coco_2017_val_panoptic_ow_closed": 3,
     # EOPSN's protocols keep every image: 4 train, 5 val.
     **{f"coco_2017_{s}_panoptic_eopsn_k{k}": n for k in (5, 10, 20) for s, n in (("train", 4), ("val", 5))},
@@ -150,7 +150,7 @@ def test_lostandfound_protocols_on_the_replica(replica):
 
 def test_a_cityscapes_config_run_names_the_lostandfound_protocol(trained):
     log = (trained["hyp2former_R50_h4"] / "eval.log").read_text()
-    assert "lostandfound_test_panoptic_all_obstacles (3 images, protocol Lost&Found all_obstacles)" in log
+    assert "lostandfound_test_panoptic_all_obstacles (5 images, protocol Lost&Found all_obstacles)" in log
 
 
 def test_lostandfound_reports_segmentmeifyoucans_metrics_beside_pq(trained):
@@ -168,37 +168,49 @@ def test_lostandfound_reports_segmentmeifyoucans_metrics_beside_pq(trained):
     assert "| Pixels (anomaly map) |" in log and "| Components (unknown segments) |" in log
 
 
-# Evaluation options of one run beyond the shared ones: the road-anomaly view needs the model's map.
+# Evaluation options of one run beyond the shared ones: the road-anomaly view needs the model's map
+# (a run that --eval-only evaluates, one of DEMO_RUNS).
 EVAL_EXTRA = {"hyp2former_R50_h4": ["MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "dense"]}
 
 
 def _train_and_evaluate(config: Path, root: Path, out: Path) -> tuple[Path, str]:
-    opts = SMALL + (SMALL_CITYSCAPES if config.parent.name == "cityscapes" else SMALL_COCO) + ["OUTPUT_DIR", str(out)]
-    # Training evaluates nothing at its end (no test sets): --eval-only below evaluates both.
-    train = run([sys.executable, "tools/train_net.py", "--config-file", str(config), *opts, "DATASETS.TEST", "()"],
-                root)
+    """One config, trained two iterations. The two runs the demo and export test reads (and the
+    anomaly-map run of EVAL_EXTRA) train as the recipe ships (SOLVER.AMP on: bfloat16 autocast on
+    a CPU) and are evaluated by ``--eval-only`` from their checkpoint; the others train in
+    float32 (bfloat16 convolutions run some 150 times slower on a CPU without bfloat16 units,
+    docs/BENCHMARKS.md) and are evaluated by the evaluation that ends training, which
+    ``tools/train_net.py`` writes to ``eval_metrics.json`` as ``--eval-only`` does. Either way the
+    results land in ``out/eval/`` and the log of the evaluation in ``out/eval.log``."""
+    opts = SMALL + (SMALL_CITYSCAPES if config.parent.name == "cityscapes" else SMALL_COCO)
     out.mkdir(parents=True, exist_ok=True)
+    if config.stem not in DEMO_RUNS:
+        one = run([sys.executable, "tools/train_net.py", "--config-file", str(config), *opts,
+                   "SOLVER.AMP.ENABLED", "False", "OUTPUT_DIR", str(out / "eval")], root)
+        (out / "train.log").write_text(one.stdout + one.stderr)
+        (out / "eval.log").write_text(one.stdout + one.stderr)
+        for ckpt in (out / "eval").glob("*.pth"):  # some 270 MB each (optimiser state included)
+            ckpt.unlink()
+        return out, "" if one.returncode == 0 else f"{config.name}: training failed\n{one.stderr[-3000:]}"
+    # Training evaluates nothing at its end (no test sets): --eval-only below evaluates both.
+    train = run([sys.executable, "tools/train_net.py", "--config-file", str(config), *opts, "OUTPUT_DIR", str(out),
+                 "DATASETS.TEST", "()"], root)
     (out / "train.log").write_text(train.stdout + train.stderr)
     if train.returncode != 0:
         return out, f"{config.name}: training failed\n{train.stderr[-3000:]}"
     ev = run([sys.executable, "tools/train_net.py", "--config-file", str(config), "--eval-only",
-              *opts[:-2], *EVAL_EXTRA.get(config.stem, []), "MODEL.WEIGHTS", str(out / "model_final.pth"),
+              *opts, *EVAL_EXTRA.get(config.stem, []), "MODEL.WEIGHTS", str(out / "model_final.pth"),
               "OUTPUT_DIR", str(out / "eval")], root)
     (out / "eval.log").write_text(ev.stdout + ev.stderr)
     if ev.returncode != 0:
         return out, f"{config.name}: --eval-only failed\n{ev.stderr[-3000:]}"
-    # An R50 checkpoint with its optimiser state is some 270 MB: keep only the weights the demo
-    # and export test reads, so that the suite's temporary folder stays small.
-    if config.stem not in DEMO_RUNS:
-        for ckpt in out.glob("*.pth"):
-            ckpt.unlink()
     return out, ""
 
 
 @pytest.fixture(scope="session")
 def trained(replica, tmp_path_factory) -> dict[str, Path]:
     """Every config under configs/cityscapes and configs/coco, trained two iterations on its
-    replica and evaluated with --eval-only (two at a time)."""
+    replica and evaluated (:func:`_train_and_evaluate`; two at a time)."""
+    assert set(EVAL_EXTRA) <= DEMO_RUNS
     work = tmp_path_factory.mktemp("real_runs")
     with ThreadPoolExecutor(2) as pool:
         results = list(pool.map(lambda c: _train_and_evaluate(c, replica, work / c.stem), CONFIGS))

@@ -21,12 +21,12 @@ from test_open_set_evaluator import CATS, _perturb, _write
 from conftest import REPO
 from hyp2former_eval.files import score_files
 from hyp2former_eval.page import Run, build_page
+from hyp2former_eval.page_browser import BrowserMissing, headless_chromium
 from hyp2former_eval.page_data import image_pq, page_rows
 from hyp2former_eval.page_draw import CLAIMED_BGR, FALSE_UNKNOWN_BGR, ImagePictures, Palette, draw_pictures
 from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec
 from hyp2former_runtime import id2rgb
 
-CHROMIUM, CHROMEDRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 SCREENSHOT = REPO / "output" / "tests" / "results_page.png"  # kept after the run (output/ is not tracked)
 
 
@@ -257,24 +257,13 @@ def test_bad_page_inputs_exit_2_with_one_line(tmp_path):
 
 def _browser():
     """Headless Chromium driven by Selenium, or a skip naming what is missing."""
-    missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.is_file()]
     try:
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-    except ImportError:
-        missing.append("the selenium package")
-    if missing and os.environ.get("HYP2FORMER_REQUIRE_BROWSER") == "1":  # .ci/run: the browser test must run
-        pytest.fail(f"HYP2FORMER_REQUIRE_BROWSER=1 but {', '.join(missing)} missing")
-    if missing:
-        pytest.skip(f"no browser to test the page in: {', '.join(missing)} missing (Debian: apt-get install "
-                    "chromium chromium-driver; .ci/run installs them)")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = str(CHROMIUM)
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--window-size=1400,1000", "--allow-file-access-from-files"):
-        opts.add_argument(flag)
-    return webdriver.Chrome(service=Service(executable_path=str(CHROMEDRIVER)), options=opts)
+        return headless_chromium()
+    except BrowserMissing as e:
+        if os.environ.get("HYP2FORMER_REQUIRE_BROWSER") == "1":  # .ci/run: the browser test must run
+            pytest.fail(f"HYP2FORMER_REQUIRE_BROWSER=1 but {e} missing")
+        pytest.skip(f"no browser to test the page in: {e} missing (Debian: apt-get install chromium "
+                    "chromium-driver; .ci/run installs them)")
 
 
 def _shown(driver) -> list[str]:

@@ -67,8 +67,11 @@ def folder_graph(root: Path = PKG) -> dict[str, dict[str, list[str]]]:
     return graph
 
 
-def _graph() -> dict[str, set[str]]:
-    files = {_module_name(p): p for p in PKG.rglob("*.py")}
+PACKAGES = (PKG, REPO / "hyp2former_eval", REPO / "hyp2former_runtime")
+
+
+def _graph(roots: tuple[Path, ...] = (PKG,)) -> dict[str, set[str]]:
+    files = {_module_name(p): p for root in roots for p in root.rglob("*.py")}
     graph = {}
     for name, path in files.items():
         deps = {d for d in _imports(path, name) if d in files and d != name}
@@ -105,10 +108,43 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 
 def test_no_import_cycles_between_modules():
-    graph = {k: {d for d in v if not d.endswith("__init__")} for k, v in _graph().items()}
+    """In all three packages (the model, the evaluation core, the runtime), every import counted,
+    those inside functions included."""
+    graph = {k: {d for d in v if not d.endswith("__init__")} for k, v in _graph(PACKAGES).items()}
     # Packages (``__init__``) only re-export: drop edges from a package to its own submodules.
     graph = {k: {d for d in v if not d.startswith(k + ".")} for k, v in graph.items()}
     assert _cycle(graph) is None, " -> ".join(_cycle(graph) or [])
+    # the circle anomaly -> bootstrap -> report -> anomaly (an import inside a method) is gone
+    assert "hyp2former_eval.bootstrap" not in graph["hyp2former_eval.anomaly"]
+
+
+def _private_imports(roots: tuple[Path, ...]) -> list[str]:
+    """``file: from X import _name`` for every import of another module's private name."""
+    found = []
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.ImportFrom):
+                    found += [f"{path.name}: from {'.' * node.level}{node.module or ''} import {a.name}"
+                              for a in node.names if a.name.startswith("_") and not a.name.startswith("__")]
+    return found
+
+
+def test_no_module_imports_another_modules_private_name(tmp_path):
+    assert _private_imports((*PACKAGES, REPO / "benchmarks", REPO / "tools", REPO / "datasets")) == []
+    (tmp_path / "m.py").write_text("from .pq import _hidden, visible\n")  # negative control
+    assert _private_imports((tmp_path,)) == ["m.py: from .pq import _hidden"]
+
+
+def test_nothing_outside_tests_puts_tests_on_sys_path():
+    """Benchmarks and tools import nothing from ``tests/`` (shared helpers live in the package or
+    in ``benchmarks/``)."""
+    offenders = [f"{p.relative_to(REPO)}: {line.strip()}"
+                 for d in (*PACKAGES, REPO / "benchmarks", REPO / "tools", REPO / "datasets") for p in d.rglob("*.py")
+                 for line in p.read_text().splitlines()
+                 if ("sys.path" in line and "tests" in line) or line.lstrip().startswith(("from conftest",
+                                                                                           "from test_"))]
+    assert offenders == []
 
 
 def test_the_two_reported_circles_are_gone():

@@ -11,9 +11,13 @@ from conftest import REPO, tiny_cfg
 
 def _train_net():
     """The trainer and the command line behind ``tools/train_net.py``."""
-    from hyp2former.engine import train_cli
+    from types import SimpleNamespace
 
-    return train_cli
+    from hyp2former.engine import train_cli
+    from hyp2former.engine.trainer import Trainer
+
+    return SimpleNamespace(Trainer=Trainer, main=train_cli.main, setup=train_cli.setup,
+                           parse_args=train_cli.parse_args, parser=train_cli.parser)
 
 
 def _cfg(out: Path, extra: list[str]):
@@ -73,6 +77,23 @@ def test_eval_only_writes_metrics(tiny_root, tmp_path):
     res = tn.main(args)
     assert set(res["panoptic_seg"]) >= {"PQ", "SQ", "RQ", "PQ_th", "PQ_st"}
     assert (tmp_path / "eval_metrics.json").is_file()
+
+
+def test_training_writes_its_last_evaluation_as_eval_only_does(tiny_root, tmp_path):
+    """``tools/train_net.py`` without ``--eval-only``: the evaluation at the end of training goes
+    to ``OUTPUT_DIR/eval_metrics.json``, the values ``metrics.json`` logs for it."""
+    import argparse
+
+    tn = _train_net()
+    args = argparse.Namespace(config_file=str(REPO / "configs/shapes_ow/mask2former_mnv2.yaml"), eval_only=False,
+                              resume=False, num_gpus=1, opts=[*tiny_cfg_opts(tmp_path), "SOLVER.MAX_ITER", "2",
+                                                              "TEST.EVAL_PERIOD", "0"])
+    res = tn.main(args)
+    written = json.loads((tmp_path / "eval_metrics.json").read_text())
+    assert set(written["panoptic_seg"]) >= {"PQ", "SQ", "RQ"}
+    assert written["panoptic_seg"]["PQ"] == res["panoptic_seg"]["PQ"]
+    last = [json.loads(line) for line in (tmp_path / "metrics.json").read_text().splitlines()][-1]
+    assert last["panoptic_seg/PQ"] == pytest.approx(written["panoptic_seg"]["PQ"])
 
 
 def tiny_cfg_opts(out: Path) -> list[str]:

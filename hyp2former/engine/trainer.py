@@ -223,6 +223,13 @@ class Trainer(DefaultTrainer):
                                   "it cannot resume a run exactly")
         self._trainer.load_state_dict(state["_trainer"])
 
+    def train(self):
+        """detectron2's training loop; returns the results of the last evaluation (the one at the
+        end of training; ``None`` without ``DATASETS.TEST``), which detectron2 0.6's ``train``
+        returns only when ``TEST.EXPECTED_RESULTS`` is set."""
+        res = super().train()
+        return res if res is not None else getattr(self, "_last_eval_results", None)
+
     def resume_or_load(self, resume: bool = True) -> None:
         """Resume from ``OUTPUT_DIR/last_checkpoint`` (exactly), or load ``MODEL.WEIGHTS``.
 

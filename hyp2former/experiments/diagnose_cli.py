@@ -16,14 +16,10 @@ import argparse
 import time
 from pathlib import Path
 
-from detectron2.modeling import build_model
-
 from hyp2former_eval.command import command_parser, run_command
 from hyp2former_eval.user_errors import CommandError
 
 from .. import jsonio
-from ..model_zoo import load_checkpoint, load_config
-from . import mining_diagnostics as md
 
 
 def parser() -> argparse.ArgumentParser:
@@ -38,6 +34,11 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from detectron2.modeling import build_model
+
+    from ..model_zoo import load_checkpoint, load_config
+    from . import mining_diagnostics as md
+
     cfg = load_config(args.config_file, list(args.opts))
     model = build_model(cfg).eval()
     load_checkpoint(model, cfg.MODEL.WEIGHTS)

@@ -16,19 +16,10 @@ import argparse
 import json
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
 
 from hyp2former_eval.command import command_parser, run_command
 from hyp2former_eval.user_errors import CommandError
-
-from ..data.dataset_mappers.dataset_mapper import read_image_checked  # noqa: E402
-from ..hyperbolic.hierarchy_tools import tree_layout  # noqa: E402
-from ..model_zoo import load_config  # noqa: E402
-from ..predictor import Predictor  # noqa: E402
 
 
 def pick_segment(segments: list[dict], unknown_id: int | None, wanted: int | None) -> dict:
@@ -49,6 +40,13 @@ def pick_segment(segments: list[dict], unknown_id: int | None, wanted: int | Non
 
 
 def plot(hierarchy, dist: np.ndarray, title: str, image: np.ndarray, mask: np.ndarray, out: Path) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..hyperbolic.hierarchy_tools import tree_layout
+
     pos = tree_layout(hierarchy)
     width = max(8, 0.55 * hierarchy.num_classes + 4)
     fig, (ax_img, ax) = plt.subplots(1, 2, figsize=(width + 3, 5.5), gridspec_kw={"width_ratios": [1, 4]})
@@ -98,6 +96,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from ..data.dataset_mappers.dataset_mapper import read_image_checked
+    from ..model_zoo import load_config
+    from ..predictor import Predictor
+
     cfg = load_config(args.config_file, args.opts)
     predictor = Predictor(cfg)
     if predictor.model.hyperbolic is None:

@@ -55,9 +55,12 @@ from hyp2former_eval.command import command_parser, run_command
 from hyp2former_eval.user_errors import CommandError
 
 from .. import jsonio
-from . import protocol as owp
-from . import tuning
-from .tables import markdown_tables
+from ..lazy import lazy_module
+
+# The model code loads when a plan runs, not for --help (hyp2former_eval.early_help).
+owp = lazy_module("hyp2former.experiments.protocol")
+tuning = lazy_module("hyp2former.experiments.tuning")
+table_text = lazy_module("hyp2former.experiments.tables")
 
 REPO = Path(__file__).resolve().parents[2]  # the checkout (tools/, docs/, output/)
 
@@ -437,7 +440,7 @@ def evaluate_and_tabulate(runs: list[Run], tables: dict, work_root: Path, docs: 
         command += f" --plan {result['plan']} --work {work_root} --docs {docs}"
     if eval_records:
         command += " --eval-only --eval-records"
-    (docs / "tables.md").write_text(markdown_tables(result, command))
+    (docs / "tables.md").write_text(table_text.markdown_tables(result, command))
     print(f"[paper-tables] wrote {docs / 'tables.md'} and {docs / 'tables.json'}", flush=True)
     return result
 

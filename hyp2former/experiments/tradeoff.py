@@ -33,12 +33,12 @@ from hyp2former_eval.bootstrap import Bootstrap, ImageStats, percentile_interval
 
 from .. import jsonio
 from . import protocol, tuning
+from .defaults import BASELINE, HYP2FORMER
 
 __all__ = ["ROWS", "THRESHOLDS", "frontier_pairs", "interpolate", "markdown", "pareto", "plot", "rerender", "run",
            "sweep_grid"]
 
 TUNE, CLOSED, OPEN = "shapes_ow_val_open_tune", "shapes_ow_val_closed", "shapes_ow_val_open"
-BASELINE, HYP2FORMER = "shapes_ow/mask2former_mnv2", "shapes_ow/hyp2former_mnv2"
 THRESHOLDS = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3)  # object-mask threshold: every row's first knob
 MIN_SCORES = (0.1, 0.2, 0.3, 0.4, 0.5)  # the mask-quality term's minimum score (power 1)
 LEVELS = (0.25, 0.5, 0.75)  # where in the overlap of two frontiers' known PQ they are compared

@@ -12,17 +12,12 @@ import time
 from pathlib import Path
 
 from . import protocol
+from .defaults import EXTENSIONS, REPORT_SPLITS, THRESHOLD_GRID, TOP_K_GRID, TUNING_SPLIT
 
 __all__ = ["EXTENSIONS", "PROTOCOLS", "REPORT_SPLITS", "check_split", "extension_grid", "leaf_distance_quantiles",
            "THRESHOLD_GRID", "TOP_K_GRID", "tune_extension", "tune_object_threshold",
            "tune_top_k"]
 
-REPORT_SPLITS = ("shapes_ow_val_open", "shapes_ow_val_closed")
-TUNING_SPLIT = "shapes_ow_val_open_tune"
-# Short CPU schedules leave the classifier under-confident, so Mask2Former's 0.8 drops most
-# thing queries; the grid runs from it down.
-THRESHOLD_GRID = (0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
-TOP_K_GRID = (1, 2, 3, 4, 6)
 
 
 def check_split(dataset: str) -> None:
@@ -117,7 +112,6 @@ MASK_QUALITY_GRID = tuple({"MASK_QUALITY.POWER": p, "MASK_QUALITY.MIN_SCORE": t}
                           for p in (1.0, 2.0) for t in (0.0, 0.1, 0.2, 0.3, 0.4, 0.5))
 ENTROPY_GRID = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)  # normalised entropy, in [0, 1]
 LEAF_QUANTILES = (0.5, 0.75, 0.9, 0.95)  # of the kept known things' leaf distances on the tuning split
-EXTENSIONS = ("mask_quality", "known_rejection")
 
 
 def leaf_distance_quantiles(model: str, dataset: str = TUNING_SPLIT, quantiles=LEAF_QUANTILES,

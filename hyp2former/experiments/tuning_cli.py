@@ -34,8 +34,7 @@ from hyp2former_eval.command import command_parser, run_command
 from hyp2former_eval.user_errors import CommandError
 
 from .. import jsonio
-from ..evaluation.progress import show_inference_progress
-from . import protocol, tuning
+from . import defaults
 
 __all__ = ["main"]
 
@@ -43,8 +42,8 @@ __all__ = ["main"]
 def parser() -> argparse.ArgumentParser:
     ap = command_parser("python tools/tune_mining.py", __doc__)
     ap.add_argument("--model", required=True, help="training output folder or zoo name")
-    ap.add_argument("--dataset", default=tuning.TUNING_SPLIT)
-    ap.add_argument("--top-k", default=",".join(map(str, tuning.TOP_K_GRID)), help="comma-separated K values")
+    ap.add_argument("--dataset", default=defaults.TUNING_SPLIT)
+    ap.add_argument("--top-k", default=",".join(map(str, defaults.TOP_K_GRID)), help="comma-separated K values")
     ap.add_argument("--beta", default="", help="comma-separated β values (default: the config's)")
     ap.add_argument("--object-threshold", type=float, default=None,
                     help="the object-mask threshold of the K / β sweep (default: the config's)")
@@ -53,7 +52,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--open-world", default="", metavar="MODE",
                     help="with --object-thresholds: the second protocol, the threshold with the highest mean of "
                          "known and unknown PQ of mining MODE (e.g. hierarchy) instead of closed-mode known PQ")
-    ap.add_argument("--extension", default="", choices=("", *tuning.EXTENSIONS),
+    ap.add_argument("--extension", default="", choices=("", *defaults.EXTENSIONS),
                     help="tune an opt-in extension (not the paper's) instead")
     ap.add_argument("--mode", default="hierarchy", help="with --extension: the mining mode it extends")
     ap.add_argument("--output", default="")
@@ -66,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from ..evaluation.progress import show_inference_progress
+    from . import protocol, tuning
+
     try:
         protocol.model_config(args.model)  # registers the datasets its config describes (DATASETS.REGISTER)
         tuning.check_split(args.dataset)
@@ -81,6 +83,8 @@ def _main(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace, stem: str) -> tuple[dict, Path, str]:
     """The record, its path and the choice in words, of the sweep ``args`` ask for."""
+    from . import tuning
+
     if args.extension:
         k = int(args.top_k) if args.top_k.isdigit() else None
         out = tuning.tune_extension(args.model, args.extension, args.mode, args.dataset, args.object_threshold, k)

@@ -46,35 +46,9 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import torch
-from detectron2.data import DatasetCatalog
-from detectron2.utils.logger import setup_logger
-
 from hyp2former_eval.command import command_parser, run_command
-from hyp2former_eval.page_cli import summary_line
-from hyp2former_eval.user_errors import CommandError
 
-from .. import jsonio, model_zoo
-from ..evaluation.progress import show_inference_progress
-from . import protocol as owp
-from .zoo_report import (
-    BASELINE,
-    BLAS_THREAD_VARS,
-    CLOSED,
-    HYP2FORMER,
-    KEYS,
-    OPEN,
-    anomaly_paired_to_first,
-    fmt,
-    markdown,
-    paired_to_first,
-    results_page,
-    shipped_row,
-    split_task,
-    stored_seed_rows,
-    table5_rows,
-    worker_plan,
-)
+from .defaults import BASELINE, HYP2FORMER
 
 
 def parser() -> argparse.ArgumentParser:
@@ -94,6 +68,33 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(args: argparse.Namespace) -> int:
+    import torch
+    from detectron2.data import DatasetCatalog
+    from detectron2.utils.logger import setup_logger
+
+    from hyp2former_eval.page_cli import summary_line
+    from hyp2former_eval.user_errors import CommandError
+
+    from .. import jsonio, model_zoo
+    from ..evaluation.progress import show_inference_progress
+    from . import protocol as owp
+    from .zoo_report import (
+        BLAS_THREAD_VARS,
+        CLOSED,
+        KEYS,
+        OPEN,
+        anomaly_paired_to_first,
+        fmt,
+        markdown,
+        paired_to_first,
+        results_page,
+        shipped_row,
+        split_task,
+        stored_seed_rows,
+        table5_rows,
+        worker_plan,
+    )
+
     roles = {"baseline": args.baseline, "hyp2former": args.hyp2former}
     setup_logger(name="hyp2former")
     logging.getLogger("hyp2former").setLevel(logging.WARNING)
@@ -128,6 +129,14 @@ def _main(args: argparse.Namespace) -> int:
              for role, split in (("hyp2former", OPEN), ("baseline", OPEN), ("hyp2former", CLOSED),
                                  ("baseline", CLOSED))
              for name in [roles[role]]}
+
+    def make_page(workers: int | None) -> dict:
+        print("[demo] results page: the baseline against Hyp2Former on val_open, image by image", flush=True)
+        made = results_page(out, {"baseline": pred_root / "baseline", "hyp2former": pred_root / "hyp2former"},
+                            workers=workers)
+        print(summary_line(made), flush=True)
+        return made
+
     if processes > 1:
         ctx = multiprocessing.get_context("spawn")
         # numpy's BLAS (the evaluator's overlap products) would start its own pool of one thread
@@ -139,6 +148,11 @@ def _main(args: argparse.Namespace) -> int:
         try:
             with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
                 futures = {key: pool.submit(split_task, **t) for key, t in tasks.items()}
+                # the page needs only the val_open predictions: it is drawn here while the last
+                # val_closed task still runs (the core of the first worker to finish is free then)
+                for role in ("hyp2former", "baseline"):
+                    futures[role, OPEN].result()
+                page = make_page(workers=None)
                 done = {key: f.result() for key, f in futures.items()}
         finally:
             for k, v in saved.items():
@@ -148,6 +162,7 @@ def _main(args: argparse.Namespace) -> int:
                     os.environ[k] = v
     else:
         done = {key: split_task(**t) for key, t in tasks.items()}
+        page = make_page(workers=None)
     summary: dict = {"models": {}, "table5": []}
     for role, name in roles.items():
         r = done[role, CLOSED]["closed"]
@@ -174,9 +189,6 @@ def _main(args: argparse.Namespace) -> int:
     summary["infer_s_per_image"] = first["infer_s_per_image"]
     if done["hyp2former", OPEN]["pictures"] is not None:
         summary["pictures"] = done["hyp2former", OPEN]["pictures"]
-    print("[demo] results page: the baseline against Hyp2Former on val_open, image by image", flush=True)
-    page = results_page(out, {"baseline": pred_root / "baseline", "hyp2former": pred_root / "hyp2former"})
-    print(summary_line(page), flush=True)
     summary["results_page"] = {"href": "results_page/index.html", "images": page["images"],
                                "title": "Hyp2Former against the baseline on val_open",
                                "draw_s": round(page["draw_s"], 1), "bytes": page["bytes"]}

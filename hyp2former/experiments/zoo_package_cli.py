@@ -28,12 +28,7 @@ import shutil
 from datetime import datetime
 from pathlib import Path
 
-import torch
-
 from hyp2former_eval.command import command_parser, run_command
-
-from ..model_zoo import load_config
-from ..model_zoo.paths import ROOT as ZOO
 
 
 def cpu_name() -> str:
@@ -72,6 +67,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _main(args: argparse.Namespace) -> int:
+    import torch
+
+    from ..model_zoo import load_config
+    from ..model_zoo.paths import ROOT as ZOO
     from ..model_zoo.settings import settings_from_records, write_zoo_config
     from .protocol import run_weights
 

@@ -20,14 +20,12 @@ from detectron2.data import DatasetCatalog, MetadataCatalog
 from ..evaluation.progress import INFERENCE_LOGGER, show_inference_progress
 from ..predictor import Predictor, draw_panoptic
 from . import protocol as owp
+from .defaults import BASELINE, CLOSED, HYP2FORMER, OPEN
 
 __all__ = ["BASELINE", "CLOSED", "HYP2FORMER", "KEYS", "OPEN", "PAPER_K", "Stages", "fmt", "markdown", "pictures",
            "results_page", "shipped_row", "split_task", "stored_seed_rows", "table5_rows", "worker_plan", "zoo_cfg"]
 
 REPO = Path(__file__).resolve().parents[2]  # the checkout (tools/, docs/)
-BASELINE = "shapes_ow/mask2former_mnv2"
-HYP2FORMER = "shapes_ow/hyp2former_mnv2"
-CLOSED, OPEN = "shapes_ow_val_closed", "shapes_ow_val_open"
 KEYS = ("PQ", "SQ", "RQ", "PQ_th", "SQ_th", "RQ_th", "PQ_st", "SQ_st", "RQ_st")
 PAPER_K = 0  # MODEL.HYP2FORMER.MINING.TOP_K 0 = ceil(Q / 10), the paper's rule
 TABLE5 = (

@@ -20,12 +20,9 @@ import argparse
 import logging
 import sys
 
-from detectron2.data import MetadataCatalog
-
 from hyp2former_eval.command import command_parser, run_command
 
-from ..model_zoo import load_checkpoint, load_config
-from .exporter import FORMATS, export_model
+from .formats import FORMATS
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -53,6 +50,11 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from detectron2.data import MetadataCatalog
+
+    from ..model_zoo import load_checkpoint, load_config
+    from .exporter import export_model
+
     handler = logging.StreamHandler()
     handler.setFormatter(logging.Formatter("[export] %(message)s"))
     log = logging.getLogger("hyp2former.export")

@@ -26,6 +26,7 @@ from torch import nn
 from hyp2former_runtime.backends import load_backend, size_carrier
 
 from ..jsonio import dumps
+from .formats import FORMATS
 from .modules import ExportableNetwork, ExportablePostprocess
 from .spec import runtime_spec
 
@@ -33,7 +34,6 @@ __all__ = ["FORMATS", "export_model", "example_inputs"]
 
 logger = logging.getLogger(__name__)
 
-FORMATS = ("onnx", "torchscript")
 OPSET = 18
 MAX_SIDE = 4096  # the largest padded side the dynamic ONNX graphs accept
 

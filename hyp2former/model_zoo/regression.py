@@ -16,7 +16,8 @@ from pathlib import Path
 
 from .. import jsonio
 from ..data.datasets.shapes_ow.register import FIRST_IMAGES
-from .zoo import _folder, get_config, load_checkpoint
+from .paths import folder as _folder
+from .zoo import get_config, load_checkpoint
 
 __all__ = ["SUBSET_IMAGES", "TOLERANCE", "passes", "regression_reports", "stored_reports"]
 

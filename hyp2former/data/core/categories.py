@@ -18,8 +18,14 @@ from pathlib import Path
 
 from ...user_errors import UserInputError
 
-__all__ = ["OpenWorldSpecError", "is_unknown_category", "read_class_list", "read_coco_json", "read_held_out",
-           "resolve_unknown", "with_held_out"]
+__all__ = ["UNKNOWN_CATEGORY", "UNKNOWN_COLOR", "OpenWorldSpecError", "is_unknown_category", "read_class_list",
+           "read_coco_json", "read_held_out", "resolve_unknown", "with_held_out"]
+
+UNKNOWN_COLOR = (255, 0, 0)  # red, as in the paper's figures
+# The open-set `unknown` thing category of real datasets (COCO open-world, Lost&Found): one id
+# outside COCO's (1..200) and Cityscapes' (0..33) ranges.
+UNKNOWN_CATEGORY = {"id": 201, "name": "unknown", "isthing": 1, "color": list(UNKNOWN_COLOR),
+                    "supercategory": "unknown"}
 
 
 class OpenWorldSpecError(UserInputError, ValueError):

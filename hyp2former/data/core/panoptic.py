@@ -21,6 +21,7 @@ from typing import Callable
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
 from ...user_errors import UserInputError
+from .categories import UNKNOWN_CATEGORY, UNKNOWN_COLOR
 
 __all__ = [
     "UNKNOWN_CATEGORY",
@@ -33,11 +34,6 @@ __all__ = [
     "register_panoptic_dataset",
 ]
 
-UNKNOWN_COLOR = (255, 0, 0)  # red, as in the paper's figures
-# The open-set `unknown` thing category of real datasets (COCO open-world, Lost&Found): one id
-# outside COCO's (1..200) and Cityscapes' (0..33) ranges.
-UNKNOWN_CATEGORY = {"id": 201, "name": "unknown", "isthing": 1, "color": list(UNKNOWN_COLOR),
-                    "supercategory": "unknown"}
 
 
 class DatasetMissingError(UserInputError, FileNotFoundError):

@@ -22,6 +22,7 @@ from cityscapesscripts.helpers.labels import labels as _labels
 
 from ..core.openworld import openworld_metadata, register_openworld_panoptic
 from ..core.panoptic import UNKNOWN_CATEGORY, DatasetFiles, datasets_root
+from .protocols import LOSTANDFOUND_DEFAULT_PROTOCOL, LOSTANDFOUND_PROTOCOLS, lostandfound_protocols
 
 __all__ = ["CITYSCAPES_CLASSES", "CITYSCAPES_THINGS", "CITYSCAPES_SPLITS", "LOSTANDFOUND_PROTOCOLS",
            "cityscapes_categories", "cityscapes_metadata", "lostandfound_protocols", "register_cityscapes_panoptic",
@@ -85,16 +86,6 @@ def register_cityscapes_panoptic(root: str | Path | None = None) -> list[str]:
     return names
 
 
-@cache
-def lostandfound_protocols() -> dict[str, dict]:
-    """The Lost&Found protocols (``splits/lostandfound_protocols.yaml``): per name its
-    ``description``, ``void_label_ids``, ``exclude_locations`` and full-release ``frames``."""
-    text = resources.files("hyp2former").joinpath("data", "splits", "lostandfound_protocols.yaml").read_text()
-    return yaml.safe_load(text)
-
-
-LOSTANDFOUND_PROTOCOLS = tuple(lostandfound_protocols())
-LOSTANDFOUND_DEFAULT_PROTOCOL = "all_obstacles"
 
 
 def lostandfound_name(split: str = "test", protocol: str = LOSTANDFOUND_DEFAULT_PROTOCOL) -> str:

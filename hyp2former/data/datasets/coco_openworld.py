@@ -18,6 +18,7 @@ from pathlib import Path
 from ..core.openworld import openworld_metadata, register_openworld_panoptic
 from ..core.categories import read_class_list
 from ..core.panoptic import UNKNOWN_CATEGORY, DatasetFiles, datasets_root
+from .protocols import COCO_PROTOCOLS, EOPSN_KS
 
 __all__ = ["COCO_PROTOCOLS", "EOPSN_KS", "coco_categories", "coco_hierarchy", "coco_openworld_unknown",
            "coco_openworld_metadata", "eopsn_splits", "register_coco_openworld", "UNKNOWN_CATEGORY"]
@@ -32,7 +33,6 @@ SPLITS = {
 SPLIT_ROLES = {"train_panoptic_ow": "train", "val_panoptic_ow_open": "report", "val_panoptic_ow_closed": "report"}
 # EOPSN's protocols (Hwang et al., CVPR 2021): K % of the 80 thing classes unknown, every training
 # image kept with those classes VOID, every val image scored at once (known things / unknown / stuff).
-EOPSN_KS = (5, 10, 20)
 
 
 def eopsn_splits(k: int) -> dict[str, tuple[str, str, str, int]]:
@@ -78,12 +78,6 @@ def coco_openworld_unknown(path: str | Path | None = None, protocol: str = "hyp2
     if bad:
         raise ValueError(f"{p}: {bad} are not COCO thing classes")
     return names
-
-
-COCO_PROTOCOLS = {"hyp2former": "the Hyp2Former paper's split (16 unknown classes; training images with them "
-                                "removed; val split into open and closed)",
-                  **{f"eopsn_k{k}": f"EOPSN's K={k} split (training images kept, unknown classes VOID; every val "
-                                    "image scored: known things / unknown / stuff PQ)" for k in EOPSN_KS}}
 
 
 def coco_openworld_metadata(protocol: str = "hyp2former") -> dict:

@@ -27,8 +27,6 @@ import sys
 
 from hyp2former_eval.command import command_parser, run_command
 
-from .check import check_dataset, family_names
-
 
 def parser() -> argparse.ArgumentParser:
     ap = command_parser("python tools/check_data.py", __doc__)
@@ -44,6 +42,7 @@ def parser() -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from ..core.categories import OpenWorldSpecError
     from ..core.description import register_datasets_from_file
+    from .check import check_dataset, family_names
 
     described: list[str] = []
     for path in args.register:

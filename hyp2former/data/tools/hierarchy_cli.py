@@ -29,28 +29,6 @@ import yaml
 
 from hyp2former_eval.command import command_parser, run_command
 
-from ...hyperbolic.hierarchy import HierarchyError, load_hierarchy
-from ...hyperbolic.hierarchy_tools import (
-    draft_from_categories,
-    draw_tree,
-    dump_tree,
-    levels_text,
-    mark_held_out,
-    normalize_tree,
-    render_text,
-)
-from ..core.categories import (
-    OpenWorldSpecError,
-    is_unknown_category,
-    read_class_list,
-    read_coco_json,
-    read_held_out,
-    resolve_unknown,
-    with_held_out,
-)
-from ..core.openworld import openworld_metadata
-from ..core.panoptic import UNKNOWN_CATEGORY
-
 
 def parser() -> argparse.ArgumentParser:
     ap = command_parser("python tools/make_hierarchy.py", __doc__)
@@ -68,6 +46,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _read_tree(path: Path):
+    from ...hyperbolic.hierarchy import HierarchyError
+
     if not path.is_file():
         raise HierarchyError(f"{path}: the tree file does not exist")
     try:
@@ -78,6 +58,24 @@ def _read_tree(path: Path):
 
 
 def run(args: argparse.Namespace):
+    from ...hyperbolic.hierarchy import load_hierarchy
+    from ...hyperbolic.hierarchy_tools import (
+        draft_from_categories,
+        dump_tree,
+        mark_held_out,
+        normalize_tree,
+    )
+    from ..core.categories import (
+        is_unknown_category,
+        read_class_list,
+        read_coco_json,
+        read_held_out,
+        resolve_unknown,
+        with_held_out,
+    )
+    from ..core.openworld import openworld_metadata
+    from ..core.panoptic import UNKNOWN_CATEGORY
+
     cpath = Path(args.categories)
     data = read_coco_json(cpath, "--categories", ("categories",))
     held = read_held_out(data, f"--categories {cpath}")
@@ -118,6 +116,10 @@ def run(args: argparse.Namespace):
 
 
 def _main(args: argparse.Namespace) -> int:
+    from ...hyperbolic.hierarchy import HierarchyError
+    from ...hyperbolic.hierarchy_tools import draw_tree, levels_text, render_text
+    from ..core.categories import OpenWorldSpecError
+
     if not args.check and not args.output:
         parser().error("--output is required (unless --check)")
     try:

@@ -27,8 +27,7 @@ from __future__ import annotations
 import hashlib
 from collections import Counter
 
-from ..core.categories import OpenWorldSpecError
-from ..core.panoptic import UNKNOWN_CATEGORY
+from ..core.categories import UNKNOWN_CATEGORY, OpenWorldSpecError
 
 __all__ = ["TRAIN_RULES", "instance_counts", "least_frequent", "split_train", "split_tune", "split_val"]
 

@@ -37,8 +37,7 @@ from pathlib import Path
 
 from hyp2former_eval.command import command_parser, run_command
 
-from ..datasets.coco_openworld import COCO_PROTOCOLS, coco_openworld_unknown
-from .prepare_coco_openworld import EXPECTED, FULL, OUT_NAMES, eopsn_out_names, split_annotations
+from ..datasets.protocols import COCO_PROTOCOLS
 
 
 def parser() -> argparse.ArgumentParser:
@@ -53,6 +52,9 @@ def parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..datasets.coco_openworld import coco_openworld_unknown
+    from .prepare_coco_openworld import EXPECTED, FULL, OUT_NAMES, eopsn_out_names, split_annotations
+
     root = Path(args.coco_root)
     out = Path(args.output) if args.output else root / "annotations"
     unknown = coco_openworld_unknown(args.unknown_list, args.protocol)

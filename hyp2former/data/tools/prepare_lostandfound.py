@@ -98,7 +98,7 @@ class ProtocolWriter:
         self.split, self.protocol = split, protocol
         self.spec = lostandfound_protocols()[protocol]
         self.void = frozenset(int(i) for i in self.spec["void_label_ids"])
-        self.excluded = set(self.spec["exclude_locations"])
+        self.excluded = tuple(sorted(self.spec["exclude_prefixes"]))
         self.out_png, self.out_json = lostandfound_files(root, split, protocol)
         self.out_png.mkdir(parents=True, exist_ok=True)
         self.images: list[dict] = []
@@ -106,7 +106,7 @@ class ProtocolWriter:
         self.counts = {"frames": 0, "unknown_segments": 0, "voided_obstacle_pixels": 0, "excluded_frames": 0}
 
     def add(self, loc: str, frame: str, labels: np.ndarray, inst: np.ndarray | None) -> None:
-        if loc in self.excluded:
+        if frame.startswith(self.excluded):  # (an empty tuple matches nothing)
             self.counts["excluded_frames"] += 1
             return
         pan, segs = convert_frame(labels, inst, self.void)
@@ -124,7 +124,7 @@ class ProtocolWriter:
         """Write the JSON, print the counts; a count mismatch on a complete split, or ``None``."""
         info = {"description": f"Lost&Found {self.split} in COCO panoptic format (Hyp2Former)",
                 "protocol": self.protocol, "protocol_description": self.spec["description"],
-                "void_label_ids": sorted(self.void), "exclude_locations": sorted(self.excluded),
+                "void_label_ids": sorted(self.void), "exclude_prefixes": list(self.excluded),
                 "counts": self.counts}
         data = {"info": info, "images": self.images, "annotations": self.annotations,
                 "categories": cityscapes_categories() + [UNKNOWN]}
@@ -132,7 +132,7 @@ class ProtocolWriter:
         self.out_json.write_text(json.dumps(data, sort_keys=True))
         c = self.counts
         print(f"[{self.protocol}] {c['frames']} frames, {c['unknown_segments']} unknown segments, "
-              f"{c['excluded_frames']} frames of excluded locations, {c['voided_obstacle_pixels']} obstacle "
+              f"{c['excluded_frames']} frames left out by name, {c['voided_obstacle_pixels']} obstacle "
               f"pixels made VOID -> {self.out_json}", flush=True)
         expected = self.spec["frames"].get(self.split)
         if n_files == FULL_FRAMES.get(self.split) and expected is not None and c["frames"] != expected:

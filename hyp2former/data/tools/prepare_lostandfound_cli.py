@@ -28,8 +28,9 @@ Rules shared by every protocol:
 Protocols (``hyp2former/data/splits/lostandfound_protocols.yaml``): ``all_obstacles`` (every obstacle
 unknown; 1,186 of the test split's 1,203 frames), ``no_known`` (obstacles of known Cityscapes
 classes, ids 23, 26, 40-43, and the non-hazards 31, 33, 34, 36-39 are VOID; 1,186 frames) and
-``smiyc_no_known`` (SegmentMeIfYouCan's ``LostAndFound-testNoKnown``: location
-``15_Rechbergstr_Deckenpfronn`` left out; 1,043 frames). On a complete split the frame counts are
+``smiyc_no_known`` (SegmentMeIfYouCan's ``LostAndFound-testNoKnown``: the frames whose names start
+with ``15_Rechbergstr_Deckenpfronn``, ``01_Hanns_Klemm_Str_45_000006``, ``..._000007`` or
+``10_Schlossberg_9_000004`` left out; 1,043 frames). On a complete split the frame counts are
 asserted (exit 1 with the numbers otherwise); every count is printed.
 """
 
@@ -42,8 +43,7 @@ from pathlib import Path
 
 from hyp2former_eval.command import command_parser, run_command
 
-from ..datasets.cityscapes import LOSTANDFOUND_DEFAULT_PROTOCOL, lostandfound_protocols
-from .prepare_lostandfound import FULL_FRAMES, ProtocolWriter, iter_label_files, read_frame
+from ..datasets.protocols import LOSTANDFOUND_DEFAULT_PROTOCOL, lostandfound_protocols
 
 
 def parser() -> argparse.ArgumentParser:
@@ -57,6 +57,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .prepare_lostandfound import FULL_FRAMES, ProtocolWriter, iter_label_files, read_frame
+
     root = Path(args.root)
     for p in (root / "gtCoarse" / args.split, root / "leftImg8bit" / args.split):
         if not p.is_dir():
