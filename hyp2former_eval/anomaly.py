@@ -278,9 +278,6 @@ def component_sious(gt: np.ndarray, pred: np.ndarray, roi: np.ndarray) -> Compon
 # ----------------------------------------------------------------------------- the accumulator
 
 
-_Frame = ComponentScores
-
-
 class AnomalyAccumulator:
     """Per-frame sums of the pixel and component metrics of one dataset.
 
@@ -300,10 +297,10 @@ class AnomalyAccumulator:
         self.pos: list[np.ndarray] = []
         self.neg: list[np.ndarray] = []
         self._maps: list[tuple[bytes, bytes] | None] = []
-        self.segments: list[_Frame | None] = []
+        self.segments: list[ComponentScores | None] = []
         # (threshold, per-frame sIoUs of the maps thresholded there): the last computed, or, in an
         # accumulator rebuilt by from_frames (no maps), the ones it was given
-        self._thresholded: tuple[float, list[_Frame | None]] | None = None
+        self._thresholded: tuple[float, list[ComponentScores | None]] | None = None
         self._has_scores = False  # an accumulator rebuilt by from_frames: its frames had maps
 
     def add(self, image_id, labels: np.ndarray, scores: np.ndarray | None = None,
@@ -329,9 +326,9 @@ class AnomalyAccumulator:
             self.segments.append(None)
         else:
             gt, roi = ground_truth_components(labels, self.rules)
-            self.segments.append(_Frame(*component_sious(gt, np.asarray(segment_components), roi)))
+            self.segments.append(component_sious(gt, np.asarray(segment_components), roi))
 
-    def threshold_components(self, threshold: float) -> list[_Frame | None]:
+    def threshold_components(self, threshold: float) -> list[ComponentScores | None]:
         """The per-frame component sIoUs of the maps thresholded at ``threshold`` (kept for the
         next call at the same threshold)."""
         if self._thresholded is not None and self._thresholded[0] == threshold:
@@ -339,7 +336,7 @@ class AnomalyAccumulator:
         if any(m is None for m in self._maps) and self._thresholded is not None:
             raise AnomalyInputError(f"this accumulator holds the maps' components at threshold "
                                     f"{self._thresholded[0]}, not {threshold} (rebuilt without its maps)")
-        out: list[_Frame | None] = []
+        out: list[ComponentScores | None] = []
         for m in self._maps:
             if m is None:
                 out.append(None)
@@ -348,7 +345,7 @@ class AnomalyAccumulator:
             gt, roi = ground_truth_components(labels, self.rules)
             mask = (q >= quantise(threshold)) & (labels != VOID)
             pred = _drop_small(_components(mask), self.rules.min_pred)
-            out.append(_Frame(*component_sious(gt, pred, roi)))
+            out.append(component_sious(gt, pred, roi))
         self._thresholded = (threshold, out)
         return out
 
@@ -485,7 +482,7 @@ def _decode(data: bytes) -> np.ndarray:
     return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
 
 
-def _component_totals(frames: list[_Frame | None], w: np.ndarray, source: str) -> dict[str, np.ndarray]:
+def _component_totals(frames: list[ComponentScores | None], w: np.ndarray, source: str) -> dict[str, np.ndarray]:
     """Component totals of per-frame sIoUs under weights ``[B, N]`` (frames without any: weight 0)."""
     t = np.array(SIOU_THRESHOLDS)
     n = len(frames)

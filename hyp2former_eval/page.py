@@ -49,10 +49,7 @@ def _input_images(gt: dict, folder: str | None, scored: Sequence, subset: bool) 
     (``subset``: the scoring had ``--subset``, which a missing image's message names)."""
     if folder is None:
         return {}
-    root = Path(folder)
-    if not root.is_dir():
-        raise PanopticFilesError(f"--images {folder} is not a folder (the input images, named as the GT JSON's "
-                                 "'images' entries)")
+    root = Path(folder)  # a folder: build_page checked it before scoring
     out, index = {}, None
     wanted = {str(i) for i in scored}
     for img in gt.get("images", []):
@@ -216,7 +213,6 @@ def build_page(gt_json: str, gt_folder: str, runs: Sequence[Run], output: str, i
     size_bytes = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
     return {"page": str(out / "index.html"), "images": len(rows), "runs": names, "drawer": drawer,
             "seconds": time.perf_counter() - start, "score_s": score_s, "draw_s": draw_s, "bytes": size_bytes}
-
 
 
 def _shown_path(path: str) -> str:

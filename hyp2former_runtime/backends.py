@@ -97,7 +97,7 @@ class TorchScriptBackend:
 
 def _load_graph(load, path: Path):
     """``load(str(path))``; a file the engine cannot read (truncated, another format) is a
-    :class:`~.runtime.ModelFolderError` naming it."""
+    :class:`~.errors.ModelFolderError` naming it."""
     try:
         return load(str(path))
     except Exception as e:  # noqa: BLE001  (ONNX Runtime's InvalidProtobuf / Fail derive from Exception only)

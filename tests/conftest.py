@@ -93,5 +93,7 @@ SLOW_FILES_FIRST = ("test_real_benchmarks.py", "test_export.py", "test_custom_da
 
 
 def pytest_collection_modifyitems(session, config, items) -> None:
+    """The files of :data:`SLOW_FILES_FIRST` are collected first, in that order; each file's tests
+    keep their order."""
     rank = {name: i for i, name in enumerate(SLOW_FILES_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file's order kept

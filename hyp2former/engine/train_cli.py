@@ -33,23 +33,17 @@ __all__ = ["main", "parse_args", "parser", "setup"]
 
 def setup(args):
     """The frozen config of ``args`` (``--config-file``, a path or ``zoo://NAME``, then the opts)."""
-    from detectron2.config import get_cfg
     from detectron2.engine import default_setup
     from detectron2.utils import comm
     from detectron2.utils.logger import setup_logger
 
-    from ..config import add_hyp2former_config, config_file_path, merge_into
+    from ..config import config_file_path
     from ..data.core.catalog_check import require_registered
-    from ..data.core.description import register_datasets_from_cfg
-    from ..model_zoo.paths import check_config_file, check_weights
+    from ..model_zoo import load_config
 
     args.config_file = config_file_path(args.config_file)  # zoo://NAME -> zoo://NAME/config.yaml
-    check_config_file(args.config_file)
-    cfg = add_hyp2former_config(get_cfg())
-    merge_into(cfg, args.config_file, args.opts)
-    if args.eval_only or not args.resume:  # a resumed run starts from its own last checkpoint
-        check_weights(cfg.MODEL.WEIGHTS)
-    register_datasets_from_cfg(cfg, config_file_path(args.config_file) if args.config_file else None)
+    # a resumed run starts from its own last checkpoint: its MODEL.WEIGHTS need not exist
+    cfg = load_config(args.config_file, args.opts, weights_must_exist=args.eval_only or not args.resume)
     cfg.freeze()
     for key in ("TRAIN", "TEST"):  # before anything is built: a misspelt name, with the closest ones
         if key == "TEST" or not args.eval_only:

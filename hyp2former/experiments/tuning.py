@@ -19,7 +19,6 @@ __all__ = ["EXTENSIONS", "PROTOCOLS", "REPORT_SPLITS", "check_split", "extension
            "tune_top_k"]
 
 
-
 def check_split(dataset: str) -> None:
     """Refuse a report split (``ValueError``): settings are chosen on a tuning split only. A
     registered dataset's ``split_role`` metadata (``report``) refuses it too."""

@@ -64,11 +64,12 @@ def get_checkpoint_url(name: str) -> str:
     return URI + name
 
 
-def load_config(config_file: str, opts: list[str] | None = None):
+def load_config(config_file: str, opts: list[str] | None = None, weights_must_exist: bool = True):
     """Build a cfg with every Hyp2Former key, merge ``config_file`` then ``opts``.
 
     ``config_file`` may be ``zoo://NAME`` (the zoo model's config, weights included) or any
-    path ``PathManager`` reads.
+    path ``PathManager`` reads. ``weights_must_exist``: a ``MODEL.WEIGHTS`` that names no file or
+    zoo model is an error (off for a run that resumes from its own last checkpoint).
 
     Raises:
         UnknownConfigKeyError: a key in the file or ``opts`` does not exist; the message
@@ -82,7 +83,8 @@ def load_config(config_file: str, opts: list[str] | None = None):
         check_config_file(config_file_path(config_file))
     cfg = add_hyp2former_config(get_cfg())
     merge_into(cfg, config_file, opts or [])
-    check_weights(cfg.MODEL.WEIGHTS)
+    if weights_must_exist:
+        check_weights(cfg.MODEL.WEIGHTS)
     register_datasets_from_cfg(cfg, config_file_path(config_file) if config_file else None)
     return cfg
 

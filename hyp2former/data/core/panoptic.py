@@ -35,7 +35,6 @@ __all__ = [
 ]
 
 
-
 class DatasetMissingError(UserInputError, FileNotFoundError):
     """A registered dataset's files are not where the registration expects them."""
 

@@ -86,8 +86,6 @@ def register_cityscapes_panoptic(root: str | Path | None = None) -> list[str]:
     return names
 
 
-
-
 def lostandfound_name(split: str = "test", protocol: str = LOSTANDFOUND_DEFAULT_PROTOCOL) -> str:
     """The registered name of a prepared split and protocol."""
     return f"lostandfound_{split}_panoptic_{protocol}"

@@ -32,9 +32,8 @@ SPLITS = {
 }
 SPLIT_ROLES = {"train_panoptic_ow": "train", "val_panoptic_ow_open": "report", "val_panoptic_ow_closed": "report"}
 # EOPSN's protocols (Hwang et al., CVPR 2021): K % of the 80 thing classes unknown, every training
-# image kept with those classes VOID, every val image scored at once (known things / unknown / stuff).
-
-
+# image kept with those classes VOID, every val image scored at once (known things / unknown / stuff);
+# the Ks are EOPSN_KS (.protocols).
 def eopsn_splits(k: int) -> dict[str, tuple[str, str, str, int]]:
     """Name suffix -> (image folder, PNG folder, JSON, full-release image count) of EOPSN's K-protocol."""
     return {f"train_panoptic_eopsn_k{k}": ("train2017", "panoptic_train2017", f"panoptic_train2017_eopsn_k{k}.json",

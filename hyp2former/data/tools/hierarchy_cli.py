@@ -66,6 +66,7 @@ def run(args: argparse.Namespace):
         normalize_tree,
     )
     from ..core.categories import (
+        UNKNOWN_CATEGORY,
         is_unknown_category,
         read_class_list,
         read_coco_json,
@@ -74,7 +75,6 @@ def run(args: argparse.Namespace):
         with_held_out,
     )
     from ..core.openworld import openworld_metadata
-    from ..core.panoptic import UNKNOWN_CATEGORY
 
     cpath = Path(args.categories)
     data = read_coco_json(cpath, "--categories", ("categories",))
