@@ -24,15 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LAF_SUFFIX", "frame_id", "submission_path", "write_frame"]
+from .image_ids import frame_key
 
-LAF_SUFFIX = "_leftImg8bit"
-
+__all__ = ["frame_id", "submission_path", "write_frame"]
 
 def frame_id(image: str | Path) -> str:
-    """The benchmark's frame id of an image file: its stem, less a Lost&Found ``_leftImg8bit``."""
-    stem = Path(image).stem
-    return stem[: -len(LAF_SUFFIX)] if stem.endswith(LAF_SUFFIX) else stem
+    """The benchmark's frame id of an image file: its stem, less a Lost&Found ``_leftImg8bit``
+    (the frame name of :func:`~.image_ids.frame_key`)."""
+    return frame_key(str(image))
 
 
 def submission_path(outputs: str | Path, method: str, dataset: str, image: str | Path) -> Path:
