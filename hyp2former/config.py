@@ -176,8 +176,11 @@ def add_hyp2former_config(cfg: CN) -> CN:
     d(mi, "DIAGNOSTICS", False, "inference also returns every candidate's mask, s and object consistency "
       "(mining_candidates) for the evaluator's AUROC of s; costs one mask upsampling per candidate")
     d(mi, "ANOMALY_MAP", "", "inference also returns a per-pixel unknown score anomaly_map [H, W] in [0, 1] "
-      "(docs/METHOD.md): '' (off) | 'segment' (the competition score of the pixel's unknown segment, 0 "
-      "elsewhere) | 'dense' (the best unknown candidate's objectness x mask probability, before the cap)")
+      "(docs/METHOD.md, modeling/postprocess/anomaly.py): '' (off) | 'segment' (the competition score of the "
+      "pixel's unknown segment, 0 elsewhere) | 'dense' (the best unknown candidate's objectness x mask "
+      "probability, before the cap) | 'hierarchy' (every query's hierarchy score weighted by its share of the "
+      "pixel; MODE hierarchy) | 'rba' (RbA's rejected-by-all score) | 'max_softmax' | 'max_logit' (of the "
+      "per-pixel class scores)")
     # null (None) so that YAML and the command line may give a string or a number (yacs accepts
     # any type in place of None): null / 'objectness' = 1 - p(no-object); a number in [0, 1].
     d(mi, "UNKNOWN_SCORE", None, "competition score of unknowns: 'objectness' (default; null) or a number")

@@ -168,7 +168,9 @@ RULES: dict[str, Rule] = {
     "MODEL.HYP2FORMER.MINING.LEVEL_SCORES": _list(_num(0.0)),
     "MODEL.HYP2FORMER.MINING.DIV_WEIGHTS": _list(_num(0.0)),
     "MODEL.HYP2FORMER.MINING.DIAGNOSTICS": _bool(),
-    "MODEL.HYP2FORMER.MINING.ANOMALY_MAP": _choice("", "segment", "dense"),
+    # modeling/postprocess/anomaly.py's ANOMALY_MAPS (that module imports this one's package: a test keeps them equal)
+    "MODEL.HYP2FORMER.MINING.ANOMALY_MAP": _choice("", "segment", "dense", "hierarchy", "rba", "max_softmax",
+                                                   "max_logit"),
     "MODEL.HYP2FORMER.MINING.UNKNOWN_SCORE": Rule(_score, "'objectness' (or null) or a number in [0, 1]"),
     "MODEL.HYP2FORMER.MINING.MASK_QUALITY.POWER": _num(0.0),
     "MODEL.HYP2FORMER.MINING.MASK_QUALITY.MIN_SCORE": _num(0.0, 1.0, hi_open=True),

@@ -1,8 +1,8 @@
 """``python -m hyp2former_runtime MODEL_DIR IMAGE... --output DIR``: run an exported model on
 image files; writes COCO panoptic PNGs (``panoptic/``), ``predictions.json`` (dataset category
-ids, the input of ``python -m hyp2former_eval``), for a model exported with the dense anomaly map
-(``MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense``) the maps (``anomaly/<stem>.png``, 16-bit float16 bit
-patterns: ``python -m hyp2former_eval --anomaly-maps DIR/anomaly``), with ``--smiyc DATASET --method
+ids, the input of ``python -m hyp2former_eval``), for a model exported with a dense anomaly map
+(``MODEL.HYP2FORMER.MINING.ANOMALY_MAP``, any value but ``segment``) the maps (``anomaly/<stem>.png``,
+16-bit float16 bit patterns: ``python -m hyp2former_eval --anomaly-maps DIR/anomaly``), with ``--smiyc DATASET --method
 NAME`` the same maps as a SegmentMeIfYouCan submission (``DIR/anomaly_p/NAME/DATASET/<frame>.hdf5``,
 :mod:`.smiyc`; needs h5py) and, with ``--draw``, overlays (``drawn/``). A folder is read with its
 subfolders under ``--recursive`` (Lost&Found's ``leftImg8bit/test/<scene>/``). Needs NumPy, OpenCV
@@ -97,7 +97,8 @@ def _main(args: argparse.Namespace) -> int:
     if args.smiyc:
         if "anomaly" not in runtime.spec["postprocess_outputs"]:
             print(f"error: {args.model} gives no anomaly map; export it with --opts "
-                  "MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense for --smiyc", file=sys.stderr)
+                  "MODEL.HYP2FORMER.MINING.ANOMALY_MAP MAP for --smiyc (MAP: dense, hierarchy, rba, max_softmax "
+                  "or max_logit)", file=sys.stderr)
             return 2
         ids: dict[str, Path] = {}
         for p in files:  # two images of one frame id would overwrite each other's file

@@ -94,7 +94,7 @@ class PanopticRuntime:
             s.setdefault("unknown", False)
             s["name"] = self.names.get(s["category_id"], str(s["category_id"]))
         result = {"panoptic_seg": got["panoptic"].astype(np.int32), "segments_info": segments}
-        if "anomaly" in got:  # exported with MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense
+        if "anomaly" in got:  # exported with a dense MODEL.HYP2FORMER.MINING.ANOMALY_MAP (runtime.json's anomaly_map)
             result["anomaly_map"] = got["anomaly"].astype(np.float32)
         return result
 

@@ -73,6 +73,7 @@ BAD_INPUT = {  # a command line with a missing file: one error line naming it, e
     "tools/demo.py": ["--config-file", "missing.yaml", "--input", "x.png", "--output", "out"],
     "tools/export_model.py": ["--config-file", "missing.yaml", "--output", "out"],
     "tools/tune_mining.py": ["--model", "missing_run"],
+    "tools/compare_anomaly_maps.py": ["--model", "missing_run"],
     "-m hyp2former_eval": ["--gt-json", "missing.json", "--gt-folder", "g", "--pred-json", "missing.json",
                            "--pred-folder", "p"],
 }

@@ -429,26 +429,31 @@ PanopticRuntime({str(zoo_exports[name])!r})
 
 @pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
 def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root, tmp_path, fmt):
-    """MINING.ANOMALY_MAP dense: the post-processing graph gains an ``anomaly`` output equal to
-    the eager map at every checked size, the runtime returns it and writes it for the file
-    evaluator; the ``segment`` map, which has no fixed-shape form, is refused at export.
+    """A dense MINING.ANOMALY_MAP (``dense`` in TorchScript, the default ``hierarchy`` in ONNX;
+    every map's ONNX graph: ``tests/test_anomaly_maps.py``): the post-processing graph gains an
+    ``anomaly`` output equal to the eager map at every checked size, ``runtime.json`` names the
+    map, the runtime returns it and writes it for the file evaluator; the ``segment`` map, which
+    has no fixed-shape form, is refused at export.
 
     The ONNX export also carries the mining extensions, mask quality and the ``leaf_distance``
     known rejection (an ONNX export of a tiny model takes a minute and a half here: one serves
     both; ``tests/test_mining_extensions.py`` exports the ``entropy`` rejection to TorchScript):
     ``runtime.json`` records them and the panoptic output equals the eager model's."""
+    from hyp2former.experiments.defaults import ANOMALY_MAP
+
     torch.manual_seed(0)
+    kind = "dense" if fmt == "torchscript" else ANOMALY_MAP
     extensions = (["MODEL.HYP2FORMER.MINING.MASK_QUALITY.POWER", "1.0",
                    "MODEL.HYP2FORMER.MINING.MASK_QUALITY.MIN_SCORE", "0.05",
                    "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.MEASURE", "leaf_distance",
                    "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.THRESHOLD", "0.5"] if fmt == "onnx" else [])
     cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.3",
-                    "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "dense", *extensions],
+                    "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", kind, *extensions],
                    base="configs/shapes_ow/hyp2former_mnv2.yaml")
     model = build_model(cfg).eval()
     meta = MetadataCatalog.get(cfg.DATASETS.TEST[0])
     spec = export_model(model, cfg, meta, tmp_path / "exp", fmt, sizes=[(64, 64), (96, 64)])
-    assert spec["postprocess_outputs"][-1] == "anomaly"
+    assert spec["postprocess_outputs"][-1] == "anomaly" and spec["anomaly_map"] == kind
     if extensions:
         assert spec["mining"]["mask_quality"] == {"power": 1.0, "min_score": 0.05}
         assert spec["mining"]["known_rejection"] == {"measure": "leaf_distance", "threshold": 0.5}
@@ -469,7 +474,7 @@ def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root
         _check_smiyc_submission(tmp_path, tmp_path / "exp", image, amap)
     segment = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "segment"],
                        base="configs/shapes_ow/hyp2former_mnv2.yaml")
-    with pytest.raises(ValueError, match="dense anomaly map only"):
+    with pytest.raises(ValueError, match="dense anomaly maps only"):
         export_model(build_model(segment).eval(), segment, meta, tmp_path / "seg", fmt, sizes=[(64, 64)])
 
 

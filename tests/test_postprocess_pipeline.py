@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from conftest import REPO
 from hyp2former.modeling.postprocess import ImageMasks, PostProcessor, QuerySelection, masks, segment_cap
+from hyp2former.modeling.postprocess.anomaly import dense_map
 from hyp2former.modeling.postprocess.competition import _first_max, compete, compete_at_output
 
 K = 5  # classes 0-2 things, 3-4 stuff; no-object 5; unknown 6
@@ -231,8 +232,7 @@ def test_the_dense_map_does_not_depend_on_the_cap():
     one = sel.image(0)
     capped = QuerySelection(one.keep, one.labels, one.scores, rank=one.scores, max_segments=2).capped()
     assert capped.keep.sum() <= 2 < one.keep.sum()
-    masks = ImageMasks(low[0], (64, 80), (64, 80), (64, 80))
-    a, b = pp.anomaly_map(masks, one), pp.anomaly_map(masks, capped)
+    a, b = (dense_map("dense", logits[0], low[0], s, (64, 80), (64, 80), (64, 80)) for s in (one, capped))
     assert torch.equal(a, b) and a.max() > 0
     # the definition: the best candidate's score x mask probability, at the masks' resolution, resized
     q = one.keep.nonzero().squeeze(1)

@@ -22,6 +22,8 @@ from pathlib import Path
 import pytest
 from replicas import LOSTANDFOUND_TRUTH, build_all
 
+from hyp2former.experiments.defaults import ANOMALY_MAP
+
 REPO = Path(__file__).resolve().parent.parent
 DOC = REPO / "datasets" / "README.md"
 CONFIGS = (sorted((REPO / "configs" / "cityscapes").glob("*.yaml")) + sorted((REPO / "configs" / "coco").glob("*.yaml"))
@@ -154,7 +156,7 @@ def test_a_cityscapes_config_run_names_the_lostandfound_protocol(trained):
 
 
 def test_lostandfound_reports_segmentmeifyoucans_metrics_beside_pq(trained):
-    """The R50 H4 run is evaluated with the dense anomaly map (EVAL_EXTRA): its Lost&Found results
+    """The R50 H4 run is evaluated with the default anomaly map (EVAL_EXTRA): its Lost&Found results
     hold the pixel and both component views, and the log prints them under the PQ table; the
     Cityscapes split, without ground-truth unknowns, has none."""
     res = json.loads((trained["hyp2former_R50_h4"] / "eval" / "eval_metrics.json").read_text())
@@ -168,9 +170,27 @@ def test_lostandfound_reports_segmentmeifyoucans_metrics_beside_pq(trained):
     assert "| Pixels (anomaly map) |" in log and "| Components (unknown segments) |" in log
 
 
+def test_the_anomaly_maps_are_compared_on_the_lostandfound_replica(trained, replica, tmp_path):
+    """``tools/compare_anomaly_maps.py`` on the Cityscapes-trained R50 H4 run and the Lost&Found
+    replica (its real layout): every dense map of hierarchy mining, RbA's first, each scored with
+    an interval and paired against RbA's on the same frames (the figures of a two-iteration model
+    mean nothing; the route does)."""
+    out = tmp_path / "maps"
+    r = run([sys.executable, "-W", "ignore", "tools/compare_anomaly_maps.py", "--model",
+             str(trained["hyp2former_R50_h4"]), "--dataset", "lostandfound_test_panoptic_all_obstacles",
+             "--resamples", "50", "--output", str(out)], replica)
+    assert r.returncode == 0, r.stderr[-3000:]
+    (res,) = json.loads((out / "anomaly_maps.json").read_text())
+    assert list(res["maps"]) == ["rba", "dense", "hierarchy", "max_softmax", "max_logit"] and res["images"] == 5
+    for kind, row in res["maps"].items():
+        assert 0 <= row["pixel/AUROC"]["value"] <= 100, kind
+        assert ("difference" in row["pixel/AUROC"]) == (kind != "rba"), kind
+    assert "| `hierarchy` |" in (out / "anomaly_maps.md").read_text()
+
+
 # Evaluation options of one run beyond the shared ones: the road-anomaly view needs the model's map
 # (a run that --eval-only evaluates, one of DEMO_RUNS).
-EVAL_EXTRA = {"hyp2former_R50_h4": ["MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "dense"]}
+EVAL_EXTRA = {"hyp2former_R50_h4": ["MODEL.HYP2FORMER.MINING.ANOMALY_MAP", ANOMALY_MAP]}  # the default map
 
 
 def _train_and_evaluate(config: Path, root: Path, out: Path) -> tuple[Path, str]:

@@ -18,9 +18,9 @@ import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
 from ..evaluation.progress import INFERENCE_LOGGER, show_inference_progress
-from ..predictor import Predictor, draw_panoptic
+from ..predictor import Predictor, draw_anomaly, draw_panoptic
 from . import protocol as owp
-from .defaults import BASELINE, CLOSED, HYP2FORMER, OPEN
+from .defaults import ANOMALY_MAP, BASELINE, CLOSED, HYP2FORMER, OPEN
 
 __all__ = ["BASELINE", "CLOSED", "HYP2FORMER", "KEYS", "OPEN", "PAPER_K", "Stages", "fmt", "markdown", "pictures",
            "results_page", "shipped_row", "split_task", "stored_seed_rows", "table5_rows", "worker_plan", "zoo_cfg"]
@@ -187,23 +187,29 @@ def worker_plan(threads: int, tasks: int = 4) -> tuple[int, int]:
 
 
 def pictures(out_dir: Path, model: str, num: int) -> dict:
-    """Overlays of val_open with the full method (the config's settings, as in the tables), and
-    one hierarchy-distance tree."""
+    """Overlays of val_open with the full method (the config's settings, as in the tables), each
+    beside the default anomaly map (:data:`~.defaults.ANOMALY_MAP`, chosen on val_open_tune) as a
+    heat map, and one hierarchy-distance tree."""
     cfg = zoo_cfg(model, "hierarchy", OPEN)
+    cfg.defrost()
+    cfg.MODEL.HYP2FORMER.MINING.ANOMALY_MAP = ANOMALY_MAP
+    cfg.freeze()
     predictor = Predictor(cfg)
     meta = MetadataCatalog.get(OPEN)
     paths, tree_input = [], None
     for rec in DatasetCatalog.get(OPEN)[:num]:
         image = cv2.imread(rec["file_name"])[..., ::-1].copy()  # RGB, the config's format
-        pan, segs = predictor(image)["panoptic_seg"]
+        out = predictor(image)
+        pan, segs = out["panoptic_seg"]
         if tree_input is None and any(s["category_id"] == meta.unknown_contiguous_id for s in segs):
             tree_input = rec["file_name"]
         drawn = draw_panoptic(image, pan, segs, meta, meta.unknown_contiguous_id, scale=3.0)
         raw = cv2.resize(image, (drawn.shape[1], drawn.shape[0]), interpolation=cv2.INTER_NEAREST)
+        heat = draw_anomaly(image, out["anomaly_map"].float().cpu().numpy(), drawn.shape[:2])
         path = out_dir / f"{Path(rec['file_name']).stem}.png"
-        cv2.imwrite(str(path), np.concatenate([raw, drawn], 1)[..., ::-1])
+        cv2.imwrite(str(path), np.concatenate([raw, drawn, heat], 1)[..., ::-1])
         paths.append(path.name)
-    out = {"overlays": paths}
+    out = {"overlays": paths, "anomaly_map": ANOMALY_MAP}
     if tree_input is not None:
         tree = out_dir / "hierarchy_distances.png"
         run = Path(model)
@@ -243,8 +249,9 @@ ANOMALY_KEYS = ("pixel/AUPRC", "pixel/FPR95", "pixel/AUROC", "map/mean_F1", "seg
                 "segments/mean_F1")
 
 
-def anomaly_paired_to_first(opened: list[dict], resamples: int = 1000, seed: int = 0) -> list[dict | None]:
-    """The road-anomaly view of Table 5 (``val_open``): each row's metrics (:data:`ANOMALY_KEYS`,
+def anomaly_paired_to_first(opened: list[dict], resamples: int = 1000, seed: int = 0,
+                            keys: tuple[str, ...] = ANOMALY_KEYS) -> list[dict | None]:
+    """The road-anomaly view of Table 5 (``val_open``): each row's metrics (``keys``,
     percent) with their 95 % interval, and each row minus the first with the paired interval
     (the same resamples of the same images for both) and the share of resamples whose sign
     changes. ``None`` where a pass has no anomaly statistics."""
@@ -262,7 +269,7 @@ def anomaly_paired_to_first(opened: list[dict], resamples: int = 1000, seed: int
             continue
         point, resampled = d
         row: dict = {}
-        for k in ANOMALY_KEYS:
+        for k in keys:
             if k not in point:
                 continue
             lo, hi = percentile_interval(resampled[k][np.isfinite(resampled[k])], 0.95)
@@ -341,7 +348,9 @@ def markdown(s: dict) -> str:
     if any(views):
         lines += ["", "## Table 5, the road-anomaly view (`val_open`)", "",
                   "SegmentMeIfYouCan's metrics (`hyp2former_eval/anomaly.py`; obstacle-track size filters): "
-                  "pixel AUPRC / FPR at 95 % TPR / AUROC of the dense anomaly map (`MINING.ANOMALY_MAP dense`), "
+                  "pixel AUPRC / FPR at 95 % TPR / AUROC of the dense anomaly map (`MINING.ANOMALY_MAP dense`, "
+                  "defined for every row's mining; every map on one network, the default `hierarchy` and RbA's "
+                  "among them: `python tools/compare_anomaly_maps.py`), "
                   "mean F1 of its components at the best pixel-F1 threshold, and sIoU / PPV / mean F1 of the "
                   "predicted unknown segments as components. [low, high]: 95 % bootstrap interval; Δ: the row "
                   "minus the first, paired interval, **bold** when it excludes 0.", "",
@@ -389,7 +398,8 @@ def markdown(s: dict) -> str:
                   f"side by side, sorted by the paired ΔPQ_unk ({page['images']} images; `tools/results_page.py`)."]
     pics = s.get("pictures", {})
     if pics:
-        lines += ["", "## Pictures (input | prediction, unknown in red)", ""]
+        lines += ["", f"## Pictures (input | prediction, unknown in red | the `{pics.get('anomaly_map', 'dense')}` "
+                      "anomaly map)", ""]
         lines += [f"![{p}]({p})" for p in pics.get("overlays", [])]
         if "hierarchy_distances" in pics:
             lines += ["", f"![hierarchy distances]({pics['hierarchy_distances']['picture']})"]

@@ -18,6 +18,7 @@ import torch
 from torch import Tensor, nn
 
 from ..modeling.meta_arch import run_network
+from ..modeling.postprocess.anomaly import DENSE_MAPS
 
 __all__ = ["ExportableNetwork", "ExportablePostprocess", "NETWORK_OUTPUTS", "POSTPROCESS_OUTPUTS",
            "postprocess_inputs", "postprocess_outputs"]
@@ -27,8 +28,9 @@ POSTPROCESS_OUTPUTS = ("panoptic", "first", "category", "isthing", "score", "are
 
 
 def postprocess_outputs(anomaly: bool) -> tuple[str, ...]:
-    """The post-processing graph's outputs: :data:`POSTPROCESS_OUTPUTS`, then ``anomaly`` (the
-    dense anomaly map ``[H, W]``, ``MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense``) when on."""
+    """The post-processing graph's outputs: :data:`POSTPROCESS_OUTPUTS`, then ``anomaly`` (a
+    dense anomaly map ``[H, W]``, ``MODEL.HYP2FORMER.MINING.ANOMALY_MAP`` one of
+    :data:`~hyp2former.modeling.postprocess.anomaly.DENSE_MAPS`) when on."""
     return POSTPROCESS_OUTPUTS + (("anomaly",) if anomaly else ())
 
 
@@ -100,8 +102,8 @@ class ExportablePostprocess(nn.Module):
     def __init__(self, model: nn.Module, mask_stride: int = 4) -> None:
         super().__init__()
         if model.postprocess.anomaly_map_kind == "segment":
-            raise ValueError("the exported post-processing gives the dense anomaly map only: export with "
-                             "MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense (or '')")
+            raise ValueError(f"the exported post-processing gives the dense anomaly maps only: export with "
+                             f"MODEL.HYP2FORMER.MINING.ANOMALY_MAP one of {DENSE_MAPS} (or '')")
         self.postprocess = model.postprocess
         self.hyperbolic = model.hyperbolic
         self.mask_stride = mask_stride
@@ -113,7 +115,7 @@ class ExportablePostprocess(nn.Module):
     @property
     def output_names(self) -> tuple[str, ...]:
         """:data:`POSTPROCESS_OUTPUTS`, and ``anomaly`` (the dense anomaly map) when the model has it on."""
-        return postprocess_outputs(self.postprocess.anomaly_map_kind == "dense")
+        return postprocess_outputs(self.postprocess.anomaly_map_kind in DENSE_MAPS)
 
     def forward(self, pred_logits: Tensor, pred_masks: Tensor, image_hw: Tensor, out_hw: Tensor,
                 hyp_embed: Tensor | None = None, hyp_proxies: Tensor | None = None) -> tuple[Tensor, ...]:

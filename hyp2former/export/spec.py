@@ -8,6 +8,7 @@ from torch import nn
 from hyp2former_runtime.runtime import SPEC_VERSION
 
 from ..evaluation.export import contiguous_to_dataset
+from ..modeling.postprocess.anomaly import DENSE_MAPS
 from .modules import NETWORK_OUTPUTS, postprocess_inputs, postprocess_outputs
 
 __all__ = ["SPEC_VERSION", "runtime_spec"]
@@ -65,7 +66,8 @@ def runtime_spec(cfg, model: nn.Module, meta, files: dict[str, str], fmt: str, m
         "files": files,
         "network_outputs": list(NETWORK_OUTPUTS if hierarchy is not None else NETWORK_OUTPUTS[:2]),
         "postprocess_inputs": list(postprocess_inputs(hierarchy is not None)),
-        "postprocess_outputs": list(postprocess_outputs(pi.anomaly_map_kind == "dense")),
+        "postprocess_outputs": list(postprocess_outputs(pi.anomaly_map_kind in DENSE_MAPS)),
+        "anomaly_map": pi.anomaly_map_kind,  # MODEL.HYP2FORMER.MINING.ANOMALY_MAP ('': none)
         "input": {
             "format": cfg.INPUT.FORMAT,
             "pixel_mean": [float(v) for v in cfg.MODEL.PIXEL_MEAN],

@@ -15,7 +15,7 @@ time them one by one):
    (:mod:`.merge`, :mod:`.competition`).
 5. :meth:`PostProcessor.forward` — per image, the panoptic output and, when on, the semantic and
    instance outputs (:mod:`.outputs`), the query-proxy distances, the mining diagnostics and the
-   anomaly map (:meth:`PostProcessor.anomaly_map`).
+   anomaly map (:mod:`.anomaly`).
 
 :meth:`PostProcessor.dense` is the same computation at fixed shapes for one image (the exported
 post-processing graph). Nothing here calls back into the meta-architecture: the network's
@@ -28,6 +28,7 @@ import torch
 from detectron2.config import configurable
 from torch import Tensor, nn
 
+from .anomaly import ANOMALY_MAPS, DENSE_MAPS, NEEDS_UNKNOWNS, dense_map, segment_map
 from .cap import cap_unknowns
 from .hooks import HierarchyMining
 from .masks import ROUTES, ImageMasks
@@ -38,8 +39,6 @@ from .resize import masks_at_output
 from .selection import QuerySelection
 
 __all__ = ["ANOMALY_MAPS", "PostProcessor"]
-
-ANOMALY_MAPS = ("", "segment", "dense")  # MODEL.HYP2FORMER.MINING.ANOMALY_MAP ('': off)
 
 
 class PostProcessor(nn.Module):
@@ -61,8 +60,8 @@ class PostProcessor(nn.Module):
             is exact and cheaper (``False``: always at output resolution; the same answer).
         competition_route: how the mask competition reaches output resolution
             (:class:`~.masks.ImageMasks`: ``bands``, ``whole`` or ``tiles``; the same answer).
-        anomaly_map: one of :data:`ANOMALY_MAPS`: :meth:`forward` also returns ``anomaly_map``
-            ``[H, W]`` float32 in ``[0, 1]`` (:meth:`anomaly_map`); ``""``: not computed.
+        anomaly_map: one of :data:`~.anomaly.ANOMALY_MAPS`: :meth:`forward` also returns
+            ``anomaly_map`` ``[H, W]`` float32 in ``[0, 1]`` (:mod:`.anomaly`); ``""``: not computed.
     """
 
     @configurable
@@ -103,8 +102,12 @@ class PostProcessor(nn.Module):
         self.competition_route = competition_route
         if anomaly_map not in ANOMALY_MAPS:
             raise ValueError(f"MODEL.HYP2FORMER.MINING.ANOMALY_MAP must be one of {ANOMALY_MAPS}, got {anomaly_map!r}")
-        if anomaly_map and unknown_id is None:
-            raise ValueError("MODEL.HYP2FORMER.MINING.ANOMALY_MAP needs an `unknown` class (an open-world mining mode)")
+        if anomaly_map in NEEDS_UNKNOWNS and unknown_id is None:
+            raise ValueError(f"MODEL.HYP2FORMER.MINING.ANOMALY_MAP {anomaly_map} needs an `unknown` class "
+                             f"(an open-world mining mode)")
+        if anomaly_map == "hierarchy" and not isinstance(self.mining.hook, HierarchyMining):
+            raise ValueError("MODEL.HYP2FORMER.MINING.ANOMALY_MAP hierarchy needs "
+                             "MODEL.HYP2FORMER.MINING.MODE hierarchy")
         self.anomaly_map_kind = anomaly_map
 
     @classmethod
@@ -207,12 +210,13 @@ class PostProcessor(nn.Module):
             known_b = known.image(b)
             unknown_b = None if unknown is None else unknown.image(b)
             res: dict = {}
-            if self.anomaly_map_kind == "dense":
-                res["anomaly_map"] = self.anomaly_map(masks, unknown_b)
+            if self.anomaly_map_kind not in ("", "segment"):
+                res["anomaly_map"] = dense_map(self.anomaly_map_kind, pred_logits[b], pred_masks[b], unknown_b,
+                                               masks.padded_hw, masks.image_hw, masks.out_hw)
             if self.panoptic_on:
                 res["panoptic_seg"] = self.panoptic(masks, known_b, unknown_b)
                 if self.anomaly_map_kind == "segment":
-                    res["anomaly_map"] = self.anomaly_map(masks, unknown_b, res["panoptic_seg"])
+                    res["anomaly_map"] = segment_map(masks, unknown_b, res["panoptic_seg"])
                 if unknown_b is not None:
                     # Semantic and instance outputs show the unknown queries that won a segment.
                     segs = torch.tensor([s["query"] for s in res["panoptic_seg"][1]], dtype=torch.long,
@@ -229,38 +233,6 @@ class PostProcessor(nn.Module):
                 res["mining_candidates"] = self.candidates(masks, known_b, None if distances is None else distances[b])
             results.append(res)
         return results
-
-    def anomaly_map(self, masks: ImageMasks, unknown: QuerySelection | None,
-                    panoptic: tuple[Tensor, list[dict]] | None = None) -> Tensor:
-        """One image's per-pixel unknown score ``[H_out, W_out]`` float32 in ``[0, 1]`` (docs/METHOD.md).
-
-        ``segment`` (``panoptic`` given): on each pixel of an unknown segment, the competition
-        value of the segment's query there, ``score · σ(mask logit)``; 0 elsewhere. ``dense``
-        (``panoptic`` not given): the largest ``score · σ(mask logit)`` over the unknown
-        candidates before any cap (:attr:`~.selection.QuerySelection.uncapped_keep`), taken on
-        the decoder's mask resolution and resized to the output as the masks are; it does not
-        depend on ``K``, the cap or the competition. Costs: ``segment`` upsamples the unknown
-        segments' masks; ``dense`` one map."""
-        out = torch.zeros(tuple(masks.out_hw), dtype=torch.float32, device=masks.low.device)
-        if unknown is None:
-            return out
-        scores = unknown.scores.float().clamp(0, 1)
-        if panoptic is None:
-            q = unknown.uncapped_keep.nonzero().squeeze(1)
-            if q.numel() == 0:
-                return out
-            low = (masks.low[q].float().sigmoid() * scores[q][:, None, None]).amax(0, keepdim=True)
-            return masks_at_output(low, masks.padded_hw, masks.image_hw, masks.out_hw)[0].clamp_(0, 1)
-        pan, infos = panoptic
-        segs = [s for s in infos if s.get("unknown")]
-        if not segs:
-            return out
-        q = torch.tensor([s["query"] for s in segs], dtype=torch.long, device=masks.low.device)
-        values = masks.at_output(q).float().sigmoid_().mul_(scores[q][:, None, None])
-        for i, s in enumerate(segs):
-            where = pan == s["id"]
-            out[where] = values[i][where]
-        return out
 
     def candidates(self, masks: ImageMasks, known: QuerySelection, distances: Tensor | None) -> dict:
         """The queries not kept as known (every mining mode's candidates) of one image:
@@ -284,20 +256,19 @@ class PostProcessor(nn.Module):
         """The panoptic output of one image at fixed shapes (no data-dependent shapes or branches):
         ``pred_logits [1, Q, K+1]``, ``pred_masks [1, Q, h, w]``, ``distances [1, Q, P]`` or
         ``None`` -> ``panoptic [H_out, W_out]`` int32 and per query ``[Q]`` ``first``,
-        ``category``, ``isthing``, ``score``, ``area`` (:func:`~.merge.merge_dense`), and with the
-        ``dense`` anomaly map on, the map ``[H_out, W_out]`` float32 last. The same segments (and
-        map) as :meth:`forward`. The ``segment`` map has no fixed-shape form here: refused."""
+        ``category``, ``isthing``, ``score``, ``area`` (:func:`~.merge.merge_dense`), and with a
+        dense anomaly map on (:data:`~.anomaly.DENSE_MAPS`), the map ``[H_out, W_out]`` float32
+        last. The same segments (and map) as :meth:`forward`. The ``segment`` map has no
+        fixed-shape form here: refused."""
         if self.anomaly_map_kind == "segment":
-            raise ValueError("the exported post-processing gives the dense anomaly map only: export with "
-                             "MODEL.HYP2FORMER.MINING.ANOMALY_MAP dense (or '')")
+            raise ValueError(f"the exported post-processing gives the dense anomaly maps only: export with "
+                             f"MODEL.HYP2FORMER.MINING.ANOMALY_MAP one of {DENSE_MAPS} (or '')")
         masks = masks_at_output(pred_masks[0], padded_hw, image_hw, out_hw, always_resize=True)
         known, unknown = self.select(pred_logits, pred_masks, distances)  # [1, Q]
         unknown_0 = None if unknown is None else unknown.image(0)
         out = merge_dense(masks, known.image(0), unknown_0, self.is_thing, self.overlap_threshold)
-        if self.anomaly_map_kind != "dense" or unknown_0 is None:
+        if self.anomaly_map_kind == "":
             return out
-        # the dense map at fixed shapes: queries outside the candidates contribute 0, below any candidate's value
-        prob = pred_masks[0].float().sigmoid() * unknown_0.scores.float().clamp(0, 1)[:, None, None]
-        low = torch.where(unknown_0.uncapped_keep[:, None, None], prob, 0.0).amax(0, keepdim=True)
-        amap = masks_at_output(low, padded_hw, image_hw, out_hw, always_resize=True)[0].clamp(0, 1)
+        amap = dense_map(self.anomaly_map_kind, pred_logits[0], pred_masks[0], unknown_0, padded_hw, image_hw, out_hw,
+                         always_resize=True)
         return (*out, amap)
