@@ -25,6 +25,19 @@ import sys
 import time
 from pathlib import Path
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=15)
+    ap.add_argument("--zoo-images", type=int, default=32)
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
@@ -147,11 +160,7 @@ def evaluator_cost(reps: int) -> dict[str, float]:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=15)
-    ap.add_argument("--zoo-images", type=int, default=32)
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; medians of {args.reps} interleaved reps")
     post = postprocess_cost(args.reps)
     _print("1. PostProcessor forward, 100 queries, masks 256x512 -> 1024x2048 (s per frame)", post)

@@ -19,6 +19,21 @@ import sys
 import time
 from pathlib import Path
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--images", type=int, default=1000)
+    ap.add_argument("--resamples", type=int, default=1000)
+    ap.add_argument("--categories", type=int, default=134)
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
@@ -55,13 +70,7 @@ def synthetic_block(images: int, categories: int, seed: int) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--images", type=int, default=1000)
-    ap.add_argument("--resamples", type=int, default=1000)
-    ap.add_argument("--categories", type=int, default=134)
-    ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     import torch  # only for the hardware line: the bootstrap itself is numpy
 
     a = ImageStats.from_report(synthetic_block(args.images, args.categories, 0))

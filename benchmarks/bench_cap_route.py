@@ -24,6 +24,18 @@ import time
 from functools import partial
 from pathlib import Path
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 import numpy as np
 import torch
 
@@ -62,10 +74,7 @@ def full_route(low: torch.Tensor, scores: torch.Tensor, hw: tuple[int, int]) -> 
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     rows = []
     for case, (h, w), q in CASES:
         cfg, model = curves.build(case, q, (h, w))

@@ -45,6 +45,30 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+CASES = {
+    "r50_coco133": "configs/coco/hyp2former_R50_ow.yaml",
+    "r50_city19": "configs/cityscapes/hyp2former_R50_h4.yaml",
+    "r50_coco133_decisive": "configs/coco/hyp2former_R50_ow.yaml",
+    "zoo_mnv2": "zoo://shapes_ow/hyp2former_mnv2",
+}
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--sizes", default="256x256,512x512,512x1024,1024x1024,1024x2048")
+    ap.add_argument("--queries", default="100,200")
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--json", default="")
+    ap.add_argument("--figure", default="")
+    ap.add_argument("--plot-only", default="", metavar="JSON", help="draw --figure from a written --json, run nothing")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 import torch
 import torch.nn.functional as F
 from detectron2.modeling import build_model
@@ -56,12 +80,6 @@ import hyp2former  # noqa: E402
 from benchmarks_common import register_coco133, write_json  # noqa: E402
 from hyp2former.modeling.postprocess import ClosedWorld  # noqa: E402
 
-CASES = {
-    "r50_coco133": "configs/coco/hyp2former_R50_ow.yaml",
-    "r50_city19": "configs/cityscapes/hyp2former_R50_h4.yaml",
-    "r50_coco133_decisive": "configs/coco/hyp2former_R50_ow.yaml",
-    "zoo_mnv2": "zoo://shapes_ow/hyp2former_mnv2",
-}
 PARTS = ("distances", "scores", "selection", "cap", "merge")
 OTHER_SCOPE = {"segments": "queries", "queries": "segments"}
 
@@ -289,15 +307,7 @@ def plot(rows: list[dict], path: str) -> None:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", default=",".join(CASES))
-    ap.add_argument("--sizes", default="256x256,512x512,512x1024,1024x1024,1024x2048")
-    ap.add_argument("--queries", default="100,200")
-    ap.add_argument("--reps", type=int, default=3)
-    ap.add_argument("--json", default="")
-    ap.add_argument("--figure", default="")
-    ap.add_argument("--plot-only", default="", metavar="JSON", help="draw --figure from a written --json, run nothing")
-    args = ap.parse_args()
+    args = parser().parse_args()
     if args.plot_only:
         import json
 

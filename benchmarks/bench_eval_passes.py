@@ -22,17 +22,26 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
-from benchmarks_common import write_json  # noqa: E402
-from hyp2former.experiments.tuning import THRESHOLD_GRID, TOP_K_GRID  # noqa: E402  (the sweeps this times)
+from benchmarks_common import help_first  # noqa: E402  (light)
 
 
-def main() -> int:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="shapes_ow/hyp2former_mnv2")
     ap.add_argument("--dataset", default="shapes_ow_val_open_tune")
     ap.add_argument("--images", type=int, default=100)
     ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
+from benchmarks_common import write_json  # noqa: E402
+from hyp2former.experiments.tuning import THRESHOLD_GRID, TOP_K_GRID  # noqa: E402  (the sweeps this times)
+
+
+def main() -> int:
+    args = parser().parse_args()
     import logging
 
     from detectron2.data import DatasetCatalog

@@ -27,6 +27,21 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--images", type=int, default=1000)
+    ap.add_argument("--size", default="512x1024", help="HxW")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 import cv2
 import numpy as np
 
@@ -125,13 +140,7 @@ def run_command(code: str, paths: tuple[str, ...], workers: int, out: Path) -> t
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--images", type=int, default=1000)
-    ap.add_argument("--size", default="512x1024", help="HxW")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     h, w = map(int, args.size.split("x"))
     tools = dict(TOOLS)
     try:

@@ -29,6 +29,26 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+CASES = {
+    "zoo_128": ("zoo://shapes_ow/hyp2former_mnv2", (128, 128)),
+    "r50_512x1024": ("configs/coco/hyp2former_R50_ow.yaml", (512, 1024)),
+}
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--threads", type=int, default=None, help="torch and ONNX Runtime threads (default: theirs)")
+    ap.add_argument("--reps", type=int, default=7)
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--compile", action="store_true", help="also time the network under torch.compile")
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 import torch
 from detectron2.data import MetadataCatalog
 from detectron2.modeling import build_model
@@ -39,10 +59,6 @@ from hyp2former.export import ExportableNetwork, export_model
 from hyp2former_runtime.backends import load_backend
 
 REPO = Path(__file__).resolve().parent.parent
-CASES = {
-    "zoo_128": ("zoo://shapes_ow/hyp2former_mnv2", (128, 128)),
-    "r50_512x1024": ("configs/coco/hyp2former_R50_ow.yaml", (512, 1024)),
-}
 BLOCK = {"zoo_128": 10, "r50_512x1024": 1}  # calls per timed block
 
 
@@ -138,13 +154,7 @@ def _row(case: str, part: str, hw, times: dict[str, list[float]]) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--threads", type=int, default=None, help="torch and ONNX Runtime threads (default: theirs)")
-    ap.add_argument("--reps", type=int, default=7)
-    ap.add_argument("--cases", default=",".join(CASES))
-    ap.add_argument("--compile", action="store_true", help="also time the network under torch.compile")
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     rows = []

@@ -47,6 +47,30 @@ if "--compile" in sys.argv and "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
     # cold compile, as a user's first run sees it
     os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench_limit_inductor_")
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+MODELS = {"r50_512x1024": (512, 1024), "r50_1024x2048": (1024, 2048), "zoo_128": (128, 128)}
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--matmul", type=int, default=4096)
+    ap.add_argument("--precision", nargs="+", default=["float32", "bfloat16"],
+                    choices=("bfloat16", "float32"))  # MODEL.PRECISION's values (DTYPES)
+    ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
+    ap.add_argument("--compile", action="store_true",
+                    help="also float32 with each stage through torch.compile (MODEL.COMPILE's route), compile time")
+    ap.add_argument("--profile", action="store_true", help="also each float32 stage's top operators by CPU time")
+    ap.add_argument("--slow-bfloat16", action="store_true",
+                    help="time the R50 stages in bfloat16 even where its products take a slow path (one call "
+                         "each, no warm-up: minutes per forward on a CPU without bfloat16 units)")
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
@@ -228,7 +252,6 @@ def profile_stages(model: nn.Module, inputs: dict[str, tuple], top: int = 6) -> 
     return out
 
 
-MODELS = {"r50_512x1024": (512, 1024), "r50_1024x2048": (1024, 2048), "zoo_128": (128, 128)}
 
 
 def _against_rate(t: dict[str, float], macs: dict[str, float], rate: float) -> dict:
@@ -240,19 +263,7 @@ def _against_rate(t: dict[str, float], macs: dict[str, float], rate: float) -> d
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=3)
-    ap.add_argument("--matmul", type=int, default=4096)
-    ap.add_argument("--precision", nargs="+", default=["float32", "bfloat16"], choices=sorted(DTYPES))
-    ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
-    ap.add_argument("--compile", action="store_true",
-                    help="also float32 with each stage through torch.compile (MODEL.COMPILE's route), compile time")
-    ap.add_argument("--profile", action="store_true", help="also each float32 stage's top operators by CPU time")
-    ap.add_argument("--slow-bfloat16", action="store_true",
-                    help="time the R50 stages in bfloat16 even where its products take a slow path (one call "
-                         "each, no warm-up: minutes per forward on a CPU without bfloat16 units)")
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     print(cpu_line(), flush=True)
     measured = {p: matmul_rate(args.matmul, DTYPES[p], max(3, args.reps)) for p in args.precision}
     rates = {p: r for p, (r, _) in measured.items()}

@@ -32,6 +32,34 @@ import statistics
 import time
 from pathlib import Path
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+E2E = {
+    # (config, opts, image side, calls per timed block)
+    # The zoo model's trained weights on a real val_open image: closed mode keeps its known
+    # segments, hierarchy mode adds the mined ones (random weights would keep nothing in closed
+    # mode and make the mask competition look free).
+    "shapes_128_zoo": ("zoo://shapes_ow/hyp2former_mnv2", [], 128, 10),
+    # The same trained model at the R50 case's output size: 4 x 8 val_open images side by side,
+    # 512 x 1024 (trained masks: confident away from their borders).
+    "shapes_512x1024_zoo": ("zoo://shapes_ow/hyp2former_mnv2", ["INPUT.MAX_SIZE_TEST", "1024"], 512, 1),
+    # No trained R50 exists here: random weights (closed mode then keeps almost no query).
+    "r50_coco133_512": ("configs/coco/hyp2former_R50_ow.yaml", ["MODEL.WEIGHTS", ""], 512, 1),
+}
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=200)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--e2e-reps", type=int, default=7)
+    ap.add_argument("--e2e", default=",".join(E2E))
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 import torch
 from bench_cost_curves import PARTS, staged
 from detectron2.modeling import build_model
@@ -75,18 +103,6 @@ def bench_hook(reps: int, rounds: int = 5, q: int = 100, dim: int = 256) -> dict
             "hook_only_median_ms": round(1e3 * statistics.median(alone), 4)}
 
 
-E2E = {
-    # (config, opts, image side, calls per timed block)
-    # The zoo model's trained weights on a real val_open image: closed mode keeps its known
-    # segments, hierarchy mode adds the mined ones (random weights would keep nothing in closed
-    # mode and make the mask competition look free).
-    "shapes_128_zoo": ("zoo://shapes_ow/hyp2former_mnv2", [], 128, 10),
-    # The same trained model at the R50 case's output size: 4 x 8 val_open images side by side,
-    # 512 x 1024 (trained masks: confident away from their borders).
-    "shapes_512x1024_zoo": ("zoo://shapes_ow/hyp2former_mnv2", ["INPUT.MAX_SIZE_TEST", "1024"], 512, 1),
-    # No trained R50 exists here: random weights (closed mode then keeps almost no query).
-    "r50_coco133_512": ("configs/coco/hyp2former_R50_ow.yaml", ["MODEL.WEIGHTS", ""], 512, 1),
-}
 
 
 def bench_e2e(name: str, reps: int) -> dict:
@@ -184,13 +200,7 @@ def bench_e2e(name: str, reps: int) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=200)
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--e2e-reps", type=int, default=7)
-    ap.add_argument("--e2e", default=",".join(E2E))
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     hook = bench_hook(args.reps, args.rounds)
     rows = [bench_e2e(n, args.e2e_reps) for n in args.e2e.split(",") if n]
     print(f"threads: {torch.get_num_threads()}, torch {torch.__version__}")

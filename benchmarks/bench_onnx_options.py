@@ -30,6 +30,19 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--size", default="512x1024")
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 import numpy as np
 import torch
 
@@ -64,11 +77,7 @@ def session(path: Path, level: str = "all", threads: int | None = None, parallel
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--size", default="512x1024")
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     hw = tuple(int(v) for v in args.size.split("x"))
     cfg, model, meta, _ = build("r50_512x1024")
     net = ExportableNetwork(model).eval()

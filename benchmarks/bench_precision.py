@@ -25,6 +25,20 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--models", nargs="+", default=["shapes_ow/hyp2former_mnv2", "shapes_ow/mask2former_mnv2"])
+    ap.add_argument("--splits", nargs="+", default=["val_closed", "val_open"], choices=["val_closed", "val_open"])
+    ap.add_argument("--first32", action="store_true")
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 from hyp2former_eval.command import thread_policy  # noqa: E402
 
 thread_policy()
@@ -64,12 +78,7 @@ def unknown_agreement(a_dir: Path, b_dir: Path, unknown: int) -> tuple[float, fl
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--models", nargs="+", default=["shapes_ow/hyp2former_mnv2", "shapes_ow/mask2former_mnv2"])
-    ap.add_argument("--splits", nargs="+", default=["val_closed", "val_open"], choices=["val_closed", "val_open"])
-    ap.add_argument("--first32", action="store_true")
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     from detectron2.data import MetadataCatalog
 
     work = Path(tempfile.mkdtemp(prefix="bench_precision_"))

@@ -25,6 +25,19 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from benchmarks_common import help_first  # noqa: E402  (light)
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
 from hyp2former_eval.command import thread_policy  # noqa: E402
 
 thread_policy()  # as make demo and the tools: OpenMP threads sleep while they wait (before torch loads)
@@ -59,11 +72,7 @@ def open_in_browser(page: Path, reps: int) -> list[float] | None:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=1)
-    ap.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     import torch
 
     work = Path(tempfile.mkdtemp(prefix="bench_page_"))

@@ -19,16 +19,7 @@ import statistics
 import time
 from pathlib import Path
 
-import torch
-from detectron2.data import MetadataCatalog
-from detectron2.modeling import build_model
-from detectron2.structures import BitMasks, Instances
-
-import hyp2former
-from benchmarks_common import register_coco133, write_json
-
-REPO = Path(__file__).resolve().parent.parent
-
+from benchmarks_common import help_first  # noqa: E402  (light)
 
 CASES = {
     # name: (config, overrides, batch size, image side)
@@ -40,6 +31,30 @@ CASES = {
         1, 512,
     ),
 }
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=7)
+    ap.add_argument("--warmup", type=int, default=2)
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--json", default="")
+    return ap
+
+
+help_first(parser)  # --help answers here, before the heavy imports below
+
+import torch
+from detectron2.data import MetadataCatalog
+from detectron2.modeling import build_model
+from detectron2.structures import BitMasks, Instances
+
+import hyp2former
+from benchmarks_common import register_coco133, write_json
+
+REPO = Path(__file__).resolve().parent.parent
+
+
 
 
 def batch(n: int, side: int, num_classes: int, thing_ids: list[int], seed: int = 0) -> list[dict]:
@@ -153,12 +168,7 @@ def run_case(name: str, reps: int, warmup: int) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=7)
-    ap.add_argument("--warmup", type=int, default=2)
-    ap.add_argument("--cases", default=",".join(CASES))
-    ap.add_argument("--json", default="")
-    args = ap.parse_args()
+    args = parser().parse_args()
     rows = [run_case(c, args.reps, args.warmup) for c in args.cases.split(",") if c]
     print(f"threads: {torch.get_num_threads()}, torch {torch.__version__}")
     print(f"{'case':<18} {'batch':>5} {'px':>5} {'baseline s/it':>14} {'hyp2former s/it':>16} {'ratio':>7} "

@@ -1,24 +1,27 @@
-"""Helpers shared by the benchmark scripts (run as ``python benchmarks/<script>.py``)."""
+"""Helpers shared by the benchmark scripts (run as ``python benchmarks/<script>.py``). Light: a
+script imports :func:`help_first` before torch, so that ``--help`` answers at once."""
 
 from __future__ import annotations
 
+import argparse
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
-import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
+from hyp2former_eval import jsonio
+from hyp2former_eval.command import help_wanted
 
-import torch
-from detectron2.data import DatasetCatalog, MetadataCatalog
-
-from hyp2former import jsonio
-from hyp2former.data import panoptic_metadata
-from hyp2former.data.datasets.coco_openworld import coco_categories
-
-__all__ = ["register_coco133", "write_json"]
+__all__ = ["help_first", "register_coco133", "write_json"]
 
 
 def register_coco133() -> str:
     """A metadata-only dataset name with the 133 COCO classes and the COCO H4 hierarchy
     (registered, as the model's build requires; it holds no images)."""
+    from detectron2.data import DatasetCatalog, MetadataCatalog
+
+    from hyp2former.data import panoptic_metadata
+    from hyp2former.data.datasets.coco_openworld import coco_categories
+
     name = "bench_coco133_metadata"
     if name not in DatasetCatalog.list():
         DatasetCatalog.register(name, _no_images)
@@ -36,6 +39,16 @@ def write_json(path: str, payload: dict) -> None:
     """Write a benchmark's figures (the ``--json PATH`` convention), with the thread count."""
     if not path:
         return
+    import torch
+
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(jsonio.dumps({**payload, "threads": torch.get_num_threads(), "torch": torch.__version__},
                                      indent=2))
+
+
+def help_first(parser: Callable[[], argparse.ArgumentParser]) -> None:
+    """Print ``parser()``'s help and exit 0 when the command line asks for it; call it above the
+    script's heavy imports (torch, detectron2, the package)."""
+    if help_wanted(sys.argv[1:]):
+        parser().print_help()
+        raise SystemExit(0)

@@ -23,7 +23,20 @@ from collections.abc import Callable, Sequence
 
 from .user_errors import DEBUG_ENV, run_tool, take_debug_flag
 
-__all__ = ["command_parser", "run_command", "thread_policy"]
+__all__ = ["HELP_FLAGS", "command_parser", "help_wanted", "run_command", "thread_policy"]
+
+HELP_FLAGS = ("-h", "--help")
+STOP = ("--opts", "--")  # what follows is not the command's own options
+
+
+def help_wanted(argv: list[str]) -> bool:
+    """``-h`` / ``--help`` among the command's own options (not after ``--opts`` or ``--``)."""
+    for a in argv:
+        if a in STOP:
+            return False
+        if a in HELP_FLAGS:
+            return True
+    return False
 
 
 def thread_policy() -> None:

@@ -20,21 +20,11 @@ import re
 import sys
 from pathlib import Path
 
+from .command import help_wanted
+
 __all__ = ["answer_help", "help_wanted"]
 
-HELP_FLAGS = ("-h", "--help")
-STOP = ("--opts", "--")  # what follows is not the command's own options
 STUBBED = "hyp2former"  # the package whose __init__ files are skipped
-
-
-def help_wanted(argv: list[str]) -> bool:
-    """``-h`` / ``--help`` among the command's own options."""
-    for a in argv:
-        if a in STOP:
-            return False
-        if a in HELP_FLAGS:
-            return True
-    return False
 
 
 class _SkipInit(importlib.abc.Loader):

@@ -241,6 +241,16 @@ def test_every_shim_answers_help_without_torch_or_detectron2(shim):
     assert help_wanted(["--config-file", "x", "--help"]) and not help_wanted(["--opts", "A", "--help"])
 
 
+@pytest.mark.parametrize("script", sorted(p.name for p in (REPO / "benchmarks").glob("bench_*.py")))
+def test_every_benchmark_answers_help_without_torch_or_detectron2(script):
+    """A benchmark builds its parser above its heavy imports (``benchmarks_common.help_first``):
+    with torch and detectron2 blocked, ``--help`` prints its options."""
+    r = subprocess.run([sys.executable, "-c", HELP_BLOCKER, str(REPO / "benchmarks" / script)], cwd=REPO,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.startswith("usage: "), (script, r.stderr[-2000:])
+    assert "-h, --help" in r.stdout, r.stdout
+
+
 def test_train_net_takes_detectron2s_arguments():
     """``tools/train_net.py`` declares detectron2's ``default_argument_parser`` arguments itself
     (for a fast ``--help``): the same options, types and defaults."""
