@@ -19,10 +19,9 @@
    ``ratio_parts = (forward + post_hierarchy) / (forward + post_closed)``, medians, for the
    config's ``MINING.TOP_K_SCOPE`` and K; beside it the other scope at the same K, the
    ``segments`` cap decided on every candidate's full-resolution mask
-   (``PostProcessor.low_resolution_cap = False``), and the competition's other routes
-   (``PostProcessor.competition_route``: ``tiles`` computes pixels only on undecided tiles where
-   the bounds allow, ``whole`` upsamples whole masks; closed mode and the config's scope): the
-   same answers by other routes.
+   (``PostProcessor.low_resolution_cap = False``), and the competition's other route
+   (``PostProcessor.competition_route whole``: whole masks upsampled at once; closed mode and the
+   config's scope): the same answers by other routes.
 """
 
 from __future__ import annotations
@@ -159,7 +158,6 @@ def bench_e2e(name: str, reps: int) -> dict:
         # name -> (hook, K scope, low-resolution cap, competition route)
         variants = {"closed": (closed, scope, True, "bands"), "hierarchy": (hier, scope, True, "bands"),
                     "other_scope": (hier, other, True, "bands"), "full_cap": (hier, "segments", False, "bands"),
-                    "closed_tiles": (closed, scope, True, "tiles"), "hierarchy_tiles": (hier, scope, True, "tiles"),
                     "closed_whole": (closed, scope, True, "whole"), "hierarchy_whole": (hier, scope, True, "whole")}
         post: dict[str, list[float]] = {k: [] for k in variants}
         parts_closed: list[dict] = []
@@ -209,18 +207,16 @@ def main() -> int:
           f"{max(hook['round_medians_ms']):.3f}); "
           f"hook alone {hook['hook_only_median_ms']:.3f} ms")
     print("post-processing ms: closed; hierarchy (the config's scope and K); the other scope; the segments cap on "
-          "full-resolution masks; closed and hierarchy with the competition from tiles, and on whole masks")
+          "full-resolution masks; closed and hierarchy with the competition on whole masks")
     print(f"{'case':<22} {'scope':>8} {'K':>3} {'closed s':>9} {'hier s':>8} {'ratio':>6} {'paired':>6} | "
           f"{'forward s':>9} {'closed':>7} {'hier':>7} {'ratio_parts':>11} | {'other':>7} {'ratio':>6} | "
-          f"{'full cap':>8} {'ratio':>6} | {'closed tiles':>12} {'hier tiles':>10} {'closed whole':>12} "
-          f"{'hier whole':>10}")
+          f"{'full cap':>8} {'ratio':>6} | {'closed whole':>12} {'hier whole':>10}")
     for r in rows:
         print(f"{r['name']:<22} {r['scope']:>8} {r['top_k']:>3} {r['closed_s']:>9.4f} {r['hierarchy_s']:>8.4f} "
               f"{r['ratio']:>6.3f} {r['ratio_paired']:>6.3f} | {r['forward_s']:>9.4f} {r['post_closed_ms']:>7.2f} "
               f"{r['post_hierarchy_ms']:>7.2f} {r['ratio_parts']:>11.3f} | {r['post_other_scope_ms']:>7.2f} "
               f"{r['ratio_parts_other_scope']:>6.3f} | {r['post_full_cap_ms']:>8.2f} "
               f"{r['ratio_parts_full_cap']:>6.3f} | "
-              f"{r['post_closed_tiles_ms']:>12.2f} {r['post_hierarchy_tiles_ms']:>10.2f} "
               f"{r['post_closed_whole_ms']:>12.2f} {r['post_hierarchy_whole_ms']:>10.2f}")
     print("the shipped route by stages, ms (closed -> hierarchy): " + "; ".join(
         f"{r['name']}: " + ", ".join(f"{p} {r['parts_closed_ms'][p]:.2f} -> {r['parts_hierarchy_ms'][p]:.2f}"

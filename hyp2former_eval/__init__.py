@@ -20,13 +20,32 @@ PNG folders in worker processes), :mod:`.cli` (the command), :mod:`.command` and
 installed), :mod:`.page_html` (the static file) and :mod:`.page_cli` (``tools/results_page.py``).
 """
 
-from .bootstrap import Bootstrap, BootstrapInputError, ImageStats
-from .files import evaluate_files, read_id_png, score_files
-from .ground_truth import PanopticFilesError, check_ground_truth
-from .pq import PQStat, match_image, overlaps, pq_image
-from .report import OpenSetAccumulator, OpenSetSpec
-from .table import EOPSN_ROWS, OPEN_SET_ROWS, format_table
+from __future__ import annotations
 
-__all__ = ["Bootstrap", "BootstrapInputError", "EOPSN_ROWS", "ImageStats", "OPEN_SET_ROWS", "OpenSetAccumulator",
-           "OpenSetSpec", "PQStat", "PanopticFilesError", "check_ground_truth", "evaluate_files", "format_table",
-           "match_image", "overlaps", "pq_image", "read_id_png", "score_files"]
+import importlib
+
+# The public names and the module that holds each, imported on first use (PEP 562): importing a
+# light module of the package (``hyp2former_eval.command``, which every tool's thread policy and
+# ``--help`` take) loads neither NumPy nor OpenCV.
+_HOME = {
+    "Bootstrap": "bootstrap", "BootstrapInputError": "bootstrap", "ImageStats": "bootstrap",
+    "evaluate_files": "files", "read_id_png": "files", "score_files": "files",
+    "PanopticFilesError": "ground_truth", "check_ground_truth": "ground_truth",
+    "PQStat": "pq", "match_image": "pq", "overlaps": "pq", "pq_image": "pq",
+    "OpenSetAccumulator": "report", "OpenSetSpec": "report",
+    "EOPSN_ROWS": "table", "OPEN_SET_ROWS": "table", "format_table": "table",
+}
+
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str):
+    if name not in _HOME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_HOME[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_HOME))

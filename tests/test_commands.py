@@ -138,6 +138,19 @@ def test_the_runtime_command_takes_the_tools_thread_policy(preset):
     assert r.stdout.strip() == (preset or "PASSIVE")
 
 
+def test_the_tools_thread_policy_loads_neither_opencv_nor_the_evaluator():
+    """``tools/thread_policy.py``, imported first by every tool, sets the policy and imports only
+    ``hyp2former_eval.command``: no NumPy, OpenCV, torch or scoring module behind it."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    code = ("import os, sys; sys.path.insert(0, 'tools'); import thread_policy; "
+            "print(os.environ['OMP_WAIT_POLICY'], sorted(m for m in ('cv2', 'numpy', 'torch', 'hyp2former_eval.files', "
+            "'hyp2former_eval.report') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "PASSIVE []"
+
+
 def _export_folder(root, case: str):
     """An export folder broken one way: ``no_spec``, ``bad_spec`` (not JSON), ``truncated``
     (``network.onnx`` cut short), ``no_postprocess`` (the graph runtime.json names is absent)."""

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import REPO
-from hyp2former.modeling.postprocess import ImageMasks, PostProcessor, QuerySelection, masks, segment_cap
+from hyp2former.modeling.postprocess import ImageMasks, PostProcessor, QuerySelection, segment_cap
 from hyp2former.modeling.postprocess.anomaly import dense_map
 from hyp2former.modeling.postprocess.competition import _first_max, compete, compete_at_output
 
@@ -65,11 +65,10 @@ def _selections(g: torch.Generator, q: int, capped: bool) -> tuple[torch.Tensor,
 
 @pytest.mark.parametrize("capped", [False, True])
 def test_every_route_of_the_cap_and_the_competition_gives_one_answer(monkeypatch, capped):
-    """Tiles (forced from any size), bands and whole masks, with the cap decided on the
-    low-resolution masks or at output resolution: the same panoptic map and segments."""
-    monkeypatch.setattr(masks, "TILE_MIN_ELEMENTS", 0)
+    """Bands and whole masks, with the cap decided on the low-resolution masks' tiles (forced
+    from any size) or at output resolution: the same panoptic map and segments."""
     monkeypatch.setattr(segment_cap, "MIN_ELEMENTS", 0)
-    monkeypatch.setattr(segment_cap, "FULL_PATH_SHARE", float("inf"))  # the tiles never decline
+    monkeypatch.setattr(segment_cap, "FULL_PATH_SHARE", float("inf"))  # the cap's tiles never decline
     g = torch.Generator().manual_seed(4)
     q, h, w = 14, 24, 40
     low = _blobs(g, q, h, w)
@@ -77,7 +76,7 @@ def test_every_route_of_the_cap_and_the_competition_gives_one_answer(monkeypatch
     pp = PostProcessor(num_classes=K, thing_ids=[0, 1, 2], object_mask_threshold=0.4, unknown_id=K + 1)
     known = pp.select_known(logits)
     answers = []
-    for route in ("tiles", "bands", "whole"):
+    for route in ("bands", "whole"):
         for low_resolution in (True, False):
             pp.competition_route, pp.low_resolution_cap = route, low_resolution
             m = pp.image_masks(low, (4 * h, 4 * w), (4 * h - 5, 4 * w - 3), (4 * h - 5, 4 * w - 3))

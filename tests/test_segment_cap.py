@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hyp2former.modeling.postprocess.competition import compete
-from hyp2former.modeling.postprocess.segment_cap import applies, compete_tiles, surviving_queries
+from hyp2former.modeling.postprocess.segment_cap import applies, surviving_queries
 
 THR = 0.8
 
@@ -61,23 +61,6 @@ def test_low_resolution_cap_equals_the_full_competition(kind, seed, n, hb, wb, c
     ref = _full(low, scores, hw)
     for share in (math.inf, 0.5):  # tiles always verified, and the default (full path when cheaper)
         assert torch.equal(surviving_queries(low, scores, hw, THR, max_share=share), ref), (kind, share)
-
-
-@settings(max_examples=60, deadline=None)
-@given(kind=st.sampled_from(["blobs", "thin", "ties"]), seed=st.integers(0, 10_000), n=st.integers(1, 24),
-       hb=st.integers(1, 5), wb=st.integers(1, 5), crop_h=st.integers(0, 31), crop_w=st.integers(0, 31))
-def test_the_competition_from_tiles_equals_the_full_competition(kind, seed, n, hb, wb, crop_h, crop_w):
-    """The panoptic merge's low-resolution route: the same valid queries and foreground, and the
-    same winner wherever a pixel is foreground (elsewhere it is void whoever wins it)."""
-    h, w = 8 * hb, 8 * wb
-    low, scores = _case(kind, seed, n, h, w)
-    hw = (max(4 * h - crop_h, 1), max(4 * w - crop_w, 1))
-    up = F.interpolate(low[None], size=(4 * h, 4 * w), mode="bilinear", align_corners=False)[0]
-    winner, won_fg, valid = compete(up[:, : hw[0], : hw[1]].clone(), scores, THR)
-    got = compete_tiles(low, scores, hw, THR, max_share=math.inf)
-    assert got is not None
-    assert torch.equal(got[2], valid) and torch.equal(got[1], won_fg), kind
-    assert torch.equal(got[0][won_fg], winner[won_fg]), kind
 
 
 def test_ties_and_zeros_are_recomputed_exactly_and_confident_masks_cost_less():

@@ -7,9 +7,8 @@ non-empty and its won area is at least ``overlap_threshold`` of its own mask's a
 :func:`compete_at_output` runs it from the decoder's low-resolution masks, upsampling them band
 by band where the output is the ×4 upsampling itself (no second resize): the same values as
 upsampling every mask at once (each output row is interpolated from the same two source rows
-with the same weights), while only a band of ``N`` masks is in memory. (Where the masks are
-decisive, :func:`~.segment_cap.compete_tiles` computes pixels only on the undecided tiles;
-:class:`~.masks.ImageMasks` picks the route.) :func:`number_segments` turns a
+with the same weights), while only a band of ``N`` masks is in memory
+(:class:`~.masks.ImageMasks` picks the route). :func:`number_segments` turns a
 competition's result into panoptic ids (things one per query, stuff one per class).
 """
 

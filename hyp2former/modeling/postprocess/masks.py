@@ -1,9 +1,9 @@
 """One image's masks on their way to output resolution, and the route its mask competition
 takes (:meth:`ImageMasks.compete`): band by band where the output is the ×4 upsampling
-(:func:`~.competition.compete_at_output`, the default), on whole masks, or from tiles of the
-low-resolution masks (:func:`~.segment_cap.compete_tiles`, where their bounds settle most of the
-image) — the same result by each. The bands are the default because they were the fastest in
-every measured case (``benchmarks/bench_mining.py``, ``docs/BENCHMARKS.md``)."""
+(:func:`~.competition.compete_at_output`, the default) or on whole masks — the same result by
+each. The bands are the default because they were the faster in every measured case
+(``benchmarks/bench_mining.py``, ``docs/BENCHMARKS.md``); whole masks stay for the cases the bands
+do not cover (a second resize to the original image) and as the reference the tests compare with."""
 
 from __future__ import annotations
 
@@ -11,15 +11,12 @@ from dataclasses import dataclass
 
 from torch import Tensor
 
-from . import segment_cap
 from .competition import compete, compete_at_output
 from .resize import masks_at_output
 
-__all__ = ["ROUTES", "TILE_MIN_ELEMENTS", "ImageMasks"]
+__all__ = ["ROUTES", "ImageMasks"]
 
-ROUTES = ("bands", "whole", "tiles")
-# competing queries x output pixels from which the tile route is tried (route "tiles")
-TILE_MIN_ELEMENTS = 2**20
+ROUTES = ("bands", "whole")
 
 
 @dataclass
@@ -33,9 +30,7 @@ class ImageMasks:
             (semantic or instance outputs need them); ``None``: made only for the queries that
             compete, and band by band where possible (:meth:`compete`).
         route: ``bands`` (band by band where the output is the ×4 upsampling, else whole
-            masks), ``whole`` (whole masks always) or ``tiles`` (from the tiles where the bounds
-            settle enough of the image and the masks are large enough, else as ``bands``); the
-            same result.
+            masks) or ``whole`` (whole masks always); the same result.
     """
 
     low: Tensor
@@ -68,11 +63,5 @@ class ImageMasks:
         ``queries``), ``won_fg [H, W]``, ``valid [N]``."""
         if self.full is not None:
             return compete(self.full[queries], scores, overlap_threshold, overwrite=True)
-        low = self.low[queries]
-        if (self.route == "tiles" and queries.numel() * self.out_hw[0] * self.out_hw[1] >= TILE_MIN_ELEMENTS
-                and segment_cap.applies(low.shape[-2:], self.padded_hw, self.image_hw, self.out_hw)):
-            tiles = segment_cap.compete_tiles(low, scores, self.out_hw, overlap_threshold)
-            if tiles is not None:  # None: the bounds leave too much undecided
-                return tiles
-        return compete_at_output(low, scores, overlap_threshold, self.padded_hw, self.image_hw, self.out_hw,
-                                 banded=self.route != "whole")
+        return compete_at_output(self.low[queries], scores, overlap_threshold, self.padded_hw, self.image_hw,
+                                 self.out_hw, banded=self.route != "whole")

@@ -59,7 +59,7 @@ class PostProcessor(nn.Module):
         low_resolution_cap: let the cap stage decide from the low-resolution masks where that
             is exact and cheaper (``False``: always at output resolution; the same answer).
         competition_route: how the mask competition reaches output resolution
-            (:class:`~.masks.ImageMasks`: ``bands``, ``whole`` or ``tiles``; the same answer).
+            (:class:`~.masks.ImageMasks`: ``bands`` or ``whole``; the same answer).
         anomaly_map: one of :data:`~.anomaly.ANOMALY_MAPS`: :meth:`forward` also returns
             ``anomaly_map`` ``[H, W]`` float32 in ``[0, 1]`` (:mod:`.anomaly`); ``""``: not computed.
     """

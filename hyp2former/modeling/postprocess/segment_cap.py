@@ -35,9 +35,9 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from .competition import STRIDE, compete
+from .competition import STRIDE, banded_applies, compete
 
-__all__ = ["FULL_PATH_SHARE", "MIN_ELEMENTS", "TILE", "applies", "compete_tiles", "surviving_queries"]
+__all__ = ["FULL_PATH_SHARE", "MIN_ELEMENTS", "TILE", "applies", "surviving_queries"]
 
 
 TILE = 16  # output pixels per tile side (4 low-resolution cells)
@@ -57,10 +57,9 @@ REL_MARGIN = 1e-6  # |tile upsampling - full upsampling| <= a few ulps << this x
 def applies(low_hw: tuple[int, int], padded_hw: tuple[int, int], image_hw: tuple[int, int],
             out_hw: tuple[int, int]) -> bool:
     """Whether :func:`surviving_queries` answers for masks ``low_hw`` upsampled to ``padded_hw``,
-    cropped to ``image_hw`` and shown at ``out_hw``."""
-    h, w = low_hw
-    return (tuple(padded_hw) == (STRIDE * h, STRIDE * w) and tuple(image_hw) == tuple(out_hw)
-            and h >= WINDOW and w >= WINDOW)
+    cropped to ``image_hw`` and shown at ``out_hw``: where the competition's bands apply
+    (:func:`~.competition.banded_applies`) and the masks cover a tile's window."""
+    return banded_applies(low_hw, padded_hw, image_hw, out_hw) and min(low_hw) >= WINDOW
 
 
 def _tile_bounds(lp: Tensor, nty: int, ntx: int) -> tuple[Tensor, Tensor]:
@@ -189,9 +188,9 @@ def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], over
         fallback: where the full competition is cheaper, run it here (``True``) or return
             ``None`` so that the caller takes its own full-resolution route.
     """
-    out = _decide(low, scores, out_hw, overlap_threshold, stats, max_share, with_map=False)
-    if out is not None:
-        return out[0]
+    valid = _decide(low, scores, out_hw, overlap_threshold, stats, max_share)
+    if valid is not None:
+        return valid
     if not fallback:
         return None
     h, w = low.shape[-2:]
@@ -199,34 +198,12 @@ def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], over
     return compete(up[:, : out_hw[0], : out_hw[1]], scores, overlap_threshold, overwrite=True)[2]
 
 
-def compete_tiles(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_threshold: float,
-                  stats: dict | None = None, max_share: float | None = None) -> tuple[Tensor, Tensor, Tensor] | None:
-    """The mask competition itself from the low-resolution masks: ``winner [H, W]``, ``won_fg
-    [H, W]`` and ``valid [N]`` of :func:`compete` on the masks upsampled ×4 and cropped to
-    ``out_hw``, with ``won_fg`` and ``valid`` equal to it and ``winner`` equal wherever
-    ``won_fg`` holds (elsewhere the pixel is void in every panoptic map, whoever wins it). Pixels
-    are computed only in tiles the bounds leave undecided (module docstring); ``None`` where that
-    would cost more than the full competition (the caller runs it). Arguments as
-    :func:`surviving_queries`."""
-    out = _decide(low, scores, out_hw, overlap_threshold, stats, max_share, with_map=True)
-    return None if out is None else (out[1], out[2], out[0])
-
-
-def _paste(canvas: Tensor, ty: Tensor, tx: Tensor, blocks: Tensor) -> None:
-    """Write ``blocks [P, TILE, TILE]`` into tiles ``(ty, tx)`` of ``canvas [nty·TILE, ntx·TILE]``."""
-    nty, ntx = canvas.shape[0] // TILE, canvas.shape[1] // TILE
-    canvas.view(nty, TILE, ntx, TILE).permute(0, 2, 1, 3)[ty, tx] = blocks
-
-
 def _decide(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_threshold: float, stats: dict | None,
-            max_share: float | None, with_map: bool):
-    """``(valid, winner, won_fg)`` (the last two ``None`` without ``with_map``), or ``None``
-    where the bounds leave too many pairs to verify."""
+            max_share: float | None) -> Tensor | None:
+    """``valid [N]``, or ``None`` where the bounds leave too many pairs to verify."""
     n, h, w = low.shape
     if n == 0:
-        empty = torch.zeros(tuple(out_hw), device=low.device)
-        return (torch.zeros(0, dtype=torch.bool, device=low.device),
-                empty.long() if with_map else None, empty.bool() if with_map else None)
+        return torch.zeros(0, dtype=torch.bool, device=low.device)
     low = low.float()
     t = _Tiles(low, scores, out_hw)
     lo, hi = _tile_bounds(t.lp, t.nty, t.ntx)
@@ -262,12 +239,6 @@ def _decide(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_thresh
         if stats is not None:
             stats["full"] = True
         return None
-    winner = won_fg = None
-    if with_map:  # tile by tile: the one possible winner, foreground where its mask covers the tile
-        one = single.any(0)
-        winner = torch.where(one, single.to(torch.int8).argmax(0), 0).repeat_interleave(TILE, 0).repeat_interleave(
-            TILE, 1)
-        won_fg = (single & fg_all).any(0).repeat_interleave(TILE, 0).repeat_interleave(TILE, 1)
     if q.numel():
         competing = active[q, ty, tx] & contested[ty, tx]
         vals = t.logits(q, ty, tx, margin[q, ty, tx], competing)
@@ -280,18 +251,6 @@ def _decide(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_thresh
         wins = t.wins(vals[c], q[c], ty[c], tx[c])
         won.index_add_(0, q[c], wins.flatten(1).sum(1, dtype=torch.int32))
         final.index_add_(0, q[c], (wins & fg[c]).flatten(1).sum(1, dtype=torch.int32))
-        if with_map:
-            # a single possible winner whose border crosses the tile: its verified foreground
-            _paste(won_fg, ty[unc_single], tx[unc_single], fg[unc_single])
-            # contested tiles: each pixel's winner among the tile's competing pairs (one per pixel)
-            g = ty[c] * t.ntx + tx[c]
-            tiles, first = torch.unique(g, return_inverse=True)
-            block_q = torch.zeros((tiles.numel(), TILE, TILE), dtype=torch.long, device=low.device)
-            block_q.index_add_(0, first, wins.long() * q[c][:, None, None])
-            block_fg = torch.zeros((tiles.numel(), TILE, TILE), dtype=torch.int32, device=low.device)
-            block_fg.index_add_(0, first, (wins & fg[c]).to(torch.int32))
-            _paste(winner, tiles // t.ntx, tiles % t.ntx, block_q)
-            _paste(won_fg, tiles // t.ntx, tiles % t.ntx, block_fg > 0)
 
     # Background tiles add between 0 and all their pixels to each possible winner's won area;
     # only a query whose validity depends on them gets them counted, tile by tile.
@@ -310,6 +269,4 @@ def _decide(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_thresh
             stats["background_pairs"] = int(q2.numel())
     if stats is not None:
         stats["exact_tiles"] = t.exact_tiles
-    if with_map:
-        return valid, winner[: t.oh, : t.ow], won_fg[: t.oh, : t.ow]
-    return valid, None, None
+    return valid
