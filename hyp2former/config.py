@@ -18,7 +18,7 @@ from typing import Any
 
 from detectron2.config import CfgNode as CN
 
-from .user_errors import MissingInputError, UserInputError
+from hyp2former_eval.user_errors import MissingInputError, UserInputError
 
 __all__ = ["ConfigTypeError", "add_hyp2former_config", "config_file_path", "merge_into", "UnknownConfigKeyError"]
 

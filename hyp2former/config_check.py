@@ -14,8 +14,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from hyp2former_eval.user_errors import UserInputError
+
 from .hyperbolic.embedding_head import curvature_problem
-from .user_errors import UserInputError
 
 __all__ = ["ConfigValueError", "RULES", "check_num_classes", "validate_config"]
 

@@ -34,8 +34,7 @@ import numpy as np
 
 from hyp2former_eval.command import command_parser, run_command
 from hyp2former_eval.files import write_anomaly_png
-
-from .user_errors import MissingInputError
+from hyp2former_eval.user_errors import MissingInputError
 
 # The model's modules (torch, detectron2) are imported by the functions that run it, so that the
 # command's --help answers at once (hyp2former_eval.early_help).
@@ -81,8 +80,9 @@ def predict(predictor: Predictor, image: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def run(predictor: Predictor, path: Path, out_dir: Path) -> dict:
+    from hyp2former_runtime.panoptic_codec import id2rgb
+
     from .data.dataset_mappers.dataset_mapper import read_image_checked
-    from .data.dataset_mappers.panoptic_codec import id2rgb
     from .predictor import draw_anomaly
 
     image = read_image_checked(str(path), predictor.cfg.INPUT.FORMAT)

@@ -16,15 +16,15 @@ from collections.abc import Sequence
 
 from .bootstrap import Bootstrap, ImageStats
 from .report import FALSE_UNKNOWN_PLACES, OpenSetAccumulator
+from .table import ALL_TOTALS
 
 __all__ = ["TABLE_KEYS", "image_pq", "page_rows", "run_table"]
 
-# The run-level table's rows: report key -> label
-TABLE_KEYS = {
-    "PQ_all": "PQ all", "PQ_known": "PQ known", "PQ_known_th": "PQ known things", "PQ_known_st": "PQ known stuff",
-    "PQ_unk": "PQ unknown", "SQ_unk": "SQ unknown", "RQ_unk": "RQ unknown", "PQ_unk_within": "PQ unknown within",
-    "PQ_unk_outside": "PQ unknown outside",
-}
+# The run-level table's rows (metric, total's suffix), labelled from the one list of totals
+_SHORT = {t.suffix: t.short for t in ALL_TOTALS}
+TABLE_KEYS = {f"{m}_{suffix}": f"{m} {_SHORT[suffix]}" for m, suffix in (
+    ("PQ", "all"), ("PQ", "known"), ("PQ", "known_th"), ("PQ", "known_st"), ("PQ", "unk"), ("SQ", "unk"),
+    ("RQ", "unk"), ("PQ", "unk_within"), ("PQ", "unk_outside"))}
 
 
 def _pq(v: Sequence[float]) -> float | None:

@@ -42,15 +42,12 @@ import numpy as np
 from .anomaly import AnomalyAccumulator, anomaly_labels, components_from_segments
 from .ground_truth import check_ground_truth
 from .pq import VOID, PQStat, match_image, overlaps
+from .table import ALL_TOTALS
 
 __all__ = ["FLAT_NAMES", "KINDS", "TOTALS", "OpenSetAccumulator", "OpenSetSpec", "auroc", "check_gates",
            "compare_reports", "mask_overlaps"]
 
-TOTALS = {  # report total -> flat suffix
-    "known": "known", "known_things": "known_th", "known_stuff": "known_st", "unknown": "unk",
-    "unknown_within": "unk_within", "unknown_outside": "unk_outside", "all": "all", "things": "things",
-    "stuff": "stuff",
-}
+TOTALS = {t.name: t.suffix for t in ALL_TOTALS}  # report total -> flat suffix
 FLAT_NAMES = tuple(f"{m}_{s}" for s in TOTALS.values() for m in ("PQ", "SQ", "RQ"))
 KINDS = ("within", "outside")
 FALSE_UNKNOWN_PLACES = ("stuff", "clutter", "known_thing", "unknown_elsewhere", "void")

@@ -13,7 +13,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
-__all__ = ["EOPSN_ROWS", "METRICS", "MODEL_ROWS", "OPEN_SET_ROWS", "Row", "format_table", "select_rows"]
+__all__ = ["ALL_TOTALS", "EOPSN_ROWS", "METRICS", "MODEL_ROWS", "OPEN_SET_ROWS", "Row", "Total", "format_table",
+           "select_rows"]
 
 METRICS = ("PQ", "SQ", "RQ")
 
@@ -25,17 +26,29 @@ class Row(NamedTuple):
     label: str
 
 
-OPEN_SET_ROWS = (
-    Row("known", "known"),
-    Row("known_th", "known things"),
-    Row("known_st", "known stuff"),
-    Row("unk", "unknown"),
-    Row("unk_within", "unknown (within)"),
-    Row("unk_outside", "unknown (outside)"),
-    Row("all", "all (panopticapi All)"),
-    Row("things", "things (panopticapi Things)"),
-    Row("stuff", "stuff (panopticapi Stuff)"),
+class Total(NamedTuple):
+    """One total of an open-set report, as every printer names it."""
+
+    name: str  # the report's (``report["totals"]``)
+    suffix: str  # its flat keys' (``PQ_<suffix>``)
+    label: str  # the printed table's
+    short: str  # after the metric on the results page (``PQ known things``)
+
+
+# The one list of the totals: the report's mapping (report.TOTALS), the printed table's rows and the
+# results page's keys are taken from it.
+ALL_TOTALS = (
+    Total("known", "known", "known", "known"),
+    Total("known_things", "known_th", "known things", "known things"),
+    Total("known_stuff", "known_st", "known stuff", "known stuff"),
+    Total("unknown", "unk", "unknown", "unknown"),
+    Total("unknown_within", "unk_within", "unknown (within)", "unknown within"),
+    Total("unknown_outside", "unk_outside", "unknown (outside)", "unknown outside"),
+    Total("all", "all", "all (panopticapi All)", "all"),
+    Total("things", "things", "things (panopticapi Things)", "things"),
+    Total("stuff", "stuff", "stuff (panopticapi Stuff)", "stuff"),
 )
+OPEN_SET_ROWS = tuple(Row(t.suffix, t.label) for t in ALL_TOTALS)
 MODEL_ROWS = OPEN_SET_ROWS[:6]  # what a training run logs: the known and unknown totals
 EOPSN_ROWS = (Row("known", "All"), Row("known_th", "Known Things"), Row("unk", "Unknown Things"),
               Row("known_st", "Stuff"))

@@ -20,8 +20,8 @@ from hyp2former.data import (
     panoptic_metadata,
     register_panoptic_dataset,
 )
-from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
 from hyp2former.data.datasets.shapes_ow.generator import load_categories
+from hyp2former_eval.files import read_id_png
 
 COCO_SAMPLE = TEST_DATA / "coco_panoptic_sample"
 
@@ -111,7 +111,7 @@ def test_mapper_masks_match_the_png(tiny_root):
     mapper.augmentations.augs = []  # identity, to compare pixel by pixel
     rec = DatasetCatalog.get(f"{TINY_PREFIX}_train")[0]
     out = mapper(rec)
-    ids = read_panoptic_ids(rec["pan_seg_file_name"])
+    ids = read_id_png(rec["pan_seg_file_name"])
     inst = out["instances"]
     assert out["image"].shape == (3, 64, 64) and out["image"].dtype == torch.uint8
     for cls, mask, seg in zip(inst.gt_classes, inst.gt_masks.tensor, rec["segments_info"]):
@@ -137,7 +137,7 @@ def test_real_coco_sample_through_registration_and_mapper():
     mapper = PanopticDatasetMapper(cfg, is_train=True)
     mapper.augmentations.augs = []
     out = mapper(recs[1])
-    ids = read_panoptic_ids(recs[1]["pan_seg_file_name"])
+    ids = read_id_png(recs[1]["pan_seg_file_name"])
     non_crowd = [s for s in recs[1]["segments_info"] if not s["iscrowd"]]
     assert out["image"].shape == (3, 360, 640)
     assert len(out["instances"]) == len(non_crowd) == 32 - sum(s["iscrowd"] for s in recs[1]["segments_info"])
@@ -176,7 +176,7 @@ def test_undecodable_image_names_the_file(tiny_root, tmp_path):
     with pytest.raises(ImageDecodeError, match="pan.png"):
         mapper(bad_pan)
     good = DatasetCatalog.get(f"{TINY_PREFIX}_train")[0]["pan_seg_file_name"]
-    assert read_panoptic_ids(good).shape == (64, 64)
+    assert read_id_png(good).shape == (64, 64)
 
 
 def test_cityscapes_style_multiscale_crop_keeps_masks_aligned(tiny_root):

@@ -9,8 +9,8 @@ import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
 from conftest import TINY_PREFIX
-from hyp2former.data.dataset_mappers.panoptic_codec import id2rgb
 from hyp2former.evaluation import OpenSetPanopticEvaluator, PQStat, pq_image
+from hyp2former_runtime.panoptic_codec import id2rgb
 
 CATS = [{"id": 1, "name": "a", "isthing": 1}, {"id": 2, "name": "b", "isthing": 1},
         {"id": 7, "name": "s", "isthing": 0}, {"id": 9, "name": "t", "isthing": 0},
@@ -115,7 +115,7 @@ def test_evaluator_on_val_open_gt_as_prediction(tiny_root, monkeypatch):
     meta = MetadataCatalog.get(name)
     ev = OpenSetPanopticEvaluator(name)
     ev.reset()
-    from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
+    from hyp2former_eval.files import read_id_png
 
     # A handler on the logger itself: detectron2's setup_logger stops propagation to the root.
     seen: list[str] = []
@@ -126,7 +126,7 @@ def test_evaluator_on_val_open_gt_as_prediction(tiny_root, monkeypatch):
     log.addHandler(handler)
     log.setLevel(logging.INFO)
     for r in recs:
-        ids = torch.from_numpy(read_panoptic_ids(r["pan_seg_file_name"]).astype(np.int32))
+        ids = torch.from_numpy(read_id_png(r["pan_seg_file_name"]).astype(np.int32))
         infos = [{"id": s["id"], "category_id": s["category_id"], "isthing": s["isthing"]} for s in r["segments_info"]]
         ev.process([{"image_id": r["image_id"]}], [{"panoptic_seg": (ids, infos)}])
     # one progress line after the first images, before detectron2's own lines would start
@@ -149,8 +149,8 @@ def test_evaluator_bootstrap_intervals_from_the_config(tiny_root, tmp_path):
     from detectron2.config import get_cfg
 
     import hyp2former
-    from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
     from hyp2former.evaluation import build_evaluator
+    from hyp2former_eval.files import read_id_png
 
     name = f"{TINY_PREFIX}_val_open"
     cfg = hyp2former.add_hyp2former_config(get_cfg())
@@ -160,7 +160,7 @@ def test_evaluator_bootstrap_intervals_from_the_config(tiny_root, tmp_path):
     ev.reset()
     recs = DatasetCatalog.get(name)
     for r in recs:
-        ids = torch.from_numpy(read_panoptic_ids(r["pan_seg_file_name"]).astype(np.int32))
+        ids = torch.from_numpy(read_id_png(r["pan_seg_file_name"]).astype(np.int32))
         infos = [{"id": s["id"], "category_id": s["category_id"], "isthing": s["isthing"]} for s in r["segments_info"]]
         ev.process([{"image_id": r["image_id"]}], [{"panoptic_seg": (ids, infos)}])
     res = ev.evaluate()["panoptic_seg"]
@@ -179,8 +179,8 @@ def test_evaluator_reports_segmentmeifyoucans_metrics_beside_pq(tiny_root, tmp_p
     from detectron2.config import get_cfg
 
     import hyp2former
-    from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
     from hyp2former.evaluation import build_evaluator
+    from hyp2former_eval.files import read_id_png
 
     cfg = hyp2former.add_hyp2former_config(get_cfg())
     cfg.TEST.BOOTSTRAP.RESAMPLES = 50
@@ -191,7 +191,7 @@ def test_evaluator_reports_segmentmeifyoucans_metrics_beside_pq(tiny_root, tmp_p
         ev = build_evaluator(cfg, name, str(tmp_path / split))
         ev.reset()
         for r in recs:
-            ids = torch.from_numpy(read_panoptic_ids(r["pan_seg_file_name"]).astype(np.int32))
+            ids = torch.from_numpy(read_id_png(r["pan_seg_file_name"]).astype(np.int32))
             infos = [{"id": s["id"], "category_id": s["category_id"], "isthing": s["isthing"]}
                      for s in r["segments_info"]]
             unknown = [s["id"] for s in r["segments_info"] if s["category_id"] == meta.unknown_contiguous_id]

@@ -10,9 +10,9 @@ from PIL import Image
 
 from conftest import REPO, TEST_DATA
 from hyp2former.data import DatasetMissingError, register_panoptic_dataset
-from hyp2former.data.dataset_mappers.dataset_mapper import read_panoptic_ids
 from hyp2former.data.datasets.cityscapes import register_lostandfound
 from hyp2former.data.datasets.coco_openworld import coco_openworld_metadata
+from hyp2former_eval.files import read_id_png
 
 SAMPLE = TEST_DATA / "coco_panoptic_sample"
 
@@ -132,7 +132,7 @@ def test_lostandfound_conversion_pixel_by_pixel(tmp_path, capsys):
         seq = img["file_name"].split("/")[0]
         frame = img["file_name"].split("/")[1][: -len("_leftImg8bit.png")]
         lab, inst = frames[(seq, frame)]
-        ids = read_panoptic_ids(str(root / "panoptic_test_all_obstacles" / ann["file_name"]))
+        ids = read_id_png(str(root / "panoptic_test_all_obstacles" / ann["file_name"]))
         segs = {s["id"]: s for s in ann["segments_info"]}
         lut = np.zeros(ids.max() + 1, np.int64)
         for sid, seg in segs.items():

@@ -23,7 +23,7 @@ from hyp2former.data.core.panoptic import DatasetMissingError
 from hyp2former.data.dataset_mappers.dataset_mapper import PanopticDatasetMapper, PanopticSizeError
 from hyp2former.evaluation.open_set_panoptic import OpenSetPanopticEvaluator
 from hyp2former.modeling.postprocess import ImageMasks, PostProcessor
-from hyp2former.user_errors import UserInputError, run_tool
+from hyp2former_eval.user_errors import UserInputError, run_tool
 from hyp2former_runtime.predict_cli import draw
 
 

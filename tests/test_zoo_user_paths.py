@@ -22,11 +22,11 @@ from detectron2.utils.file_io import PathManager
 
 from conftest import REPO
 from hyp2former import add_hyp2former_config, model_zoo
-from hyp2former.data.dataset_mappers.panoptic_codec import id2rgb
 from hyp2former.evaluation.export import contiguous_to_dataset
 from hyp2former.model_zoo.regression import open_world_gt, stored_reports, subset_dataset
 from hyp2former.model_zoo.zoo import train_info
 from hyp2former_eval.files import evaluate_files
+from hyp2former_runtime.panoptic_codec import id2rgb
 
 MODELS = model_zoo.list_models()
 SPLIT = "val_closed"

@@ -39,11 +39,12 @@ from detectron2.utils.env import seed_all_rng
 from detectron2.utils.logger import setup_logger
 from torch.nn.parallel import DistributedDataParallel
 
+from hyp2former_eval.user_errors import UserInputError, is_user_error
+
 from ..data import build_mapper
 from ..evaluation import build_evaluator
 from ..model_zoo import load_checkpoint
 from ..solver import build_optimizer
-from ..user_errors import UserInputError, is_user_error
 from .train_loader import build_train_stream_loader, sample_seed
 
 __all__ = ["CheckpointError", "StepTrainer", "Trainer", "amp_settings"]
@@ -54,7 +55,7 @@ TRAIN_LOOP_LOGGER = "detectron2.engine.train_loop"  # logs "Exception during tra
 
 class QuietUserErrors(logging.Filter):
     """Drops detectron2's "Exception during training" record (its whole traceback) when the
-    exception is bad input (:func:`~hyp2former.user_errors.is_user_error`): the tool shows it as
+    exception is bad input (:func:`~hyp2former_eval.user_errors.is_user_error`): the tool shows it as
     one ``error:`` line, ``--debug`` with its traceback. Every other exception keeps its record."""
 
     def filter(self, record: logging.LogRecord) -> bool:

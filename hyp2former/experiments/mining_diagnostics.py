@@ -36,9 +36,9 @@ import numpy as np
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
+from hyp2former_eval.files import read_id_png
 from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
 
-from ..data.dataset_mappers.dataset_mapper import read_panoptic_ids
 from ..evaluation.export import contiguous_to_dataset
 from ..evaluation.open_set_panoptic import spec_from_metadata
 
@@ -196,7 +196,7 @@ def diagnose(model: torch.nn.Module, cfg, dataset: str, limit: int | None = None
         kept_known = np.array([s["category_id"] != unknown_id for s in info], bool)
         cand = (~known_b.keep).nonzero().squeeze(1)
         ann = gt[rec["image_id"]]
-        gt_ids = read_panoptic_ids(str(Path(meta.panoptic_root) / ann["file_name"]))
+        gt_ids = read_id_png(str(Path(meta.panoptic_root) / ann["file_name"]))
         res = classify_candidates(gt_ids, ann["segments_info"], spec, kept, kept_known, (masks[cand] > 0).numpy())
         gt_unknowns += res["gt_unknowns"]
         claimed += res["claimed"]

@@ -23,7 +23,7 @@ import torch
 import yaml
 from torch import Tensor
 
-from ..user_errors import UserInputError
+from hyp2former_eval.user_errors import UserInputError
 
 __all__ = ["Hierarchy", "HierarchyError", "load_hierarchy", "hierarchy_path", "ROOT_CHILDREN"]
 

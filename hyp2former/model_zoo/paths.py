@@ -16,7 +16,7 @@ from typing import IO, Any
 
 from iopath.common.file_io import PathHandler
 
-from ..user_errors import MissingInputError
+from hyp2former_eval.user_errors import MissingInputError
 
 __all__ = ["PREFIX", "ZooPathHandler", "check_config_file", "check_weights", "register_zoo_handler", "resolve"]
 

@@ -9,9 +9,10 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from hyp2former_eval.user_errors import UserInputError
+
 from ..config import add_hyp2former_config, config_file_path, merge_into
 from ..data.core.description import register_datasets_from_cfg
-from ..user_errors import UserInputError
 from .paths import PREFIX as URI
 from .paths import WEIGHTS_FILE, check_config_file, check_weights, list_models, register_zoo_handler, resolve
 from .paths import folder as _folder

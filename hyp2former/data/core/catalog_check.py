@@ -7,7 +7,7 @@ import difflib
 
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
-from ...user_errors import UserInputError
+from hyp2former_eval.user_errors import UserInputError
 
 __all__ = ["DatasetNotRegisteredError", "MetadataMissingError", "require_metadata", "require_registered"]
 

@@ -16,7 +16,7 @@ import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from ...user_errors import UserInputError
+from hyp2former_eval.user_errors import UserInputError
 
 __all__ = ["UNKNOWN_CATEGORY", "UNKNOWN_COLOR", "OpenWorldSpecError", "is_unknown_category", "read_class_list",
            "read_coco_json", "read_held_out", "resolve_unknown", "with_held_out"]

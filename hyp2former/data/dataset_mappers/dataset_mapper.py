@@ -13,12 +13,10 @@ from detectron2.data import detection_utils as utils
 from detectron2.data import transforms as T
 from detectron2.structures import BitMasks, Instances
 from detectron2.utils.registry import Registry
-from PIL import Image
 
-from hyp2former_eval.ground_truth import check_ground_truth
-
-from ...user_errors import UserInputError
-from .panoptic_codec import rgb2id
+from hyp2former_eval.files import read_id_png
+from hyp2former_eval.ground_truth import PanopticFilesError, check_ground_truth
+from hyp2former_eval.user_errors import UserInputError
 
 __all__ = [
     "HYP2FORMER_MAPPER_REGISTRY",
@@ -27,7 +25,6 @@ __all__ = [
     "PanopticDatasetMapper",
     "build_mapper",
     "read_image_checked",
-    "read_panoptic_ids",
 ]
 
 logger = logging.getLogger(__name__)
@@ -59,16 +56,6 @@ def read_image_checked(path: str, image_format: str) -> np.ndarray:
         return utils.read_image(path, format=image_format)
     except (OSError, ValueError, SyntaxError) as e:
         raise ImageDecodeError(f"could not decode image '{path}': {e}") from e
-
-
-def read_panoptic_ids(path: str) -> np.ndarray:
-    """COCO panoptic PNG -> segment ids ``[H, W]`` int64 (``R + 256 G + 256² B``)."""
-    try:
-        with Image.open(path) as im:
-            rgb = np.asarray(im.convert("RGB"), dtype=np.int64)
-    except (OSError, ValueError, SyntaxError) as e:
-        raise ImageDecodeError(f"could not decode panoptic PNG '{path}': {e}") from e
-    return rgb2id(rgb)
 
 
 def lsj_augmentations(image_size: int, min_scale: float, max_scale: float) -> list:
@@ -144,7 +131,12 @@ class PanopticDatasetMapper:
         record = copy.deepcopy(record)
         image = read_image_checked(record["file_name"], self.image_format)
         utils.check_image_size(record, image)
-        ids = read_panoptic_ids(record["pan_seg_file_name"]) if "pan_seg_file_name" in record else None
+        ids = None
+        if "pan_seg_file_name" in record:
+            try:  # the evaluators' reader (OpenCV; the faster, docs/BENCHMARKS.md)
+                ids = read_id_png(record["pan_seg_file_name"])
+            except PanopticFilesError as e:
+                raise ImageDecodeError(f"could not decode panoptic PNG '{record['pan_seg_file_name']}'") from e
         if ids is not None:
             check_ground_truth(ids.shape, record.get("segments_info", []), png=record["pan_seg_file_name"],
                                size=image.shape[:2], size_of=f"its image {record['file_name']} is",
