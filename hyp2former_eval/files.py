@@ -258,7 +258,10 @@ def score_files(
         bad = sorted({s["category_id"] for s in pa["segments_info"]} - known_cats)
         if bad:
             raise PanopticFilesError(f"{pred_json}: image {image_id} predicts categories {bad} that the GT "
-                                     f"categories lack")
+                                     f"categories of {gt_json} lack; score them against the split's JSON that "
+                                     "lists them (an open-world split's lists `unknown`: its prepared JSON, or "
+                                     "python tools/make_openworld_split.py), or predict with a model of this "
+                                     "dataset's categories")
         where = f"GT JSON {gt_json}, image {image_id} ({ga['file_name']})"
         # The GT side is checked image by image (check_ground_truth, in _score); a repeated
         # predicted id would merge two segments.

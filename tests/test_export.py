@@ -429,8 +429,9 @@ PanopticRuntime({str(zoo_exports[name])!r})
 
 @pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
 def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root, tmp_path, fmt):
-    """A dense MINING.ANOMALY_MAP (``dense`` in TorchScript, the default ``hierarchy`` in ONNX;
-    every map's ONNX graph: ``tests/test_anomaly_maps.py``): the post-processing graph gains an
+    """A dense MINING.ANOMALY_MAP (``dense`` in TorchScript, then every other map through the
+    runtime beside the same network; the default ``hierarchy`` in ONNX; every map's ONNX graph:
+    ``tests/test_anomaly_maps.py``): the post-processing graph gains an
     ``anomaly`` output equal to the eager map at every checked size, ``runtime.json`` names the
     map, the runtime returns it and writes it for the file evaluator; the ``segment`` map, which
     has no fixed-shape form, is refused at export.
@@ -472,10 +473,48 @@ def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root
     assert np.array_equal(written, amap.astype(np.float16).astype(np.float64))  # float16, the metrics' precision
     if fmt == "torchscript":  # the SegmentMeIfYouCan submission (one format suffices: it writes the runtime's map)
         _check_smiyc_submission(tmp_path, tmp_path / "exp", image, amap)
+        _check_every_map_in_the_runtime(model, tmp_path / "exp", image)
     segment = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", "segment"],
                        base="configs/shapes_ow/hyp2former_mnv2.yaml")
     with pytest.raises(ValueError, match="dense anomaly maps only"):
         export_model(build_model(segment).eval(), segment, meta, tmp_path / "seg", fmt, sizes=[(64, 64)])
+
+
+def _check_every_map_in_the_runtime(model, export: Path, image: np.ndarray) -> None:
+    """Every other dense map through ``PanopticRuntime``: beside the same network file, the
+    post-processing graph traced again with that map (``runtime.json`` naming it); the runtime's
+    map equals the eager pipeline's on the runtime's own prepared input."""
+    import shutil
+
+    from hyp2former.export.exporter import _post_args
+    from hyp2former.export.modules import ExportableNetwork, ExportablePostprocess
+    from hyp2former.modeling.postprocess.anomaly import DENSE_MAPS
+    from hyp2former_runtime.backends import size_carrier
+    from hyp2former_runtime.preprocess import prepare
+
+    spec = json.loads((export / "runtime.json").read_text())
+    x = prepare(image, spec["input"])
+    net = ExportableNetwork(model)
+    with torch.no_grad():
+        outs = net(torch.from_numpy(x.image))
+        distances = model.hyperbolic.distances(outs[2], outs[3])
+    first = model.postprocess.anomaly_map_kind
+    try:
+        for kind in [m for m in DENSE_MAPS if m != first]:
+            model.postprocess.anomaly_map_kind = kind
+            folder = export.parent / f"{export.name}_{kind}"
+            shutil.copytree(export, folder)
+            hw = tuple(x.image.shape[-2:])
+            with torch.no_grad():
+                traced = torch.jit.trace(ExportablePostprocess(model), _post_args(outs, hw, hw, size=size_carrier),
+                                         check_trace=False)
+                (res,) = model.postprocess(outs[0], outs[1], distances, hw, [x.image_hw], [x.out_hw])
+            traced.save(str(folder / spec["files"]["postprocess"]))
+            (folder / "runtime.json").write_text(json.dumps(dict(spec, anomaly_map=kind)))
+            got = PanopticRuntime(folder)(image)["anomaly_map"]
+            assert got.shape == image.shape[:2] and np.abs(got - res["anomaly_map"].numpy()).max() < 1e-5, kind
+    finally:
+        model.postprocess.anomaly_map_kind = first
 
 
 def _check_smiyc_submission(tmp_path: Path, export: Path, image: np.ndarray, amap: np.ndarray) -> None:

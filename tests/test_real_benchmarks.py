@@ -19,10 +19,12 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
 from replicas import LOSTANDFOUND_TRUTH, build_all
 
 from hyp2former.experiments.defaults import ANOMALY_MAP
+from hyp2former_eval.files import read_id_png
 
 REPO = Path(__file__).resolve().parent.parent
 DOC = REPO / "datasets" / "README.md"
@@ -296,6 +298,76 @@ def test_demo_and_export_name_unknown_segments(trained, replica, tmp_path, confi
     unknown = [s for a in preds["annotations"] for s in a["segments_info"]
                if s["category_id"] == spec["unknown"]["dataset_id"]]
     assert unknown, preds
+    for name in CHAIN_SPLITS[group]:
+        _chain_scores_as_detectron2(replica, tmp_path, cfg, opts + FORCE_UNKNOWN, name)
+
+
+# The splits each export's chain is scored on: Lost&Found's frames in the Cityscapes layout; COCO's
+# open val split, which holds the two real COCO val2017 images of tests/data/coco_panoptic_sample.
+# Cityscapes' own val JSON lists no `unknown`: there the file evaluator refuses the predicted
+# unknowns in one line that names the fix.
+CHAIN_SPLITS = {"cityscapes": ("lostandfound_test_panoptic_all_obstacles", "cityscapes_fine_panoptic_val_ow"),
+                "coco": ("coco_2017_val_panoptic_ow_open",)}
+CLOSED_JSON = {"cityscapes_fine_panoptic_val_ow"}
+
+
+def _chain_scores_as_detectron2(replica: Path, tmp_path: Path, cfg: Path, opts: list[str], name: str) -> None:
+    """docs/DEPLOY.md's chain on a real dataset format: the runtime on every image of the split
+    with ``--gt-json`` (the dataset's own JSON), then ``python -m hyp2former_eval`` on what it
+    wrote; its PQ and false unknowns equal the detectron2 evaluator's (``tools/train_net.py
+    --eval-only``) on the same model, settings and images, and its predictions are the detectron2
+    evaluator's (``TEST.PREDICTIONS_DIR``): every image's categories pixel for pixel (the export's
+    check found its panoptic output exact)."""
+    code = ("import json, hyp2former; from detectron2.data import DatasetCatalog, MetadataCatalog\n"
+            f"m = MetadataCatalog.get({name!r})\n"
+            "print(json.dumps({'json': m.panoptic_json, 'pngs': m.panoptic_root,\n"
+            f"                  'files': [r['file_name'] for r in DatasetCatalog.get({name!r})]}}))")
+    meta = run([sys.executable, "-c", code], replica)
+    assert meta.returncode == 0, meta.stderr[-3000:]
+    paths = json.loads(meta.stdout.strip().splitlines()[-1])
+    gt = json.loads(Path(paths["json"]).read_text())
+    files = paths["files"]  # the split's own image files, in its layout
+    chain = tmp_path / name / "chain"
+    rt = run([sys.executable, "-m", "hyp2former_runtime", str(tmp_path / "export"), *files, "--gt-json", paths["json"],
+              "--output", str(chain)], replica)
+    assert rt.returncode == 0, rt.stderr[-3000:]
+    ev = run([sys.executable, "-m", "hyp2former_eval", "--gt-json", paths["json"], "--gt-folder", paths["pngs"],
+              "--pred-json", str(chain / "predictions.json"), "--pred-folder", str(chain / "panoptic"),
+              "--output", str(chain / "report.json")], replica)
+    if name in CLOSED_JSON:
+        lines = ev.stderr.strip().splitlines()
+        assert ev.returncode == 2 and len(lines) == 1 and "lack; score them against the split's JSON" in lines[0], \
+            ev.stderr[-3000:]
+        return
+    assert ev.returncode == 0, ev.stderr[-3000:]
+    report = json.loads((chain / "report.json").read_text())
+    d2 = run([sys.executable, "tools/train_net.py", "--config-file", str(cfg), "--eval-only", *opts,
+              "DATASETS.TEST", f"('{name}',)", "TEST.PREDICTIONS_DIR", str(tmp_path / name / "d2_predictions"),
+              "OUTPUT_DIR", str(tmp_path / name / "d2")], replica)
+    assert d2.returncode == 0, d2.stderr[-3000:]
+    res = json.loads((tmp_path / name / "d2" / "eval_metrics.json").read_text())
+    res = res.get(name, res)["panoptic_seg"]
+    for ours, theirs in (("PQ_known", "PQ"), ("PQ_unk", "PQ_unk"), ("PQ_all", "PQ_all"), ("SQ_unk", "SQ_unk")):
+        assert report["percent"][ours] == pytest.approx(res[theirs], abs=1e-6), (name, ours)
+    for place, n in report["false_unknowns"].items():
+        assert res[f"false_unknown/{place}"] == n, (name, place)
+    # The same segments on the same pixels: each image's map of categories, runtime against detectron2.
+    d2_preds = tmp_path / name / "d2_predictions" / name
+    theirs = {a["image_id"]: a for a in json.loads((d2_preds / "predictions.json").read_text())["annotations"]}
+    ours_anns = json.loads((chain / "predictions.json").read_text())["annotations"]
+    assert sorted(a["image_id"] for a in ours_anns) == sorted(theirs) == sorted(i["id"] for i in gt["images"])
+    segments = 0
+    for a in ours_anns:
+        maps = []
+        for folder, ann in ((chain / "panoptic", a), (d2_preds / "panoptic", theirs[a["image_id"]])):
+            ids = read_id_png(folder / ann["file_name"])
+            lookup = {s["id"]: s["category_id"] for s in ann["segments_info"]}
+            maps.append(np.vectorize(lambda i, lk=lookup: lk.get(int(i), -1))(ids))
+        assert np.array_equal(maps[0], maps[1]), (name, a["image_id"])
+        segments += len(a["segments_info"])
+    assert segments > 0, name  # the forced unknowns make segments
+    spec = json.loads((tmp_path / "export" / "runtime.json").read_text())
+    assert all(row["postprocess_max_abs_diff"]["panoptic"] == 0 for row in spec["checked"])
 
 
 # --------------------------------------------------------------------------- tools/check_data.py
