@@ -97,3 +97,26 @@ def pytest_collection_modifyitems(session, config, items) -> None:
     keep their order."""
     rank = {name: i for i, name in enumerate(SLOW_FILES_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file's order kept
+
+
+# Seconds per test file (setup + call + teardown, summed over the workers), printed at the end of
+# every run beside --durations' slowest tests: docs/BENCHMARKS.md's "time by file" comes from it.
+FILE_SECONDS: dict[str, float] = {}
+
+
+def pytest_runtest_logreport(report) -> None:
+    path = report.nodeid.split("::", 1)[0]
+    FILE_SECONDS[path] = FILE_SECONDS.get(path, 0.0) + float(report.duration)
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    if not FILE_SECONDS or hasattr(terminalreporter.config, "workerinput"):  # an xdist worker: the controller prints
+        return
+    ranked = sorted(FILE_SECONDS.items(), key=lambda kv: -kv[1])
+    total = sum(FILE_SECONDS.values())
+    terminalreporter.write_sep("=", f"time by file (s, summed over the workers; {total:.0f} in all)")
+    for path, seconds in ranked[:15]:
+        terminalreporter.write_line(f"{seconds:8.1f}  {path}")
+    rest = ranked[15:]
+    if rest:
+        terminalreporter.write_line(f"{sum(s for _, s in rest):8.1f}  every other file ({len(rest)})")
