@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 
 def parser() -> argparse.ArgumentParser:
@@ -43,14 +43,14 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
-import torch  # noqa: E402
+import torch
 
-from benchmarks_common import write_json  # noqa: E402
-from hyp2former.modeling.postprocess import PostProcessor  # noqa: E402
-from hyp2former.modeling.postprocess.hooks import AllRemaining  # noqa: E402
-from hyp2former.modeling.postprocess.mining import UnknownMining  # noqa: E402
-from hyp2former_eval.anomaly import AnomalyAccumulator  # noqa: E402
-from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec  # noqa: E402
+from benchmarks_common import write_json
+from hyp2former.modeling.postprocess import PostProcessor
+from hyp2former.modeling.postprocess.hooks import AllRemaining
+from hyp2former.modeling.postprocess.mining import UnknownMining
+from hyp2former_eval.anomaly import AnomalyAccumulator
+from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec
 
 KINDS = ("", "segment", "dense")
 

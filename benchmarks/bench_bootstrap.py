@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 
 def parser() -> argparse.ArgumentParser:
@@ -39,8 +39,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
-from benchmarks_common import write_json  # noqa: E402
-from hyp2former_eval.bootstrap import ImageStats, intervals, paired  # noqa: E402
+from benchmarks_common import write_json
+from hyp2former_eval.bootstrap import ImageStats, intervals, paired
 
 
 def synthetic_block(images: int, categories: int, seed: int) -> dict:

@@ -24,7 +24,7 @@ import time
 from functools import partial
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 
 def parser() -> argparse.ArgumentParser:
@@ -42,11 +42,11 @@ import torch
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
-import bench_cost_curves as curves  # noqa: E402
+import bench_cost_curves as curves
 
-from benchmarks_common import write_json  # noqa: E402
-from hyp2former.modeling.postprocess import compete_at_output  # noqa: E402
-from hyp2former.modeling.postprocess import segment_cap as sc  # noqa: E402
+from benchmarks_common import write_json
+from hyp2former.modeling.postprocess import compete_at_output
+from hyp2former.modeling.postprocess import segment_cap as sc
 
 CASES = (("zoo_mnv2", (512, 1024), 20), ("zoo_mnv2", (256, 512), 20), ("zoo_mnv2", (1024, 2048), 20),
          ("r50_coco133_decisive", (512, 1024), 100), ("r50_coco133_decisive", (1024, 1024), 200),

@@ -45,7 +45,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 CASES = {
     "r50_coco133": "configs/coco/hyp2former_R50_ow.yaml",
@@ -76,9 +76,9 @@ from detectron2.modeling import build_model
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
-import hyp2former  # noqa: E402
-from benchmarks_common import register_coco133, write_json  # noqa: E402
-from hyp2former.modeling.postprocess import ClosedWorld  # noqa: E402
+import hyp2former
+from benchmarks_common import register_coco133, write_json
+from hyp2former.modeling.postprocess import ClosedWorld
 
 PARTS = ("distances", "scores", "selection", "cap", "merge")
 OTHER_SCOPE = {"segments": "queries", "queries": "segments"}

@@ -22,7 +22,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 
 def parser() -> argparse.ArgumentParser:
@@ -36,8 +36,8 @@ def parser() -> argparse.ArgumentParser:
 
 help_first(parser)  # --help answers here, before the heavy imports below
 
-from benchmarks_common import write_json  # noqa: E402
-from hyp2former.experiments.tuning import THRESHOLD_GRID, TOP_K_GRID  # noqa: E402  (the sweeps this times)
+from benchmarks_common import write_json
+from hyp2former.experiments.tuning import THRESHOLD_GRID, TOP_K_GRID  # (the sweeps this times)
 
 
 def main() -> int:

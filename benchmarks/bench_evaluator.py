@@ -27,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 
 def parser() -> argparse.ArgumentParser:
@@ -47,8 +47,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hyp2former_eval import jsonio  # noqa: E402
-from hyp2former_runtime.panoptic_codec import id2rgb  # noqa: E402
+from hyp2former_eval import jsonio
+from hyp2former_runtime.panoptic_codec import id2rgb
 
 # COCO's shape: 80 things, 53 stuff, and the open-set unknown
 CATS = [{"id": i, "name": f"thing{i}", "isthing": 1, "supercategory": "t"} for i in range(1, 81)] + \

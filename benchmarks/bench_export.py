@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 CASES = {
     "zoo_128": ("zoo://shapes_ow/hyp2former_mnv2", (128, 128)),

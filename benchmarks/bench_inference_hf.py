@@ -33,7 +33,7 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 
 def parser() -> argparse.ArgumentParser:
@@ -56,7 +56,7 @@ import torch.nn.functional as F
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from benchmarks_common import register_coco133, write_json  # noqa: E402
+from benchmarks_common import register_coco133, write_json
 
 
 def build_ours(extra: list[str] | None = None):

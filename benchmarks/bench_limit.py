@@ -47,7 +47,7 @@ if "--compile" in sys.argv and "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
     # cold compile, as a user's first run sees it
     os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench_limit_inductor_")
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 MODELS = {"r50_512x1024": (512, 1024), "r50_1024x2048": (1024, 2048), "zoo_128": (128, 128)}
 
@@ -71,14 +71,14 @@ def parser() -> argparse.ArgumentParser:
 
 help_first(parser)  # --help answers here, before the heavy imports below
 
-import torch  # noqa: E402
-from torch import nn  # noqa: E402
+import torch
+from torch import nn
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from benchmarks_common import register_coco133, write_json  # noqa: E402
-from hyp2former.modeling.meta_arch import PRECISIONS as DTYPES  # noqa: E402  (MODEL.PRECISION's dtypes)
+from benchmarks_common import register_coco133, write_json
+from hyp2former.modeling.meta_arch import PRECISIONS as DTYPES  # (MODEL.PRECISION's dtypes)
 
 STAGES = ("backbone", "pixel_decoder", "transformer_decoder", "hyperbolic")
 
@@ -250,8 +250,6 @@ def profile_stages(model: nn.Module, inputs: dict[str, tuple], top: int = 6) -> 
         total = sum(e.self_cpu_time_total for e in events) or 1
         out[stage] = [[e.key, e.self_cpu_time_total / 1e6, e.self_cpu_time_total / total] for e in events[:top]]
     return out
-
-
 
 
 def _against_rate(t: dict[str, float], macs: dict[str, float], rate: float) -> dict:

@@ -31,7 +31,7 @@ import statistics
 import time
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 E2E = {
     # (config, opts, image side, calls per timed block)
@@ -100,8 +100,6 @@ def bench_hook(reps: int, rounds: int = 5, q: int = 100, dim: int = 256) -> dict
             "median_ms": round(1e3 * statistics.median(full), 4),
             "round_medians_ms": [round(1e3 * m, 4) for m in medians],
             "hook_only_median_ms": round(1e3 * statistics.median(alone), 4)}
-
-
 
 
 def bench_e2e(name: str, reps: int) -> dict:

@@ -30,7 +30,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 
 def parser() -> argparse.ArgumentParser:
@@ -49,11 +49,11 @@ import torch
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
-from bench_export import build  # noqa: E402
+from bench_export import build
 
-from benchmarks_common import write_json  # noqa: E402
-from hyp2former.export import export_model  # noqa: E402
-from hyp2former.export.modules import ExportableNetwork  # noqa: E402
+from benchmarks_common import write_json
+from hyp2former.export import export_model
+from hyp2former.export.modules import ExportableNetwork
 
 
 def session(path: Path, level: str = "all", threads: int | None = None, parallel: bool = False,

@@ -25,7 +25,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO)]
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 
 def parser() -> argparse.ArgumentParser:
@@ -39,17 +39,17 @@ def parser() -> argparse.ArgumentParser:
 
 help_first(parser)  # --help answers here, before the heavy imports below
 
-from hyp2former_eval.command import thread_policy  # noqa: E402
+from hyp2former_eval.command import thread_policy
 
 thread_policy()
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
 
-from benchmarks_common import write_json  # noqa: E402
-from hyp2former.experiments import protocol as owp  # noqa: E402
-from hyp2former_eval.bootstrap import Bootstrap  # noqa: E402
-from hyp2former_eval.files import read_id_png  # noqa: E402
+from benchmarks_common import write_json
+from hyp2former.experiments import protocol as owp
+from hyp2former_eval.bootstrap import Bootstrap
+from hyp2former_eval.files import read_id_png
 
 KEYS = ("PQ_known", "PQ_unk", "PQ_all")
 

@@ -25,7 +25,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 
 def parser() -> argparse.ArgumentParser:
@@ -38,15 +38,15 @@ def parser() -> argparse.ArgumentParser:
 
 help_first(parser)  # --help answers here, before the heavy imports below
 
-from hyp2former_eval.command import thread_policy  # noqa: E402
+from hyp2former_eval.command import thread_policy
 
 thread_policy()  # as make demo and the tools: OpenMP threads sleep while they wait (before torch loads)
 
-from detectron2.data import DatasetCatalog  # noqa: E402
+from detectron2.data import DatasetCatalog
 
-from benchmarks_common import write_json  # noqa: E402
-from hyp2former.experiments import protocol as owp  # noqa: E402
-from hyp2former.experiments.zoo_report import BASELINE, HYP2FORMER, OPEN, results_page  # noqa: E402
+from benchmarks_common import write_json
+from hyp2former.experiments import protocol as owp
+from hyp2former.experiments.zoo_report import BASELINE, HYP2FORMER, OPEN, results_page
 
 
 def open_in_browser(page: Path, reps: int) -> list[float] | None:

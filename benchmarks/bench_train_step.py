@@ -19,7 +19,7 @@ import statistics
 import time
 from pathlib import Path
 
-from benchmarks_common import help_first  # noqa: E402  (light)
+from benchmarks_common import help_first
 
 CASES = {
     # name: (config, overrides, batch size, image side)
@@ -53,8 +53,6 @@ import hyp2former
 from benchmarks_common import register_coco133, write_json
 
 REPO = Path(__file__).resolve().parent.parent
-
-
 
 
 def batch(n: int, side: int, num_classes: int, thing_ids: list[int], seed: int = 0) -> list[dict]:
