@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import tiny_cfg
-from hyp2former.export.exporter import _post_args
+from hyp2former.export.exporter import _post_args, trace_postprocess
 from hyp2former.export.modules import ExportableNetwork, ExportablePostprocess
 from hyp2former.modeling.postprocess import PostProcessor, QuerySelection
 from hyp2former.modeling.postprocess.anomaly import (
@@ -157,9 +157,8 @@ def test_every_dense_map_is_the_same_in_the_traced_post_processing(hierarchy_mod
             model.postprocess.anomaly_map_kind = kind
             post = ExportablePostprocess(model)
             assert post.output_names[-1] == "anomaly"
+            traced = trace_postprocess(post, outs_trace, (64, 64))
             with torch.no_grad():
-                traced = torch.jit.trace(post, _post_args(outs_trace, (64, 64), (64, 64), size=size_carrier),
-                                         check_trace=False)
                 got = traced(*_post_args(outs, (90, 60), (120, 80), size=size_carrier))[-1]
                 (res,) = model.postprocess(outs[0], outs[1], distances, (96, 64), [(90, 60)], [(120, 80)])
             eager = res["anomaly_map"]
@@ -233,24 +232,19 @@ def test_compare_anomaly_maps_pairs_every_map_with_rba_and_refuses_to_choose_on_
 @pytest.mark.parametrize("kind", ["dense", "rba", "max_softmax", "max_logit"])
 def test_the_maps_are_exported_to_onnx_and_equal_the_eager_map(hierarchy_model, tmp_path, kind):
     """The post-processing graph alone (the network's graph does not depend on the map), exported
-    as the exporter does (dynamic mask sizes) and run in ONNX Runtime at another size: its
-    ``anomaly`` output equals the eager pipeline's map. (``hierarchy``, the default map, goes
+    by the exporter's own ONNX step (dynamic mask sizes) and run in ONNX Runtime at another size:
+    its ``anomaly`` output equals the eager pipeline's map. (``hierarchy``, the default map, goes
     through the whole export and the runtime in ``tests/test_export.py``.)"""
     ort = pytest.importorskip("onnxruntime")
-    from hyp2former.export.exporter import MAX_SIDE, OPSET
+    from hyp2former.export.exporter import onnx_postprocess
 
     model = hierarchy_model
     outs_trace, outs, distances = _network_outputs(model)
     model.postprocess.anomaly_map_kind = kind
     try:
         post = ExportablePostprocess(model)
-        dyn = dict.fromkeys(post.input_names)
-        dyn["pred_masks"] = {2: torch.export.Dim("mask_h", min=1, max=MAX_SIDE),
-                             3: torch.export.Dim("mask_w", min=1, max=MAX_SIDE)}
         path = tmp_path / "postprocess.onnx"
-        torch.onnx.export(post, _post_args(outs_trace, (64, 64), (64, 64)), str(path), dynamo=True,
-                          opset_version=OPSET, input_names=list(post.input_names),
-                          output_names=list(post.output_names), dynamic_shapes=dyn, external_data=False)
+        onnx_postprocess(post, outs_trace, (64, 64), path)
         with torch.no_grad():
             (res,) = model.postprocess(outs[0], outs[1], distances, (96, 64), [(90, 60)], [(120, 80)])
     finally:

@@ -486,10 +486,9 @@ def _check_every_map_in_the_runtime(model, export: Path, image: np.ndarray) -> N
     map equals the eager pipeline's on the runtime's own prepared input."""
     import shutil
 
-    from hyp2former.export.exporter import _post_args
+    from hyp2former.export.exporter import trace_postprocess
     from hyp2former.export.modules import ExportableNetwork, ExportablePostprocess
     from hyp2former.modeling.postprocess.anomaly import DENSE_MAPS
-    from hyp2former_runtime.backends import size_carrier
     from hyp2former_runtime.preprocess import prepare
 
     spec = json.loads((export / "runtime.json").read_text())
@@ -505,11 +504,9 @@ def _check_every_map_in_the_runtime(model, export: Path, image: np.ndarray) -> N
             folder = export.parent / f"{export.name}_{kind}"
             shutil.copytree(export, folder)
             hw = tuple(x.image.shape[-2:])
+            trace_postprocess(ExportablePostprocess(model), outs, hw).save(str(folder / spec["files"]["postprocess"]))
             with torch.no_grad():
-                traced = torch.jit.trace(ExportablePostprocess(model), _post_args(outs, hw, hw, size=size_carrier),
-                                         check_trace=False)
                 (res,) = model.postprocess(outs[0], outs[1], distances, hw, [x.image_hw], [x.out_hw])
-            traced.save(str(folder / spec["files"]["postprocess"]))
             (folder / "runtime.json").write_text(json.dumps(dict(spec, anomaly_map=kind)))
             got = PanopticRuntime(folder)(image)["anomaly_map"]
             assert got.shape == image.shape[:2] and np.abs(got - res["anomaly_map"].numpy()).max() < 1e-5, kind

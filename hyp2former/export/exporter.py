@@ -30,7 +30,7 @@ from .formats import FORMATS
 from .modules import ExportableNetwork, ExportablePostprocess
 from .spec import runtime_spec
 
-__all__ = ["FORMATS", "export_model", "example_inputs"]
+__all__ = ["FORMATS", "export_model", "example_inputs", "onnx_postprocess", "trace_postprocess"]
 
 logger = logging.getLogger(__name__)
 
@@ -85,26 +85,39 @@ def _onnx(net: ExportableNetwork, post: ExportablePostprocess, out: Path, x: tor
                       input_names=["image"], output_names=list(net.output_names),
                       dynamic_shapes={"image": {2: div * hd, 3: div * wd}}, external_data=False,
                       verbose=False)
-    hw = tuple(x.shape[-2:])
-    dyn = dict.fromkeys(post.input_names)
-    dyn["pred_masks"] = {2: torch.export.Dim("mask_h", min=1, max=MAX_SIDE),
-                         3: torch.export.Dim("mask_w", min=1, max=MAX_SIDE)}
     logger.info("exporting the post-processing to %s", out / files["postprocess"])
-    torch.onnx.export(post, _post_args(outs, hw, hw), str(out / files["postprocess"]), dynamo=True,
-                      opset_version=OPSET, input_names=list(post.input_names), output_names=list(post.output_names),
-                      dynamic_shapes=dyn, external_data=False, verbose=False)
+    onnx_postprocess(post, outs, tuple(x.shape[-2:]), out / files["postprocess"])
     for f in files.values():
         onnx.checker.check_model(str(out / f), full_check=True)
     return files
 
 
+def onnx_postprocess(post: ExportablePostprocess, outs: tuple[torch.Tensor, ...], hw: tuple[int, int],
+                     path: Path) -> None:
+    """The post-processing graph as ONNX at ``path``, traced on the network's outputs ``outs`` of a
+    padded ``hw`` input, with dynamic mask sizes (any input size up to :data:`MAX_SIDE`)."""
+    dyn = dict.fromkeys(post.input_names)
+    dyn["pred_masks"] = {2: torch.export.Dim("mask_h", min=1, max=MAX_SIDE),
+                         3: torch.export.Dim("mask_w", min=1, max=MAX_SIDE)}
+    torch.onnx.export(post, _post_args(outs, hw, hw), str(path), dynamo=True, opset_version=OPSET,
+                      input_names=list(post.input_names), output_names=list(post.output_names),
+                      dynamic_shapes=dyn, external_data=False, verbose=False)
+
+
+def trace_postprocess(post: ExportablePostprocess, outs: tuple[torch.Tensor, ...],
+                      hw: tuple[int, int]) -> torch.jit.ScriptModule:
+    """The post-processing graph as TorchScript, traced on the network's outputs ``outs`` of a
+    padded ``hw`` input; its sizes come from the shapes of its size inputs (any input size)."""
+    with torch.no_grad():
+        return torch.jit.trace(post, _post_args(outs, hw, hw, size=size_carrier), check_trace=False)
+
+
 def _torchscript(net: ExportableNetwork, post: ExportablePostprocess, out: Path, x: torch.Tensor,
                  outs: tuple[torch.Tensor, ...]) -> dict[str, str]:
     """Both graphs as TorchScript, traced on ``x`` (the network's outputs there: ``outs``)."""
-    hw = tuple(x.shape[-2:])
     with torch.no_grad():
         traced = torch.jit.trace(net, (x,), check_trace=False)
-        post_traced = torch.jit.trace(post, _post_args(outs, hw, hw, size=size_carrier), check_trace=False)
+    post_traced = trace_postprocess(post, outs, tuple(x.shape[-2:]))
     files = {"network": "network.pt", "postprocess": "postprocess.pt"}
     traced.save(str(out / files["network"]))
     post_traced.save(str(out / files["postprocess"]))

@@ -41,7 +41,8 @@ from .selection import QuerySelection
 
 __all__ = ["ANOMALY_MAPS", "DENSE_MAPS", "class_scores", "dense_map", "low_resolution_map", "segment_map"]
 
-DENSE_MAPS = ("dense", "hierarchy", "rba", "max_softmax", "max_logit")
+CLASS_SCORE_MAPS = ("rba", "max_softmax", "max_logit")  # from Mask2Former's per-pixel class scores alone
+DENSE_MAPS = ("dense", "hierarchy", *CLASS_SCORE_MAPS)
 ANOMALY_MAPS = ("", "segment", *DENSE_MAPS)  # MODEL.HYP2FORMER.MINING.ANOMALY_MAP ('': off)
 NEEDS_UNKNOWNS = ("segment", "dense", "hierarchy")  # read the unknown selection (an open-world mining mode)
 ASSIGNMENT_EPS = 1e-6  # ε of the hierarchy map's query shares
@@ -65,7 +66,7 @@ def low_resolution_map(kind: str, mask_cls: Tensor, mask_logits: Tensor, unknown
             ``hierarchy`` the hierarchy mining's, whose ``rank`` is the mining score ``s``);
             ``None`` (closed mode): those two maps are 0.
     """
-    if kind in ("rba", "max_softmax", "max_logit"):
+    if kind in CLASS_SCORE_MAPS:
         sem = class_scores(mask_cls, mask_logits)  # [K, h, w]
         if kind == "rba":
             return torch.exp(-sem.tanh().sum(0, keepdim=True))

@@ -210,7 +210,7 @@ class PostProcessor(nn.Module):
             known_b = known.image(b)
             unknown_b = None if unknown is None else unknown.image(b)
             res: dict = {}
-            if self.anomaly_map_kind not in ("", "segment"):
+            if self.anomaly_map_kind in DENSE_MAPS:
                 res["anomaly_map"] = dense_map(self.anomaly_map_kind, pred_logits[b], pred_masks[b], unknown_b,
                                                masks.padded_hw, masks.image_hw, masks.out_hw)
             if self.panoptic_on:
