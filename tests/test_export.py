@@ -428,18 +428,20 @@ PanopticRuntime({str(zoo_exports[name])!r})
 
 
 @pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
-def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root, tmp_path, fmt):
-    """A dense MINING.ANOMALY_MAP (``dense`` in TorchScript, then every other map through the
-    runtime beside the same network; the default ``hierarchy`` in ONNX; every map's ONNX graph:
-    ``tests/test_anomaly_maps.py``): the post-processing graph gains an
-    ``anomaly`` output equal to the eager map at every checked size, ``runtime.json`` names the
-    map, the runtime returns it and writes it for the file evaluator; the ``segment`` map, which
-    has no fixed-shape form, is refused at export.
+def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root, zoo_exports, tmp_path, fmt):
+    """A dense MINING.ANOMALY_MAP (``dense`` in TorchScript on a tiny model, then every other map
+    through the runtime beside the same network; the default ``hierarchy`` in ONNX on the zoo
+    model; every map's ONNX graph: ``tests/test_anomaly_maps.py``): the post-processing graph
+    gains an ``anomaly`` output equal to the eager map at every checked size, ``runtime.json``
+    names the map, the runtime returns it and writes it for the file evaluator; the ``segment``
+    map, which has no fixed-shape form, is refused at export.
 
     The ONNX export also carries the mining extensions, mask quality and the ``leaf_distance``
-    known rejection (an ONNX export of a tiny model takes a minute and a half here: one serves
-    both; ``tests/test_mining_extensions.py`` exports the ``entropy`` rejection to TorchScript):
-    ``runtime.json`` records them and the panoptic output equals the eager model's."""
+    known rejection (``tests/test_mining_extensions.py`` exports the ``entropy`` rejection to
+    TorchScript): ``runtime.json`` records them and the panoptic output equals the eager model's.
+    It reuses the network graph of docs/DEPLOY.md's export of the same weights
+    (``--network-from``: an ONNX network takes a minute and a half here), which is copied as it
+    is; a network of other weights, or of the other format, is refused before anything is written."""
     from hyp2former.experiments.defaults import ANOMALY_MAP
 
     torch.manual_seed(0)
@@ -448,13 +450,26 @@ def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root
                    "MODEL.HYP2FORMER.MINING.MASK_QUALITY.MIN_SCORE", "0.05",
                    "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.MEASURE", "leaf_distance",
                    "MODEL.HYP2FORMER.MINING.KNOWN_REJECTION.THRESHOLD", "0.5"] if fmt == "onnx" else [])
-    cfg = tiny_cfg(["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.3",
-                    "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", kind, *extensions],
-                   base="configs/shapes_ow/hyp2former_mnv2.yaml")
-    model = build_model(cfg).eval()
+    opts = ["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.3",
+            "MODEL.HYP2FORMER.MINING.ANOMALY_MAP", kind, *extensions]
+    if fmt == "onnx":
+        cfg = model_zoo.load_config(f"zoo://{DOC_MODEL}", opts)
+        model = build_model(cfg).eval()
+        model_zoo.load_checkpoint(model, cfg.MODEL.WEIGHTS)
+        reused = zoo_exports[DOC_MODEL]
+        sizes = [(128, 128), (96, 160)]
+    else:
+        cfg = tiny_cfg(opts, base="configs/shapes_ow/hyp2former_mnv2.yaml")
+        model = build_model(cfg).eval()
+        reused, sizes = None, [(64, 64), (96, 64)]
     meta = MetadataCatalog.get(cfg.DATASETS.TEST[0])
-    spec = export_model(model, cfg, meta, tmp_path / "exp", fmt, sizes=[(64, 64), (96, 64)])
+    spec = export_model(model, cfg, meta, tmp_path / "exp", fmt, sizes=sizes, network_from=reused)
     assert spec["postprocess_outputs"][-1] == "anomaly" and spec["anomaly_map"] == kind
+    if reused is not None:
+        assert (tmp_path / "exp" / "network.onnx").read_bytes() == (reused / "network.onnx").read_bytes()
+        assert all(max(row["network_max_abs_diff"].values()) < 1e-4 for row in spec["checked"])
+    else:
+        _check_reuse_is_refused(cfg, meta, tmp_path, tmp_path / "exp", zoo_exports[DOC_MODEL])
     if extensions:
         assert spec["mining"]["mask_quality"] == {"power": 1.0, "min_score": 0.05}
         assert spec["mining"]["known_rejection"] == {"measure": "leaf_distance", "threshold": 0.5}
@@ -478,6 +493,18 @@ def test_the_dense_anomaly_map_is_exported_and_returned_by_the_runtime(tiny_root
                        base="configs/shapes_ow/hyp2former_mnv2.yaml")
     with pytest.raises(ValueError, match="dense anomaly maps only"):
         export_model(build_model(segment).eval(), segment, meta, tmp_path / "seg", fmt, sizes=[(64, 64)])
+
+
+def _check_reuse_is_refused(cfg, meta, tmp_path: Path, export: Path, onnx_export: Path) -> None:
+    """``network_from`` refuses, before writing anything, the network of other weights (a tiny
+    model of another seed) and an export of the other format."""
+    torch.manual_seed(1)
+    other = build_model(cfg).eval()
+    with pytest.raises(ValueError, match="not this model's"):
+        export_model(other, cfg, meta, tmp_path / "other", "torchscript", sizes=[(64, 64)], network_from=export)
+    with pytest.raises(ValueError, match="that export is onnx float32, this one torchscript float32"):
+        export_model(other, cfg, meta, tmp_path / "other", "torchscript", sizes=[(64, 64)], network_from=onnx_export)
+    assert not (tmp_path / "other").exists()
 
 
 def _check_every_map_in_the_runtime(model, export: Path, image: np.ndarray) -> None:

@@ -11,7 +11,11 @@ segments, with the model's unknown mining) and ``runtime.json`` (classes, colour
 thresholds, mining settings, normalisation, what each graph takes). ``--sizes``: padded input
 sizes, multiples of the size divisibility: the first is traced, all are checked against the
 eager model. ``--opts MODEL.PRECISION bfloat16`` exports the network in bfloat16 (TorchScript
-only). Run the result with ``python -m hyp2former_runtime OUTPUT IMAGE... --output DIR``.
+only). ``--network-from DIR``: reuse the network graph of an earlier export of the same weights
+(checked against the eager network, refused if it differs) and export only the post-processing,
+for new inference settings in ``--opts`` (mining, thresholds, anomaly map): seconds instead of the
+minutes of an ONNX network. Run the result with ``python -m hyp2former_runtime OUTPUT IMAGE...
+--output DIR``.
 """
 
 from __future__ import annotations
@@ -40,6 +44,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--output", required=True, help="output folder")
     ap.add_argument("--sizes", nargs="+", type=parse_size, default=None,
                     help="padded input sizes HxW (default: the test size, padded)")
+    ap.add_argument("--network-from", default=None, metavar="DIR",
+                    help="an export of the same weights and format: its network graph is reused (checked first), "
+                         "only the post-processing graph is exported")
     ap.add_argument("--verify-dataset", nargs="*", default=[], metavar="DATASET",
                     help="registered datasets to score the export on beside the eager model (same evaluator): "
                          "OUTPUT/verify.json")
@@ -72,7 +79,7 @@ def _main(args: argparse.Namespace) -> int:
     meta = MetadataCatalog.get(cfg.DATASETS.TEST[0] if cfg.DATASETS.TEST else cfg.DATASETS.TRAIN[0])
     if not args.verify_only:
         try:
-            spec = export_model(model, cfg, meta, args.output, args.format, args.sizes)
+            spec = export_model(model, cfg, meta, args.output, args.format, args.sizes, network_from=args.network_from)
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2

@@ -12,12 +12,19 @@ ONNX's ``Conv`` takes no bfloat16 at opset 18.
 
 After writing, every graph is run at every requested size beside the eager model and the
 largest absolute difference of each output is recorded in ``runtime.json`` (``checked``).
+
+``network_from``: the network graph of an earlier export of the same weights is reused and only
+the post-processing graph is exported (seconds, where an ONNX network takes minutes): for new
+inference settings (mining, thresholds, anomaly map) on the same network. The reused graph is
+first run beside this model's eager network and refused, before anything is written, unless it
+is the same network (:data:`REUSE_TOLERANCE`).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import shutil
 from pathlib import Path
 
 import torch
@@ -36,6 +43,10 @@ logger = logging.getLogger(__name__)
 
 OPSET = 18
 MAX_SIDE = 4096  # the largest padded side the dynamic ONNX graphs accept
+# A reused network graph must give this model's eager outputs within this (an ONNX export of the
+# same weights: ~4e-5 on mask logits; another model: differences of order 1).
+REUSE_TOLERANCE = 1e-3
+NETWORK_FILES = {"onnx": "network.onnx", "torchscript": "network.pt"}
 
 
 def _require(module: str, extra: str = "deploy"):
@@ -69,22 +80,24 @@ def _check_sizes(sizes: list[tuple[int, int]], div: int) -> None:
 
 
 def _onnx(net: ExportableNetwork, post: ExportablePostprocess, out: Path, x: torch.Tensor,
-          outs: tuple[torch.Tensor, ...], div: int) -> dict[str, str]:
-    """Both graphs as ONNX, traced on ``x`` (the network's outputs there: ``outs``)."""
+          outs: tuple[torch.Tensor, ...], div: int, with_network: bool = True) -> dict[str, str]:
+    """Both graphs as ONNX, traced on ``x`` (the network's outputs there: ``outs``); the
+    post-processing graph only unless ``with_network``."""
     _require("onnx")
     _require("onnxscript")
     import onnx
 
     for name in ("onnxscript", "onnx_ir"):  # their graph-optimisation notes, one per folded node
         logging.getLogger(name).setLevel(logging.ERROR)
-    hd = torch.export.Dim("h_blocks", min=1, max=MAX_SIDE // div)
-    wd = torch.export.Dim("w_blocks", min=1, max=MAX_SIDE // div)
-    files = {"network": "network.onnx", "postprocess": "postprocess.onnx"}
-    logger.info("exporting the network to %s", out / files["network"])
-    torch.onnx.export(net, (x,), str(out / files["network"]), dynamo=True, opset_version=OPSET,
-                      input_names=["image"], output_names=list(net.output_names),
-                      dynamic_shapes={"image": {2: div * hd, 3: div * wd}}, external_data=False,
-                      verbose=False)
+    files = {"network": NETWORK_FILES["onnx"], "postprocess": "postprocess.onnx"}
+    if with_network:
+        hd = torch.export.Dim("h_blocks", min=1, max=MAX_SIDE // div)
+        wd = torch.export.Dim("w_blocks", min=1, max=MAX_SIDE // div)
+        logger.info("exporting the network to %s", out / files["network"])
+        torch.onnx.export(net, (x,), str(out / files["network"]), dynamo=True, opset_version=OPSET,
+                          input_names=["image"], output_names=list(net.output_names),
+                          dynamic_shapes={"image": {2: div * hd, 3: div * wd}}, external_data=False,
+                          verbose=False)
     logger.info("exporting the post-processing to %s", out / files["postprocess"])
     onnx_postprocess(post, outs, tuple(x.shape[-2:]), out / files["postprocess"])
     for f in files.values():
@@ -113,19 +126,40 @@ def trace_postprocess(post: ExportablePostprocess, outs: tuple[torch.Tensor, ...
 
 
 def _torchscript(net: ExportableNetwork, post: ExportablePostprocess, out: Path, x: torch.Tensor,
-                 outs: tuple[torch.Tensor, ...]) -> dict[str, str]:
-    """Both graphs as TorchScript, traced on ``x`` (the network's outputs there: ``outs``)."""
-    with torch.no_grad():
-        traced = torch.jit.trace(net, (x,), check_trace=False)
-    post_traced = trace_postprocess(post, outs, tuple(x.shape[-2:]))
-    files = {"network": "network.pt", "postprocess": "postprocess.pt"}
-    traced.save(str(out / files["network"]))
-    post_traced.save(str(out / files["postprocess"]))
+                 outs: tuple[torch.Tensor, ...], with_network: bool = True) -> dict[str, str]:
+    """Both graphs as TorchScript, traced on ``x`` (the network's outputs there: ``outs``); the
+    post-processing graph only unless ``with_network``."""
+    files = {"network": NETWORK_FILES["torchscript"], "postprocess": "postprocess.pt"}
+    if with_network:
+        with torch.no_grad():
+            torch.jit.trace(net, (x,), check_trace=False).save(str(out / files["network"]))
+    trace_postprocess(post, outs, tuple(x.shape[-2:])).save(str(out / files["postprocess"]))
     return files
 
 
+def _reusable_network(source: Path, fmt: str, net: ExportableNetwork, precision: str, x: torch.Tensor,
+                      outs: tuple[torch.Tensor, ...]) -> Path:
+    """The network file of the export in ``source``, after checking that it is ``net``: the same
+    format and precision, and its outputs on ``x`` equal ``outs`` (within :data:`REUSE_TOLERANCE`).
+    Raises ``ValueError`` naming what differs."""
+    try:
+        spec = json.loads((source / "runtime.json").read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"--network-from {source}: not an export folder (its runtime.json: {e})") from e
+    if spec.get("format") != fmt or spec.get("precision", "float32") != precision:
+        raise ValueError(f"--network-from {source}: that export is {spec.get('format')} "
+                         f"{spec.get('precision', 'float32')}, this one {fmt} {precision}")
+    got = load_backend(source, spec).network(x.numpy())
+    worst = max(float(abs(torch.as_tensor(g).double() - e.double()).max()) for g, e in zip(got, outs))
+    if worst > REUSE_TOLERANCE:
+        raise ValueError(f"--network-from {source}: its network is not this model's (largest difference of the "
+                         f"outputs {worst:.3g} > {REUSE_TOLERANCE}); export the network again (leave out "
+                         "--network-from) or give the weights it was exported from")
+    return source / spec["files"]["network"]
+
+
 def export_model(model: nn.Module, cfg, meta, output_dir: str | Path, fmt: str = "onnx",
-                 sizes: list[tuple[int, int]] | None = None) -> dict:
+                 sizes: list[tuple[int, int]] | None = None, network_from: str | Path | None = None) -> dict:
     """Export ``model`` (built from ``cfg``, weights loaded) to ``output_dir``.
 
     Args:
@@ -136,6 +170,9 @@ def export_model(model: nn.Module, cfg, meta, output_dir: str | Path, fmt: str =
         fmt: ``onnx`` or ``torchscript``.
         sizes: padded input sizes ``(H, W)`` (multiples of the size divisibility): the first is
             traced, all are checked; default: the test size, padded.
+        network_from: an export folder of the same weights and format whose network graph is
+            reused (checked against the eager network first); only the post-processing graph
+            is exported.
 
     Returns:
         The ``runtime.json`` content.
@@ -153,7 +190,6 @@ def export_model(model: nn.Module, cfg, meta, output_dir: str | Path, fmt: str =
     sizes = [tuple(int(v) for v in s) for s in sizes]
     _check_sizes(sizes, div)
     out = Path(output_dir)
-    out.mkdir(parents=True, exist_ok=True)
     net = ExportableNetwork(model).eval()
     x = example_inputs(sizes[0])
     with torch.no_grad():
@@ -161,8 +197,17 @@ def export_model(model: nn.Module, cfg, meta, output_dir: str | Path, fmt: str =
     stride = sizes[0][0] // outs[1].shape[-2]
     if stride * outs[1].shape[-2] != sizes[0][0] or stride * outs[1].shape[-1] != sizes[0][1]:
         raise ValueError(f"masks {tuple(outs[1].shape[-2:])} are not an integer stride of the input {sizes[0]}")
+    reused = None if network_from is None else _reusable_network(Path(network_from), fmt, net, model.precision, x,
+                                                                  outs)
+    out.mkdir(parents=True, exist_ok=True)
+    if reused is not None and reused.resolve() != (out / NETWORK_FILES[fmt]).resolve():
+        logger.info("reusing the network of %s", reused.parent)
+        shutil.copyfile(reused, out / NETWORK_FILES[fmt])
     post = ExportablePostprocess(model, stride).eval()
-    files = _onnx(net, post, out, x, outs, div) if fmt == "onnx" else _torchscript(net, post, out, x, outs)
+    if fmt == "onnx":
+        files = _onnx(net, post, out, x, outs, div, with_network=reused is None)
+    else:
+        files = _torchscript(net, post, out, x, outs, with_network=reused is None)
     spec = runtime_spec(cfg, model, meta, files, fmt, mask_stride=stride)
     spec["checked"] = check_export(out, spec, net, post, sizes)
     (out / "runtime.json").write_text(dumps(spec, indent=1) + "\n")
