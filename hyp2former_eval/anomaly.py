@@ -67,6 +67,7 @@ __all__ = [
     "ANOMALY_TRACK", "OBSTACLE_TRACK", "RULES", "SIOU_THRESHOLDS", "VOID", "AnomalyAccumulator", "AnomalyInputError",
     "ComponentRules", "ComponentScores", "anomaly_labels", "component_sious", "components_from_scores",
     "components_from_segments", "bin_value", "format_anomaly_table", "ground_truth_components", "pixel_metrics",
+    "resampled_pixel_metrics",
     "quantise",
 ]
 
@@ -157,17 +158,13 @@ def _curve(pos: np.ndarray, neg: np.ndarray) -> tuple[np.ndarray, ...]:
     return tp[used], fp[used], (len(pos) - 1 - np.arange(len(pos)))[used]
 
 
-def pixel_metrics(pos: np.ndarray, neg: np.ndarray) -> dict[str, float]:
-    """AUPRC (average precision), AUROC, FPR at 95 % TPR, the best pixel F1 and its threshold
-    from score histograms of anomaly (``pos``) and in-distribution (``neg``) pixels (``[BINS]``).
+def _nan_metrics() -> dict[str, float]:
+    return {k: float("nan") for k in ("AUPRC", "AUROC", "FPR95", "best_F1", "threshold")}
 
-    The threshold is a float16 score: a pixel is predicted anomalous when its (float16) score is
-    at least ``threshold``. NaN when one class has no pixel."""
-    p_total, n_total = float(pos.sum()), float(neg.sum())
-    nan = {k: float("nan") for k in ("AUPRC", "AUROC", "FPR95", "best_F1", "threshold")}
-    if p_total == 0 or n_total == 0:
-        return nan
-    tp, fp, b = _curve(pos.astype(np.float64), neg.astype(np.float64))
+
+def _curve_metrics(tp: np.ndarray, fp: np.ndarray, b: np.ndarray, p_total: float, n_total: float) -> dict[str, float]:
+    """The metrics of :func:`pixel_metrics` from the curve ``(tp, fp, bin)`` at each distinct
+    threshold, high to low (:func:`_curve`), of ``p_total`` anomaly and ``n_total`` other pixels."""
     precision, recall = tp / (tp + fp), tp / p_total
     tpr, fpr = recall, fp / n_total
     ap = float(np.sum(np.diff(np.concatenate([[0.0], recall])) * precision))
@@ -178,6 +175,41 @@ def pixel_metrics(pos: np.ndarray, neg: np.ndarray) -> dict[str, float]:
     best = int(np.argmax(f1))
     return {"AUPRC": ap, "AUROC": auroc, "FPR95": fpr95, "best_F1": float(f1[best]),
             "threshold": float(bin_value(b[best]))}
+
+
+def pixel_metrics(pos: np.ndarray, neg: np.ndarray) -> dict[str, float]:
+    """AUPRC (average precision), AUROC, FPR at 95 % TPR, the best pixel F1 and its threshold
+    from score histograms of anomaly (``pos``) and in-distribution (``neg``) pixels (``[BINS]``).
+
+    The threshold is a float16 score: a pixel is predicted anomalous when its (float16) score is
+    at least ``threshold``. NaN when one class has no pixel."""
+    p_total, n_total = float(pos.sum()), float(neg.sum())
+    if p_total == 0 or n_total == 0:
+        return _nan_metrics()
+    return _curve_metrics(*_curve(pos.astype(np.float64), neg.astype(np.float64)), p_total, n_total)
+
+
+def resampled_pixel_metrics(weights: np.ndarray, pos: np.ndarray, neg: np.ndarray) -> list[dict[str, float]]:
+    """:func:`pixel_metrics` of the weighted sums of per-frame histograms, one per row of the
+    integer ``weights [B, N]`` (a frame's count in each bootstrap resample) over ``pos`` and
+    ``neg [N, BINS]``: equal, float for float, to ``pixel_metrics(w @ pos, w @ neg)`` row by row.
+
+    The frames' cumulative histograms are weighted instead (one product gives every resample's
+    curve: the counts are integers, so every sum is exact in float64 in any order), and each
+    resample's distinct thresholds are the bins where its cumulative counts grow."""
+    w = np.asarray(weights, np.float64)
+    cum_pos = w @ np.cumsum(np.asarray(pos, np.float64)[:, ::-1], axis=1)  # [B, BINS], high to low
+    cum_neg = w @ np.cumsum(np.asarray(neg, np.float64)[:, ::-1], axis=1)
+    bins = pos.shape[1] - 1 - np.arange(pos.shape[1])
+    out = []
+    for tp, fp in zip(cum_pos, cum_neg):
+        p_total, n_total = float(tp[-1]), float(fp[-1])
+        if p_total == 0 or n_total == 0:
+            out.append(_nan_metrics())
+            continue
+        used = (np.diff(tp, prepend=0.0) + np.diff(fp, prepend=0.0)) > 0
+        out.append(_curve_metrics(tp[used], fp[used], bins[used], p_total, n_total))
+    return out
 
 
 # ----------------------------------------------------------------------------- components
@@ -410,8 +442,7 @@ class AnomalyAccumulator:
         w = np.ones((1, n)) if weights is None else np.asarray(weights, np.float64)
         out: dict[str, np.ndarray] = {}
         if self.has_scores:
-            pos, neg = np.stack(self.pos).astype(np.float64), np.stack(self.neg).astype(np.float64)
-            rows = [pixel_metrics(p, q) for p, q in zip(w @ pos, w @ neg)]
+            rows = resampled_pixel_metrics(w, np.stack(self.pos), np.stack(self.neg))
             for k in ("AUPRC", "AUROC", "FPR95", "best_F1"):
                 out[f"pixel/{k}"] = 100 * np.array([r[k] for r in rows])
             out["pixel/threshold"] = np.array([r["threshold"] for r in rows])

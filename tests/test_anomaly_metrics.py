@@ -26,6 +26,7 @@ from hyp2former_eval.anomaly import (
     ground_truth_components,
     pixel_metrics,
     quantise,
+    resampled_pixel_metrics,
 )
 from hyp2former_eval.bootstrap import resample_weights
 
@@ -208,6 +209,27 @@ def test_pixel_metrics_equal_scikit_learn(seed, levels, frac, tiny):
     hit = s >= m["threshold"]
     assert m["threshold"] in set(s.tolist())
     assert 2 * (hit & y).sum() / (hit.sum() + y.sum()) == pytest.approx(f1.max(), abs=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), frames=st.integers(1, 12), bins=st.sampled_from([1, 7, 300]),
+       sparse=st.floats(0.0, 0.95), resamples=st.integers(1, 20))
+def test_resampled_pixel_metrics_equal_each_resamples_histogram_float_for_float(seed, frames, bins, sparse,
+                                                                                 resamples):
+    """The bootstrap's pixel metrics (every resample from one product of cumulative histograms)
+    are :func:`pixel_metrics` of each resample's summed histograms, exactly: empty bins, frames
+    without anomaly pixels and resamples with none (NaN) included."""
+    rng = np.random.default_rng(seed)
+    pos = rng.integers(0, 50, (frames, bins)) * (rng.random((frames, bins)) > sparse)
+    neg = rng.integers(0, 500, (frames, bins)) * (rng.random((frames, bins)) > sparse)
+    pos[rng.random(frames) < 0.3] = 0  # frames with no anomaly pixel
+    w = rng.multinomial(frames, np.ones(frames) / frames, size=resamples)
+    got = resampled_pixel_metrics(w, pos, neg)
+    want = [pixel_metrics(p, q) for p, q in zip(w @ pos.astype(np.float64), w @ neg.astype(np.float64))]
+    assert len(got) == resamples
+    for g, e in zip(got, want):
+        assert g.keys() == e.keys()
+        assert all(g[k] == e[k] or (np.isnan(g[k]) and np.isnan(e[k])) for k in g), (g, e)
 
 
 def test_scores_are_binned_at_float16_precision_in_order():

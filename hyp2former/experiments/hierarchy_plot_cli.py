@@ -105,19 +105,27 @@ def _main(args: argparse.Namespace) -> int:
     if predictor.model.hyperbolic is None:
         raise CommandError("this model has no hyperbolic branch (MODEL.HYP2FORMER.HYPERBOLIC_ON is off)")
     image = read_image_checked(args.input, cfg.INPUT.FORMAT)
-    out = predictor(image)
-    _, segments = out["panoptic_seg"]
-    meta = predictor.metadata
-    seg = pick_segment(segments, getattr(meta, "unknown_contiguous_id", None), args.segment)
-    dist = out["proxy_distances"][seg["query"]].cpu().numpy()
-    pan = out["panoptic_seg"][0].cpu().numpy()
     rgb = image[..., ::-1] if cfg.INPUT.FORMAT == "BGR" else image
-    name = meta.stuff_classes[seg["category_id"]]
-    title = f"{Path(args.input).name}: segment {seg['id']} ({name}, score {seg['score']:.2f})"
-    nearest = plot(predictor.model.hyperbolic.hierarchy, dist, title, rgb, pan == seg["id"], Path(args.output))
-    summary = {"segment": seg["id"], "class": name, "nearest_per_level": nearest, "output": args.output}
+    summary = draw_segment_distances(predictor(image), predictor.model.hyperbolic.hierarchy, predictor.metadata, rgb,
+                                     Path(args.input).name, Path(args.output), args.segment)
     print(json.dumps(summary))
     return 0
+
+
+def draw_segment_distances(prediction: dict, hierarchy, meta, rgb: np.ndarray, name: str, output: Path,
+                           segment: int | None = None) -> dict:
+    """The figure for one image's ``prediction`` (a predictor's output, with ``proxy_distances
+    [Q, P]``): the segment ``segment`` (default: :func:`pick_segment`'s) and its distances to
+    every node of ``hierarchy``, beside the image ``rgb [H, W, 3]`` (titled ``name``), written
+    to ``output``. Returns ``{"segment", "class", "nearest_per_level", "output"}``."""
+    _, segments = prediction["panoptic_seg"]
+    seg = pick_segment(segments, getattr(meta, "unknown_contiguous_id", None), segment)
+    dist = prediction["proxy_distances"][seg["query"]].cpu().numpy()
+    pan = prediction["panoptic_seg"][0].cpu().numpy()
+    label = meta.stuff_classes[seg["category_id"]]
+    title = f"{name}: segment {seg['id']} ({label}, score {seg['score']:.2f})"
+    nearest = plot(hierarchy, dist, title, rgb, pan == seg["id"], output)
+    return {"segment": seg["id"], "class": label, "nearest_per_level": nearest, "output": str(output)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -137,6 +137,12 @@ def _main(args: argparse.Namespace) -> int:
         print(summary_line(made), flush=True)
         return made
 
+    def road_anomaly_view(opened: dict) -> list[dict | None]:
+        """Table 5's road-anomaly view from the val_open results ``{role: task result}``: each
+        row's pass, in table5's order."""
+        rows = {role: iter(r["passes"]) for role, r in opened.items()}
+        return anomaly_paired_to_first([next(rows[spec["model"]]) for spec in table5])
+
     if processes > 1:
         ctx = multiprocessing.get_context("spawn")
         # numpy's BLAS (the evaluator's overlap products) would start its own pool of one thread
@@ -148,11 +154,12 @@ def _main(args: argparse.Namespace) -> int:
         try:
             with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
                 futures = {key: pool.submit(split_task, **t) for key, t in tasks.items()}
-                # the page needs only the val_open predictions: it is drawn here while the last
-                # val_closed task still runs (the core of the first worker to finish is free then)
-                for role in ("hyp2former", "baseline"):
-                    futures[role, OPEN].result()
+                # the page and the road-anomaly view need only the val_open results: they are made
+                # here while the last val_closed task still runs (the core of the first worker to
+                # finish is free then)
+                opened = {role: futures[role, OPEN].result() for role in ("hyp2former", "baseline")}
                 page = make_page(workers=None)
+                anomaly = road_anomaly_view(opened)
                 done = {key: f.result() for key, f in futures.items()}
         finally:
             for k, v in saved.items():
@@ -163,6 +170,7 @@ def _main(args: argparse.Namespace) -> int:
     else:
         done = {key: split_task(**t) for key, t in tasks.items()}
         page = make_page(workers=None)
+        anomaly = road_anomaly_view({role: done[role, OPEN] for role in ("hyp2former", "baseline")})
     summary: dict = {"models": {}, "table5": []}
     for role, name in roles.items():
         r = done[role, CLOSED]["closed"]
@@ -182,7 +190,7 @@ def _main(args: argparse.Namespace) -> int:
         print(f"[demo] Table 5 row ({spec['row']}): PQ_unk {entry['PQ_unk']:.1f}, PQ_known {entry['PQ_known']:.1f}, "
               f"AUROC s {fmt(entry['AUROC_s'])}", flush=True)
     summary["table5_paired"] = paired_to_first(row_passes)
-    summary["table5_anomaly"] = anomaly_paired_to_first([opened for _, opened in row_passes])
+    summary["table5_anomaly"] = anomaly
     summary["seeds_table5"] = stored_seed_rows()
     first = summary["models"][args.baseline]
     summary["val_closed"] = first["val_closed"]

@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import json
 import logging
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -21,11 +19,12 @@ from ..evaluation.progress import INFERENCE_LOGGER, show_inference_progress
 from ..predictor import Predictor, draw_anomaly, draw_panoptic
 from . import protocol as owp
 from .defaults import ANOMALY_MAP, BASELINE, CLOSED, HYP2FORMER, OPEN
+from .hierarchy_plot_cli import draw_segment_distances
 
 __all__ = ["BASELINE", "CLOSED", "HYP2FORMER", "KEYS", "OPEN", "PAPER_K", "Stages", "fmt", "markdown", "pictures",
            "results_page", "shipped_row", "split_task", "stored_seed_rows", "table5_rows", "worker_plan", "zoo_cfg"]
 
-REPO = Path(__file__).resolve().parents[2]  # the checkout (tools/, docs/)
+REPO = Path(__file__).resolve().parents[2]  # the checkout (docs/)
 KEYS = ("PQ", "SQ", "RQ", "PQ_th", "SQ_th", "RQ_th", "PQ_st", "SQ_st", "RQ_st")
 PAPER_K = 0  # MODEL.HYP2FORMER.MINING.TOP_K 0 = ceil(Q / 10), the paper's rule
 TABLE5 = (
@@ -202,7 +201,7 @@ def pictures(out_dir: Path, model: str, num: int) -> dict:
         out = predictor(image)
         pan, segs = out["panoptic_seg"]
         if tree_input is None and any(s["category_id"] == meta.unknown_contiguous_id for s in segs):
-            tree_input = rec["file_name"]
+            tree_input = (Path(rec["file_name"]).name, image, out)
         drawn = draw_panoptic(image, pan, segs, meta, meta.unknown_contiguous_id, scale=3.0)
         raw = cv2.resize(image, (drawn.shape[1], drawn.shape[0]), interpolation=cv2.INTER_NEAREST)
         heat = draw_anomaly(image, out["anomaly_map"].float().cpu().numpy(), drawn.shape[:2])
@@ -210,17 +209,11 @@ def pictures(out_dir: Path, model: str, num: int) -> dict:
         cv2.imwrite(str(path), np.concatenate([raw, drawn, heat], 1)[..., ::-1])
         paths.append(path.name)
     out = {"overlays": paths, "anomaly_map": ANOMALY_MAP}
-    if tree_input is not None:
+    if tree_input is not None:  # tools/plot_hierarchy_distances.py's figure, on the first image with an unknown
         tree = out_dir / "hierarchy_distances.png"
-        run = Path(model)
-        config = str(run / "config.yaml") if run.is_dir() else f"zoo://{model}"
-        cmd = [sys.executable, str(REPO / "tools" / "plot_hierarchy_distances.py"), "--config-file",
-               config, "--input", tree_input, "--output", str(tree),
-               "--opts", "MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.DEVICE", "cpu"]
-        if run.is_dir():
-            cmd += ["MODEL.WEIGHTS", str(owp.run_weights(run))]
-        res = subprocess.run(cmd, check=True, capture_output=True, text=True)
-        out["hierarchy_distances"] = {"picture": tree.name, **json.loads(res.stdout.strip().splitlines()[-1])}
+        name, image, prediction = tree_input
+        out["hierarchy_distances"] = {"picture": tree.name, **draw_segment_distances(
+            prediction, predictor.model.hyperbolic.hierarchy, meta, image, name, tree)}
     return out
 
 
