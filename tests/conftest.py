@@ -85,18 +85,37 @@ def protocol_row(pq_unk: float, auroc: float) -> dict:
     return r
 
 
-# The files that take longest (docs/BENCHMARKS.md, "The test suite"), first: `make test` runs files
-# on every core (pytest-xdist, --dist loadfile), and the longest ones started first finish together.
-SLOW_FILES_FIRST = ("test_real_benchmarks.py", "test_export.py", "test_custom_dataset.py",
-                    "test_postprocess_hashes_hyp2former.py", "test_distributed.py", "test_commands.py",
-                    "test_postprocess_hashes.py", "test_docs.py", "test_tools.py")
+# The files that take longest (docs/BENCHMARKS.md, "The test suite"), slowest first: `make test` runs
+# files on every core (pytest-xdist, --dist loadfile), and hands them out in this order, then every
+# other file (most tests first, xdist's own order), so that the longest start first and the workers
+# finish together. xdist alone orders files by their number of tests only: a one-test file of two
+# minutes would start last, while the other worker idles.
+SLOW_FILES_FIRST = ("test_real_benchmarks.py", "test_custom_dataset.py", "test_export.py",
+                    "test_postprocess_hashes_hyp2former.py", "test_distributed.py", "test_tools.py",
+                    "test_commands.py", "test_inference_speedups.py", "test_zoo_regression.py",
+                    "test_postprocess_hashes.py", "test_resume.py", "test_zoo_user_paths.py",
+                    "test_embedding_training.py", "test_anomaly_maps.py", "test_evaluate_cli.py")
 
 
-def pytest_collection_modifyitems(session, config, items) -> None:
-    """The files of :data:`SLOW_FILES_FIRST` are collected first, in that order; each file's tests
-    keep their order."""
+def pytest_xdist_make_scheduler(config, log):
+    """``--dist loadfile`` with :data:`SLOW_FILES_FIRST` handed out first (other modes: xdist's own)."""
+    if config.getoption("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
     rank = {name: i for i, name in enumerate(SLOW_FILES_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file's order kept
+
+    class SlowFilesFirst(LoadFileScheduling):
+        def _assign_work_unit(self, node) -> None:
+            # the queue is built (by number of tests) on the first assignment's eve; reorder it once
+            if not getattr(self, "_slow_first", False):
+                units = sorted(self.workqueue.items(), key=lambda kv: rank.get(Path(kv[0]).name, len(rank)))
+                self.workqueue.clear()
+                self.workqueue.update(units)
+                self._slow_first = True
+            super()._assign_work_unit(node)
+
+    return SlowFilesFirst(config, log)
 
 
 # Seconds per test file (setup + call + teardown, summed over the workers), printed at the end of
