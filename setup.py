@@ -28,9 +28,10 @@ setup(
     "(a detectron2 plugin)",
     license="Apache-2.0",
     python_requires=">=3.9",
-    # hyp2former_eval: the evaluation core (NumPy + OpenCV); hyp2former_runtime: the deployment runtime
-    packages=find_packages(include=("hyp2former", "hyp2former.*", "hyp2former_eval", "hyp2former_eval.*",
-                                    "hyp2former_runtime", "hyp2former_runtime.*")),
+    # hyp2former_data: the data tools without torch; hyp2former_eval: the evaluation core (NumPy +
+    # OpenCV); hyp2former_runtime: the deployment runtime
+    packages=find_packages(include=("hyp2former", "hyp2former.*", "hyp2former_data", "hyp2former_eval",
+                                    "hyp2former_eval.*", "hyp2former_runtime", "hyp2former_runtime.*")),
     include_package_data=True,
     # Every data file the packages read (tests/test_install.py compares the wheel with the tracked
     # files): the hierarchies, splits, category lists and the zoo's folders.

@@ -43,8 +43,8 @@ GT area that disagrees with its PNG, a report to pair without per-image statisti
 stderr naming the file, the image and the field (``--debug``: the traceback too).
 
 NumPy and OpenCV are all it imports: ``pip install hyp2former --no-deps`` and ``pip install numpy
-opencv-python-headless`` are a CI job's whole environment. ``python -m hyp2former.evaluate`` runs
-the same command from the training environment.
+opencv-python-headless`` are a CI job's whole environment; in the training environment it is
+the same command.
 """
 
 from __future__ import annotations
@@ -256,5 +256,5 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hyp2former_eval`` (and ``python -m hyp2former.evaluate``); returns the exit status."""
+    """``python -m hyp2former_eval``; returns the exit status."""
     return run_command(parser(), run, argv)

@@ -1,5 +1,5 @@
 """Prediction files in the COCO panoptic format (``panoptic/<stem>.png`` + ``predictions.json``
-with dataset category ids), the input of ``python -m hyp2former.evaluate``. The eager model
+with dataset category ids), the input of ``python -m hyp2former_eval``. The eager model
 (:func:`hyp2former.evaluation.export.write_predictions`), the runtime's command line and the
 export check all write them with :class:`PredictionWriter`."""
 

@@ -30,7 +30,7 @@ from hyp2former.data import (
 from hyp2former.data.core.description import DatasetDescriptionError
 from hyp2former.data.dataset_mappers.dataset_mapper import PanopticDatasetMapper
 from hyp2former.data.datasets.coco_openworld import EOPSN_KS, coco_categories, coco_openworld_unknown
-from hyp2former.data.tools.openworld_split import _tune_share, least_frequent, split_train, split_val
+from hyp2former_data.openworld_split import _tune_share, least_frequent, split_train, split_val
 from hyp2former.evaluation.open_set_panoptic import eopsn_table
 from hyp2former.experiments.tuning import check_split
 from hyp2former.hyperbolic.hierarchy import HierarchyError

@@ -97,7 +97,7 @@ def test_readme_is_short_and_finds_the_essentials_early():
 
 def test_every_command_the_docs_name_answers_help():
     commands = named_commands([md.read_text() for md in DOCS])
-    assert "tools/train_net.py" in commands and "-m hyp2former.evaluate" in commands
+    assert "tools/train_net.py" in commands and "-m hyp2former_eval" in commands
     assert named_commands(["run python tools/nope.py"]) == {"tools/nope.py"}  # what a missing one looks like
     for cmd in sorted(commands):
         args = cmd.split() if cmd.startswith("-m") else [cmd]

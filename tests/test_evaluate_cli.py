@@ -12,7 +12,7 @@ import pytest
 from test_open_set_evaluator import CATS, _perturb, _random_image, _write
 
 from conftest import REPO
-from hyp2former.evaluate import main as evaluate_main
+from hyp2former_eval.cli import main as evaluate_main
 from hyp2former_eval.files import PanopticFilesError, evaluate_files
 from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc
 
@@ -146,7 +146,7 @@ def test_auroc_equals_pairwise_count(seed):
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hyp2former.evaluate", *args], cwd=REPO, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "hyp2former_eval", *args], cwd=REPO, capture_output=True,
                           text=True, timeout=300)
 
 

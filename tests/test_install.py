@@ -55,7 +55,7 @@ def test_no_deps_packages_are_installed_after_every_resolving_install():
 
 # ------------------------------------------------------------------ the wheel, installed as users do
 
-PACKAGES = ("hyp2former", "hyp2former_eval", "hyp2former_runtime")
+PACKAGES = ("hyp2former", "hyp2former_data", "hyp2former_eval", "hyp2former_runtime")
 
 
 @pytest.fixture(scope="module")

@@ -67,7 +67,7 @@ def folder_graph(root: Path = PKG) -> dict[str, dict[str, list[str]]]:
     return graph
 
 
-PACKAGES = (PKG, REPO / "hyp2former_eval", REPO / "hyp2former_runtime")
+PACKAGES = (PKG, REPO / "hyp2former_data", REPO / "hyp2former_eval", REPO / "hyp2former_runtime")
 
 
 def _graph(roots: tuple[Path, ...] = (PKG,)) -> dict[str, set[str]]:
@@ -261,3 +261,40 @@ def test_the_evaluation_core_imports_neither_torch_nor_detectron2_nor_the_traini
             "print(sorted(m for m in ('torch', 'detectron2', 'hyp2former') if m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+def test_the_data_tools_package_and_the_split_command_load_no_torch(tmp_path):
+    """``hyp2former_data`` imports neither torch, detectron2 nor ``hyp2former`` (statically, function
+    level included), and ``tools/make_openworld_split.py`` writes a split without loading them."""
+    import json
+    import subprocess
+    import sys
+
+    for path in (REPO / "hyp2former_data").rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and not n.level}
+        heavy = sorted(n for n in names if n.split(".")[0] in ("torch", "detectron2", "hyp2former", "fvcore", "cv2"))
+        assert not heavy, (path.name, heavy)
+    cats = [{"id": 1, "name": "apple", "isthing": 1}, {"id": 2, "name": "plum", "isthing": 1},
+            {"id": 3, "name": "table", "isthing": 0}]
+
+    def split(image_ids: range) -> dict:
+        images = [{"id": i, "file_name": f"{i}.jpg", "width": 8, "height": 8} for i in image_ids]
+        anns = [{"image_id": i, "file_name": f"{i}.png",
+                 "segments_info": [{"id": 1, "category_id": 1 + i % 2, "area": 4, "iscrowd": 0},
+                                   {"id": 2, "category_id": 3, "area": 60, "iscrowd": 0}]} for i in image_ids]
+        return {"images": images, "annotations": anns, "categories": cats}
+
+    (tmp_path / "train.json").write_text(json.dumps(split(range(6))))
+    (tmp_path / "val.json").write_text(json.dumps(split(range(6, 12))))
+    code = ("import runpy, sys; sys.argv = ['make_openworld_split.py', '--train-json', 'train.json', '--val-json', "
+            "'val.json', '--unknown', 'plum', '--output', 'out', '--prefix', 'fruit']\n"
+            "try:\n    runpy.run_path(sys.argv_tool, run_name='__main__')\nexcept SystemExit as e:\n"
+            "    status = e.code\n"
+            "print(status, sorted(m for m in ('torch', 'detectron2', 'hyp2former', 'cv2') if m in sys.modules))")
+    code = code.replace("sys.argv_tool", repr(str(REPO / "tools" / "make_openworld_split.py")))
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.stdout.strip().splitlines()[-1] == "0 []", r.stdout + r.stderr
+    train = json.loads((tmp_path / "out" / "fruit_train.json").read_text())
+    assert {c["name"] for c in train["categories"]} == {"apple", "table"}

@@ -32,7 +32,7 @@ def test_zoo_model_does_not_regress_on_its_subset(tmp_path, name):
     inputs = reports[key]["inputs"]
     stored_file = tmp_path / "stored.json"
     stored_file.write_text(json.dumps({"percent": {k: stored["reports"][key]["percent"][k] for k in GATED[:3]}}))
-    cmd = [sys.executable, "-m", "hyp2former.evaluate", "--gt-json", inputs["gt_json"], "--gt-folder",
+    cmd = [sys.executable, "-m", "hyp2former_eval", "--gt-json", inputs["gt_json"], "--gt-folder",
            inputs["gt_folder"], "--pred-json", inputs["pred_json"], "--pred-folder", inputs["pred_folder"],
            "--unknown", "none", "--workers", "1", "--compare", str(stored_file), "--tolerance", str(TOLERANCE)]
     r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)

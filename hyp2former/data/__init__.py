@@ -1,15 +1,18 @@
 """Datasets and mappers. Importing this module registers the built-in datasets (lazily).
 
-Subpackages by kind: :mod:`.core` (the format: reading, categories, the registration call),
-:mod:`.datasets` (one module per family), :mod:`.tools` (preparing and checking data) and
-:mod:`.dataset_mappers`. The core imports no family and no tool.
+Subpackages by kind: :mod:`.core` (the format: reading, the registration call), :mod:`.datasets`
+(one module per family), :mod:`.tools` (preparing and checking data) and :mod:`.dataset_mappers`.
+The core imports no family and no tool. The category lists and the open-world split, which need
+no torch, are the package :mod:`hyp2former_data`.
 
 A user's own dataset: :func:`register_openworld_panoptic` from Python, or a description file
 named in the config's ``DATASETS.REGISTER`` (:mod:`.core.description`), which every tool
 registers (docs/CUSTOM_DATASET.md)."""
 
+from hyp2former_data.categories import OpenWorldSpecError
+from hyp2former_data.openworld_split import TRAIN_RULES, least_frequent, split_train, split_val
+
 from .core.catalog_check import DatasetNotRegisteredError, MetadataMissingError
-from .core.categories import OpenWorldSpecError
 from .core.description import DatasetDescriptionError, register_datasets_from_cfg, register_datasets_from_file
 from .core.openworld import SPLIT_ROLES, openworld_metadata, register_openworld_panoptic
 from .core.panoptic import (
@@ -37,7 +40,6 @@ from .datasets.cityscapes import (
 from .datasets.coco_openworld import COCO_PROTOCOLS, register_coco_openworld
 from .datasets.shapes_ow.generator import ShapesOWSpec, generate_shapes_ow
 from .datasets.shapes_ow.register import register_shapes_ow, register_shapes_ow_first
-from .tools.openworld_split import TRAIN_RULES, least_frequent, split_train, split_val
 
 register_shapes_ow()
 register_shapes_ow_first()

@@ -1,5 +1,5 @@
 """Write a model's panoptic predictions as COCO panoptic files (PNG + JSON, dataset ids), the
-input of ``python -m hyp2former.evaluate``."""
+input of ``python -m hyp2former_eval``."""
 
 from __future__ import annotations
 

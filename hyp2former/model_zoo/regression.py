@@ -1,5 +1,5 @@
 """The zoo's regression gate: each zoo model on a fixed subset of ``shapes_ow``, scored by the
-standalone evaluator (``python -m hyp2former.evaluate``) and compared with the report stored
+standalone evaluator (``python -m hyp2former_eval``) and compared with the report stored
 beside its weights (``regression.json``).
 
 The subset is the registered ``shapes_ow_first32_val_closed`` / ``shapes_ow_first32_val_open``

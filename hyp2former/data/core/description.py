@@ -33,7 +33,8 @@ from pathlib import Path
 import yaml
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
-from .categories import OpenWorldSpecError, read_class_list
+from hyp2former_data.categories import OpenWorldSpecError, read_class_list
+
 from .openworld import register_openworld_panoptic
 from .panoptic import DatasetFiles, datasets_root
 

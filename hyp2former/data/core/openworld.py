@@ -11,7 +11,7 @@ config names (:mod:`.description`, ``DATASETS.REGISTER``).
 
 Held-out classes: a segment of a held-out class in a JSON is loaded as ``unknown`` (contiguous
 id ``K + 1``) with its class in ``original_category_id``, so an un-split annotation file can be
-evaluated open-world directly; the split tool (:mod:`hyp2former.data.tools.openworld_split`) writes JSONs where this
+evaluated open-world directly; the split tool (:mod:`hyp2former_data.openworld_split`) writes JSONs where this
 is already done. Data that comes already split names its held-out classes in its open JSON's
 ``held_out_categories`` (:func:`~.categories.read_held_out`): registration reads them from the
 categories file (or, with none given, from the dataset's own JSON), so they need not be listed in
@@ -27,8 +27,7 @@ from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
 
-from ...hyperbolic.hierarchy import HierarchyError, hierarchy_path, load_hierarchy
-from .categories import (
+from hyp2former_data.categories import (
     OpenWorldSpecError,
     is_unknown_category,
     read_coco_json,
@@ -36,6 +35,8 @@ from .categories import (
     resolve_unknown,
     with_held_out,
 )
+
+from ...hyperbolic.hierarchy import HierarchyError, hierarchy_path, load_hierarchy
 from .panoptic import UNKNOWN_CATEGORY, DatasetFiles, panoptic_metadata, register_panoptic_dataset
 
 __all__ = ["SPLIT_ROLES", "OpenWorldSpecError", "openworld_metadata", "register_openworld_panoptic"]

@@ -20,9 +20,8 @@ from typing import Callable
 
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
+from hyp2former_data.categories import UNKNOWN_CATEGORY, UNKNOWN_COLOR
 from hyp2former_eval.user_errors import UserInputError
-
-from .categories import UNKNOWN_CATEGORY, UNKNOWN_COLOR
 
 __all__ = [
     "UNKNOWN_CATEGORY",

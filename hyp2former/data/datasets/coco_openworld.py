@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..core.openworld import openworld_metadata, register_openworld_panoptic
-from ..core.categories import read_class_list
+from hyp2former_data.categories import read_class_list
 from ..core.panoptic import UNKNOWN_CATEGORY, DatasetFiles, datasets_root
 from .protocols import COCO_PROTOCOLS, EOPSN_KS
 

@@ -40,7 +40,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core.categories import OpenWorldSpecError
+    from hyp2former_data.categories import OpenWorldSpecError
+
     from ..core.description import register_datasets_from_file
     from .check import check_dataset, family_names
 

@@ -58,14 +58,7 @@ def _read_tree(path: Path):
 
 
 def run(args: argparse.Namespace):
-    from ...hyperbolic.hierarchy import load_hierarchy
-    from ...hyperbolic.hierarchy_tools import (
-        draft_from_categories,
-        dump_tree,
-        mark_held_out,
-        normalize_tree,
-    )
-    from ..core.categories import (
+    from hyp2former_data.categories import (
         UNKNOWN_CATEGORY,
         is_unknown_category,
         read_class_list,
@@ -73,6 +66,14 @@ def run(args: argparse.Namespace):
         read_held_out,
         resolve_unknown,
         with_held_out,
+    )
+
+    from ...hyperbolic.hierarchy import load_hierarchy
+    from ...hyperbolic.hierarchy_tools import (
+        draft_from_categories,
+        dump_tree,
+        mark_held_out,
+        normalize_tree,
     )
     from ..core.openworld import openworld_metadata
 
@@ -116,9 +117,10 @@ def run(args: argparse.Namespace):
 
 
 def _main(args: argparse.Namespace) -> int:
+    from hyp2former_data.categories import OpenWorldSpecError
+
     from ...hyperbolic.hierarchy import HierarchyError
     from ...hyperbolic.hierarchy_tools import draw_tree, levels_text, render_text
-    from ..core.categories import OpenWorldSpecError
 
     if not args.check and not args.output:
         parser().error("--output is required (unless --check)")

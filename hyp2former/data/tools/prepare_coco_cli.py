@@ -20,7 +20,7 @@ writes ``panoptic_train2017_eopsn_kK.json`` (every training image; the unknown c
 VOID) and ``panoptic_val2017_eopsn_kK.json`` (every val image; unknown segments relabelled as
 above), the files of ``coco_2017_{train,val}_panoptic_eopsn_kK``.
 
-The splitting is :mod:`hyp2former.data.tools.openworld_split`'s (``tools/make_openworld_split.py``).
+The splitting is :mod:`hyp2former_data.openworld_split`'s (``tools/make_openworld_split.py``).
 Segment ids are unchanged, so the official PNG folders serve all three JSONs; the originals
 are never written. Output is deterministic (images sorted by id, keys sorted). On the full
 official data (118,287 train / 5,000 val images) the counts 98,112 train and 827 open-world

@@ -4,8 +4,9 @@ splitting of one official file."""
 
 from __future__ import annotations
 
+from hyp2former_data.openworld_split import split_train, split_val
+
 from ..datasets.coco_openworld import SPLITS, eopsn_splits
-from .openworld_split import split_train, split_val
 
 DESCRIPTION = "COCO 2017 panoptic"
 
@@ -15,7 +16,7 @@ EXPECTED = {"train": SPLITS["train_panoptic_ow"][3], "val_open": SPLITS["val_pan
 
 def split_annotations(data: dict, unknown_ids: set[int], split: str, train_rule: str = "remove",
                       with_all: bool = False) -> dict[str, dict]:
-    """Open-world JSONs of one official split (``train`` or ``val``): :mod:`..openworld_split`."""
+    """Open-world JSONs of one official split (``train`` or ``val``): :mod:`hyp2former_data.openworld_split`."""
     if split == "train":
         return {"train": split_train(data, unknown_ids, train_rule, DESCRIPTION)}
     return split_val(data, unknown_ids, DESCRIPTION, with_all=with_all)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import hashlib
 from collections import Counter
 
-from ..core.categories import UNKNOWN_CATEGORY, OpenWorldSpecError
+from .categories import UNKNOWN_CATEGORY, OpenWorldSpecError
 
 __all__ = ["TRAIN_RULES", "instance_counts", "least_frequent", "split_train", "split_tune", "split_val"]
 

@@ -12,7 +12,7 @@ Writes into ``--output`` (``PART`` = ``train``, ``val_open``, ``val_closed``, an
 one), and ``<prefix>_split.json``, the record: the unknown classes and how they were chosen, the
 training rule, the image count of every part, the instance count of every thing class in the
 training JSON, and every category (known and unknown) — the ``categories`` file a dataset
-description names. The rules are :mod:`hyp2former.data.tools.openworld_split`'s.
+description names. The rules are :mod:`hyp2former_data.openworld_split`'s.
 
 Data that comes already split (a training JSON without the held-out classes, an open validation
 JSON with them relabelled ``unknown`` and named in its ``held_out_categories``): ``--open-val``
@@ -36,7 +36,7 @@ from pathlib import Path
 
 from hyp2former_eval.command import command_parser, run_command
 
-from ..core.categories import OpenWorldSpecError, read_class_list, read_coco_json, read_held_out, resolve_unknown
+from .categories import OpenWorldSpecError, read_class_list, read_coco_json, read_held_out, resolve_unknown
 from .openworld_split import TRAIN_RULES, instance_counts, least_frequent, split_train, split_tune, split_val
 
 __all__ = ["main"]
