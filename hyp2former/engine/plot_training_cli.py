@@ -12,13 +12,8 @@ import argparse
 import json
 from pathlib import Path
 
-import matplotlib
-
 from hyp2former_eval.command import command_parser, run_command
 from hyp2former_eval.user_errors import CommandError
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 
 
 def read(run: Path) -> tuple[list[tuple[int, float]], list[dict]]:
@@ -59,6 +54,11 @@ def parser() -> argparse.ArgumentParser:
 
 def _main(args: argparse.Namespace) -> int:
     runs = [Path(r) for r in args.run]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # (here: --help answers without loading matplotlib)
+
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
     keys = ("PQ", "PQ_th", "PQ_st") if len(runs) == 1 else ("PQ", "PQ_th")
     for i, run in enumerate(runs):
