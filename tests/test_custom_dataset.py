@@ -30,10 +30,10 @@ from hyp2former.data import (
 from hyp2former.data.core.description import DatasetDescriptionError
 from hyp2former.data.dataset_mappers.dataset_mapper import PanopticDatasetMapper
 from hyp2former.data.datasets.coco_openworld import EOPSN_KS, coco_categories, coco_openworld_unknown
-from hyp2former_data.openworld_split import _tune_share, least_frequent, split_train, split_val
 from hyp2former.evaluation.open_set_panoptic import eopsn_table
 from hyp2former.experiments.tuning import check_split
 from hyp2former.hyperbolic.hierarchy import HierarchyError
+from hyp2former_data.openworld_split import _tune_share, least_frequent, split_train, split_val
 
 REPO = Path(__file__).resolve().parent.parent
 DOC = REPO / "docs" / "CUSTOM_DATASET.md"
@@ -64,14 +64,16 @@ def fruit_root(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def followed(fruit_root, tmp_path_factory) -> dict:
     """Every ``bash`` block of docs/CUSTOM_DATASET.md, in order, in one shell, from a folder laid
-    out as the repository root (its tools and configs) where the user's own files are written."""
+    out as the repository root (its tools and configs) where the user's own files are written;
+    one torch thread per command (``make test`` runs files on every core; this model trains as
+    fast on one as on two)."""
     work = tmp_path_factory.mktemp("user_project")
     for part in ("tools", "configs"):
         (work / part).symlink_to(REPO / part)
     cmds = blocks("bash")
     assert len(cmds) >= 8, "docs/CUSTOM_DATASET.md lost its commands"
     script = "".join(f"echo '### block {i}' >&2\n{c}" for i, c in enumerate(cmds))
-    env = dict(os.environ, DETECTRON2_DATASETS=str(fruit_root),
+    env = dict(os.environ, DETECTRON2_DATASETS=str(fruit_root), OMP_NUM_THREADS="1",
                PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     res = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=work, env=env, capture_output=True,
                          text=True, timeout=1500)

@@ -178,7 +178,8 @@ def deploy_doc(tmp_path_factory) -> Path:
     """Every ``bash`` block of docs/DEPLOY.md, in order, in one shell, from a folder laid out as
     the repository root (its tools, configs and .venv), with ``$DETECTRON2_DATASETS/shapes_ow``
     holding the first 32 ``val_open`` images (byte-identical to the full split's) and
-    ``IMG_OR_FOLDER`` a folder of three images. Returns the folder."""
+    ``IMG_OR_FOLDER`` a folder of three images; one torch thread per command (``make test`` runs
+    files on every core). Returns the folder."""
     work = tmp_path_factory.mktemp("deploy_user")
     for part in ("tools", "configs"):
         (work / part).symlink_to(REPO / part)
@@ -197,7 +198,7 @@ def deploy_doc(tmp_path_factory) -> Path:
     blocks = re.findall(r"^```bash\n(.*?)^```", DEPLOY_DOC.read_text(), flags=re.S | re.M)
     assert len(blocks) >= 2, "docs/DEPLOY.md lost its commands"
     script = "".join(blocks).replace("IMG_OR_FOLDER", str(images))
-    env = dict(os.environ, DETECTRON2_DATASETS=str(work / "data"),
+    env = dict(os.environ, DETECTRON2_DATASETS=str(work / "data"), OMP_NUM_THREADS="1",
                PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     r = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=work, env=env, capture_output=True,
                        text=True, timeout=1200)
