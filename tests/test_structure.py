@@ -263,9 +263,10 @@ def test_the_evaluation_core_imports_neither_torch_nor_detectron2_nor_the_traini
     assert r.stdout.strip() == "[]", r.stdout + r.stderr
 
 
-def test_the_data_tools_package_and_the_split_command_load_no_torch(tmp_path):
+def test_the_data_tools_package_and_its_commands_load_no_torch(tmp_path):
     """``hyp2former_data`` imports neither torch, detectron2 nor ``hyp2former`` (statically, function
-    level included), and ``tools/make_openworld_split.py`` writes a split without loading them."""
+    level included), and ``tools/make_openworld_split.py`` writes a split and
+    ``tools/make_hierarchy.py`` drafts and checks its hierarchy without loading them."""
     import json
     import subprocess
     import sys
@@ -288,13 +289,19 @@ def test_the_data_tools_package_and_the_split_command_load_no_torch(tmp_path):
 
     (tmp_path / "train.json").write_text(json.dumps(split(range(6))))
     (tmp_path / "val.json").write_text(json.dumps(split(range(6, 12))))
-    code = ("import runpy, sys; sys.argv = ['make_openworld_split.py', '--train-json', 'train.json', '--val-json', "
-            "'val.json', '--unknown', 'plum', '--output', 'out', '--prefix', 'fruit']\n"
-            "try:\n    runpy.run_path(sys.argv_tool, run_name='__main__')\nexcept SystemExit as e:\n"
-            "    status = e.code\n"
+    runs = [("make_openworld_split.py", ["--train-json", "train.json", "--val-json", "val.json", "--unknown", "plum",
+                                         "--output", "out", "--prefix", "fruit"]),
+            ("make_hierarchy.py", ["--categories", "out/fruit_split.json", "--unknown", "plum", "--levels", "3",
+                                   "--output", "h3.yaml"]),
+            ("make_hierarchy.py", ["--check", "h3.yaml", "--categories", "out/fruit_split.json", "--unknown", "plum"])]
+    code = ("import runpy, sys\nstatus = []\n"
+            f"for tool, args in {[(str(REPO / 'tools' / t), a) for t, a in runs]!r}:\n"
+            "    sys.argv = [tool, *args]\n"
+            "    try:\n        runpy.run_path(tool, run_name='__main__')\n    except SystemExit as e:\n"
+            "        status.append(e.code)\n"
             "print(status, sorted(m for m in ('torch', 'detectron2', 'hyp2former', 'cv2') if m in sys.modules))")
-    code = code.replace("sys.argv_tool", repr(str(REPO / "tools" / "make_openworld_split.py")))
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert r.stdout.strip().splitlines()[-1] == "0 []", r.stdout + r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "[0, 0, 0] []", r.stdout + r.stderr
     train = json.loads((tmp_path / "out" / "fruit_train.json").read_text())
     assert {c["name"] for c in train["categories"]} == {"apple", "table"}
+    assert "checked h3.yaml" in r.stdout and "{held_out: plum}" in (tmp_path / "h3.yaml").read_text()

@@ -10,17 +10,17 @@ named in the config's ``DATASETS.REGISTER`` (:mod:`.core.description`), which ev
 registers (docs/CUSTOM_DATASET.md)."""
 
 from hyp2former_data.categories import OpenWorldSpecError
+from hyp2former_data.metadata import openworld_metadata, panoptic_metadata
 from hyp2former_data.openworld_split import TRAIN_RULES, least_frequent, split_train, split_val
 
 from .core.catalog_check import DatasetNotRegisteredError, MetadataMissingError
 from .core.description import DatasetDescriptionError, register_datasets_from_cfg, register_datasets_from_file
-from .core.openworld import SPLIT_ROLES, openworld_metadata, register_openworld_panoptic
+from .core.openworld import SPLIT_ROLES, register_openworld_panoptic
 from .core.panoptic import (
     DatasetFiles,
     DatasetMissingError,
     datasets_root,
     load_panoptic_json,
-    panoptic_metadata,
     register_panoptic_dataset,
 )
 from .dataset_mappers.dataset_mapper import (

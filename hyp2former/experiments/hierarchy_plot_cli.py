@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hyp2former_data.hierarchy import HierarchyTree
 from hyp2former_eval.command import command_parser, run_command
 from hyp2former_eval.user_errors import CommandError
 
@@ -39,18 +40,19 @@ def pick_segment(segments: list[dict], unknown_id: int | None, wanted: int | Non
     return max(segments, key=lambda s: s["area"])
 
 
-def plot(hierarchy, dist: np.ndarray, title: str, image: np.ndarray, mask: np.ndarray, out: Path) -> dict:
+def plot(hierarchy: HierarchyTree, dist: np.ndarray, title: str, image: np.ndarray, mask: np.ndarray,
+         out: Path) -> dict:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..hyperbolic.hierarchy_tools import tree_layout
+    from hyp2former_data.hierarchy_tools import tree_layout
 
     pos = tree_layout(hierarchy)
     width = max(8, 0.55 * hierarchy.num_classes + 4)
     fig, (ax_img, ax) = plt.subplots(1, 2, figsize=(width + 3, 5.5), gridspec_kw={"width_ratios": [1, 4]})
-    for i, p in enumerate(hierarchy.parent.tolist()):
+    for i, p in enumerate(hierarchy.parent):
         if p >= 0:
             (x0, y0), (x1, y1) = pos[i], pos[p]
             ax.plot([x0, x1], [y0, y1], color="0.7", lw=1, zorder=1)
@@ -106,18 +108,18 @@ def _main(args: argparse.Namespace) -> int:
         raise CommandError("this model has no hyperbolic branch (MODEL.HYP2FORMER.HYPERBOLIC_ON is off)")
     image = read_image_checked(args.input, cfg.INPUT.FORMAT)
     rgb = image[..., ::-1] if cfg.INPUT.FORMAT == "BGR" else image
-    summary = draw_segment_distances(predictor(image), predictor.model.hyperbolic.hierarchy, predictor.metadata, rgb,
-                                     Path(args.input).name, Path(args.output), args.segment)
+    summary = draw_segment_distances(predictor(image), predictor.model.hyperbolic.hierarchy.tree, predictor.metadata,
+                                     rgb, Path(args.input).name, Path(args.output), args.segment)
     print(json.dumps(summary))
     return 0
 
 
-def draw_segment_distances(prediction: dict, hierarchy, meta, rgb: np.ndarray, name: str, output: Path,
-                           segment: int | None = None) -> dict:
+def draw_segment_distances(prediction: dict, hierarchy: HierarchyTree, meta, rgb: np.ndarray, name: str,
+                           output: Path, segment: int | None = None) -> dict:
     """The figure for one image's ``prediction`` (a predictor's output, with ``proxy_distances
     [Q, P]``): the segment ``segment`` (default: :func:`pick_segment`'s) and its distances to
-    every node of ``hierarchy``, beside the image ``rgb [H, W, 3]`` (titled ``name``), written
-    to ``output``. Returns ``{"segment", "class", "nearest_per_level", "output"}``."""
+    every node of the model's ``hierarchy`` (``Hierarchy.tree``), beside the image ``rgb [H, W, 3]``
+    (titled ``name``), written to ``output``. Returns ``{"segment", "class", "nearest_per_level", "output"}``."""
     _, segments = prediction["panoptic_seg"]
     seg = pick_segment(segments, getattr(meta, "unknown_contiguous_id", None), segment)
     dist = prediction["proxy_distances"][seg["query"]].cpu().numpy()

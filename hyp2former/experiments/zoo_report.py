@@ -213,7 +213,7 @@ def pictures(out_dir: Path, model: str, num: int) -> dict:
         tree = out_dir / "hierarchy_distances.png"
         name, image, prediction = tree_input
         out["hierarchy_distances"] = {"picture": tree.name, **draw_segment_distances(
-            prediction, predictor.model.hyperbolic.hierarchy, meta, image, name, tree)}
+            prediction, predictor.model.hyperbolic.hierarchy.tree, meta, image, name, tree)}
     return out
 
 

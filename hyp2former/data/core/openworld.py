@@ -21,25 +21,20 @@ the open-set unknown class, whatever its id.
 
 from __future__ import annotations
 
-import difflib
 import os
 from collections.abc import Sequence
-from functools import lru_cache
-from pathlib import Path
 
 from hyp2former_data.categories import (
     OpenWorldSpecError,
-    is_unknown_category,
     read_coco_json,
     read_held_out,
-    resolve_unknown,
-    with_held_out,
 )
+from hyp2former_data.hierarchy import HierarchyError
+from hyp2former_data.metadata import openworld_metadata
 
-from ...hyperbolic.hierarchy import HierarchyError, hierarchy_path, load_hierarchy
-from .panoptic import UNKNOWN_CATEGORY, DatasetFiles, panoptic_metadata, register_panoptic_dataset
+from .panoptic import UNKNOWN_CATEGORY, DatasetFiles, register_panoptic_dataset
 
-__all__ = ["SPLIT_ROLES", "OpenWorldSpecError", "openworld_metadata", "register_openworld_panoptic"]
+__all__ = ["SPLIT_ROLES", "register_openworld_panoptic"]
 
 SPLIT_ROLES = {
     "": "not stated",
@@ -49,91 +44,12 @@ SPLIT_ROLES = {
 }
 
 
-@lru_cache(maxsize=64)
-def _checked_hierarchy(path: str, names: tuple[str, ...], things: tuple[str, ...]):
-    return load_hierarchy(path, list(names), list(things))
-
-
 def _categories_from(source: Sequence[dict] | str | os.PathLike, what: str) -> tuple[list[dict], list[dict]]:
     """(categories, held-out categories) of a list or a JSON file (its ``held_out_categories``)."""
     if isinstance(source, (str, os.PathLike)):
         data = read_coco_json(source, what, ("categories",))
         return data["categories"], read_held_out(data, f"{what} {source}")
     return list(source), []
-
-
-def _unknown_of(cats: Sequence[dict], unknown_category: dict | None) -> dict | None:
-    """The open-set unknown category: the thing category the categories name so (its id theirs),
-    else the given (a stuff category of that name is refused by :func:`openworld_metadata`)."""
-    if unknown_category is None:
-        return None
-    listed = [c for c in cats if is_unknown_category(c, unknown_category["name"])]
-    return {**unknown_category, **listed[0]} if listed else unknown_category
-
-
-def openworld_metadata(
-    categories: Sequence[dict],
-    hierarchy: str | os.PathLike,
-    unknown_classes: Sequence[str] = (),
-    unknown_category: dict | None = UNKNOWN_CATEGORY,
-    name: str = "dataset",
-    held_out: Sequence[dict] = (),
-) -> dict:
-    """Metadata of an open-world dataset, the hierarchy checked.
-
-    Args:
-        categories: every class (``id``, ``name``, ``isthing``, optional ``color``), known and
-            held out, in the order that gives the known classes their contiguous ids; the
-            ``unknown`` category itself may be listed (it is left out of the known ones).
-        hierarchy: a YAML path or a packaged file name (``hyp2former/data/hierarchies``).
-        unknown_classes: held-out thing class names (they get no proxy; their GT segments are
-            ``unknown``).
-        unknown_category: the one ``unknown`` thing category of the open-set JSONs
-            (``None``: a closed-world dataset with no unknown slot); a category of that name in
-            ``categories`` takes its place (its id is the data's).
-        held_out: held-out categories the list may lack (a pre-split JSON's
-            ``held_out_categories``): each is a held-out class, named or not in ``unknown_classes``;
-            their ``kind`` (``within`` / ``outside``), when every one has it, is ``held_out_kinds``.
-
-    Raises:
-        OpenWorldSpecError: an unknown class is not a thing category, or a duplicate id.
-        HierarchyError: the hierarchy breaks a rule (names the dataset, the file and the node).
-    """
-    cats = with_held_out(list(categories), held_out, f"dataset '{name}'")
-    unknown_category = _unknown_of(cats, unknown_category)
-    unknown_classes = list(unknown_classes) + [c["name"] for c in held_out if c["name"] not in unknown_classes]
-    held_ids = resolve_unknown(cats, unknown_classes, f"dataset '{name}'") if unknown_classes else set()
-    unk_id = unknown_category["id"] if unknown_category else None
-    known = [c for c in cats if c["id"] not in held_ids and c["id"] != unk_id]
-    if unk_id is not None and any(c["name"] == unknown_category["name"] for c in known):
-        raise OpenWorldSpecError(f"dataset '{name}': a known category is named '{unknown_category['name']}', the "
-                                 "name of the open-set unknown class; rename it")
-    try:
-        meta = panoptic_metadata(known, unknown=unknown_category)
-    except ValueError as e:
-        raise OpenWorldSpecError(f"dataset '{name}': {e}") from None
-    path = str(hierarchy_path(hierarchy))
-    things = tuple(c["name"] for c in known if c["isthing"])
-    try:
-        tree = _checked_hierarchy(path, tuple(meta["known_classes"]), things)
-    except HierarchyError as e:
-        raise HierarchyError(f"dataset '{name}': {e}") from None
-    all_names = [c["name"] for c in cats]
-    stray = sorted(set(tree.held_out) - set(all_names))
-    if stray:
-        near = {h: difflib.get_close_matches(h, all_names, n=1, cutoff=0.6) for h in stray}
-        hint = "; ".join(f"'{h}' (closest category: '{n[0]}')" if n else f"'{h}'" for h, n in near.items())
-        raise HierarchyError(f"dataset '{name}': {path}: held-out marker(s) {hint} name no category of the dataset; "
-                             "a {held_out: NAME} marker names one of its held-out classes")
-    clash = sorted(set(tree.held_out) & set(meta["known_classes"]))
-    if clash:
-        raise HierarchyError(f"dataset '{name}': {path}: held-out markers {clash} name known classes; a class is "
-                             "either a leaf (known) or {held_out: name} (unknown), not both")
-    meta["hierarchy"] = str(hierarchy) if not Path(hierarchy).is_file() else str(Path(hierarchy).resolve())
-    meta["held_out_classes"] = {c["id"]: c["name"] for c in cats if c["id"] in held_ids}
-    if held_out and all(c.get("kind") in ("within", "outside") for c in held_out):
-        meta["held_out_kinds"] = {c["id"]: c["kind"] for c in held_out}
-    return meta
 
 
 def register_openworld_panoptic(

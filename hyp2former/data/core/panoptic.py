@@ -20,7 +20,7 @@ from typing import Callable
 
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
-from hyp2former_data.categories import UNKNOWN_CATEGORY, UNKNOWN_COLOR
+from hyp2former_data.categories import UNKNOWN_CATEGORY
 from hyp2former_eval.user_errors import UserInputError
 
 __all__ = [
@@ -29,7 +29,6 @@ __all__ = [
     "DatasetMissingError",
     "UnknownCategoryError",
     "datasets_root",
-    "panoptic_metadata",
     "load_panoptic_json",
     "register_panoptic_dataset",
 ]
@@ -49,53 +48,6 @@ class UnknownCategoryError(UserInputError, KeyError):
 def datasets_root() -> Path:
     """``$DETECTRON2_DATASETS`` (default ``./datasets``)."""
     return Path(os.environ.get("DETECTRON2_DATASETS", "datasets"))
-
-
-def panoptic_metadata(categories: list[dict], unknown: dict | None = None) -> dict:
-    """Metadata for a list of COCO panoptic categories (``id``, ``name``, ``isthing``, ``color``).
-
-    ``unknown`` (same fields) adds the open-set ``unknown`` thing class at contiguous id
-    ``K + 1``. The returned dict follows detectron2's panoptic conventions (``thing_*`` and
-    ``stuff_*`` maps into one contiguous space; ``stuff_classes`` lists every class by
-    contiguous id) plus ``known_classes`` (all known), ``thing_ids`` (contiguous) and the
-    ``unknown_*`` keys.
-    """
-    known = [c for c in categories if unknown is None or c["id"] != unknown["id"]]
-    ids = [c["id"] for c in known]
-    if len(set(ids)) != len(ids):
-        raise ValueError(f"duplicate category ids in {ids}")
-    thing_map = {c["id"]: i for i, c in enumerate(known) if c["isthing"]}
-    stuff_map = {c["id"]: i for i, c in enumerate(known) if not c["isthing"]}
-    names = [c["name"] for c in known]
-    colors = [tuple(c.get("color", (128, 128, 128))) for c in known]
-    meta = {
-        "known_classes": names,
-        "thing_ids": sorted(thing_map.values()),
-        "thing_dataset_id_to_contiguous_id": thing_map,
-        "stuff_dataset_id_to_contiguous_id": stuff_map,
-        # detectron2's Visualizer indexes both lists by contiguous id.
-        "thing_classes": list(names),
-        "thing_colors": list(colors),
-        "stuff_classes": list(names),
-        "stuff_colors": list(colors),
-        "label_divisor": 1000,
-        "ignore_label": 255,
-    }
-    if unknown is not None:
-        k = len(known)
-        meta.update(
-            {
-                "unknown_dataset_id": unknown["id"],
-                "unknown_contiguous_id": k + 1,
-                "unknown_color": tuple(unknown.get("color", UNKNOWN_COLOR)),
-            }
-        )
-        # Slot K is the model's no-object index; slot K+1 is `unknown`.
-        for lst, val in (("thing_classes", "unknown"), ("stuff_classes", "unknown")):
-            meta[lst] = meta[lst] + ["no-object", val]
-        for lst in ("thing_colors", "stuff_colors"):
-            meta[lst] = meta[lst] + [(0, 0, 0), meta["unknown_color"]]
-    return meta
 
 
 DEFAULT_FIX = "prepare the data as datasets/README.md says"  # where a registration names no command

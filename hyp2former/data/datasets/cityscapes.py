@@ -20,7 +20,9 @@ from pathlib import Path
 import yaml
 from cityscapesscripts.helpers.labels import labels as _labels
 
-from ..core.openworld import openworld_metadata, register_openworld_panoptic
+from hyp2former_data.metadata import openworld_metadata
+
+from ..core.openworld import register_openworld_panoptic
 from ..core.panoptic import UNKNOWN_CATEGORY, DatasetFiles, datasets_root
 from .protocols import LOSTANDFOUND_DEFAULT_PROTOCOL, LOSTANDFOUND_PROTOCOLS, lostandfound_protocols
 

@@ -15,7 +15,9 @@ import json
 from importlib import resources
 from pathlib import Path
 
-from ..core.openworld import openworld_metadata, register_openworld_panoptic
+from hyp2former_data.metadata import openworld_metadata
+
+from ..core.openworld import register_openworld_panoptic
 from hyp2former_data.categories import read_class_list
 from ..core.panoptic import UNKNOWN_CATEGORY, DatasetFiles, datasets_root
 from .protocols import COCO_PROTOCOLS, EOPSN_KS

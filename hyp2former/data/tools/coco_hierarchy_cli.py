@@ -7,7 +7,7 @@ the 133 classes. ``coco_openworld_h4.yaml``: the same tree with the 16 open-worl
 classes recorded as ``{held_out: name}`` (no proxy), 117 known classes. ``coco_eopsn_k{5,10,20}_h4.yaml``:
 the same with EOPSN's unknown lists held out. A supercategory whose name equals a class name
 (``person``) is renamed (``human``): node names are unique. The drafting is
-``tools/make_hierarchy.py``'s (:func:`hyp2former.hyperbolic.hierarchy_tools.draft_from_categories`).
+``tools/make_hierarchy.py``'s (:func:`hyp2former_data.hierarchy_tools.draft_from_categories`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from ...hyperbolic.hierarchy_tools import draft_from_categories, dump_tree
+    from hyp2former_data.hierarchy_tools import draft_from_categories, dump_tree
+
     from ..datasets.coco_openworld import EOPSN_KS, coco_openworld_unknown
 
     cats = json.loads(Path(args.categories).read_text())

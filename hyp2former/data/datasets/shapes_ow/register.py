@@ -5,7 +5,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ...core.openworld import openworld_metadata, register_openworld_panoptic
+from hyp2former_data.metadata import openworld_metadata
+
+from ...core.openworld import register_openworld_panoptic
 from ...core.panoptic import DatasetFiles, datasets_root
 from .generator import SPLITS, ShapesOWSpec, generate_shapes_ow, load_categories
 

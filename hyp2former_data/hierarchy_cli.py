@@ -29,6 +29,8 @@ import yaml
 
 from hyp2former_eval.command import command_parser, run_command
 
+from .hierarchy import HierarchyError
+
 
 def parser() -> argparse.ArgumentParser:
     ap = command_parser("python tools/make_hierarchy.py", __doc__)
@@ -46,8 +48,6 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _read_tree(path: Path):
-    from ...hyperbolic.hierarchy import HierarchyError
-
     if not path.is_file():
         raise HierarchyError(f"{path}: the tree file does not exist")
     try:
@@ -58,7 +58,7 @@ def _read_tree(path: Path):
 
 
 def run(args: argparse.Namespace):
-    from hyp2former_data.categories import (
+    from .categories import (
         UNKNOWN_CATEGORY,
         is_unknown_category,
         read_class_list,
@@ -67,15 +67,9 @@ def run(args: argparse.Namespace):
         resolve_unknown,
         with_held_out,
     )
-
-    from ...hyperbolic.hierarchy import load_hierarchy
-    from ...hyperbolic.hierarchy_tools import (
-        draft_from_categories,
-        dump_tree,
-        mark_held_out,
-        normalize_tree,
-    )
-    from ..core.openworld import openworld_metadata
+    from .hierarchy import parse_hierarchy
+    from .hierarchy_tools import draft_from_categories, dump_tree, mark_held_out, normalize_tree
+    from .metadata import openworld_metadata
 
     cpath = Path(args.categories)
     data = read_coco_json(cpath, "--categories", ("categories",))
@@ -107,7 +101,7 @@ def run(args: argparse.Namespace):
         check_path = target if args.check else staged
         meta = openworld_metadata(cats, str(check_path), unknown, name=cpath.name, held_out=held)
         known = meta["known_classes"]
-        h = load_hierarchy(str(check_path), known, [known[i] for i in meta["thing_ids"]])
+        h = parse_hierarchy(str(check_path), known, [known[i] for i in meta["thing_ids"]])
     finally:
         if not args.check:
             staged.unlink(missing_ok=True)
@@ -117,10 +111,8 @@ def run(args: argparse.Namespace):
 
 
 def _main(args: argparse.Namespace) -> int:
-    from hyp2former_data.categories import OpenWorldSpecError
-
-    from ...hyperbolic.hierarchy import HierarchyError
-    from ...hyperbolic.hierarchy_tools import draw_tree, levels_text, render_text
+    from .categories import OpenWorldSpecError
+    from .hierarchy_tools import draw_tree, levels_text, render_text
 
     if not args.check and not args.output:
         parser().error("--output is required (unless --check)")

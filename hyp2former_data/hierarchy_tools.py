@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
-from .hierarchy import HELD_OUT_KEY, ROOT_CHILDREN, Hierarchy, HierarchyError
+from .hierarchy import HELD_OUT_KEY, ROOT_CHILDREN, HierarchyError, HierarchyTree
 
 __all__ = ["draft_from_categories", "dump_tree", "levels_text", "mark_held_out", "render_text",
            "tree_from_parents", "tree_layout", "normalize_tree", "draw_tree"]
@@ -126,10 +126,10 @@ def dump_tree(tree: dict, header: str = "") -> str:
     return "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines()) + body
 
 
-def render_text(h: Hierarchy) -> str:
+def render_text(h: HierarchyTree) -> str:
     """An indented picture of the tree, one node per line, held-out markers shown where they sit."""
     children: dict[int, list[int]] = {}
-    for i, p in enumerate(h.parent.tolist()):
+    for i, p in enumerate(h.parent):
         if p >= 0:
             children.setdefault(p, []).append(i)
     held_under: dict[str, list[str]] = {}
@@ -154,7 +154,7 @@ def render_text(h: Hierarchy) -> str:
     return "\n".join(lines)
 
 
-def levels_text(h: Hierarchy) -> str:
+def levels_text(h: HierarchyTree) -> str:
     """The levels the mining reads (level 0: the classes; the root at level L - 1), with their nodes."""
     out = [f"{h.depth} levels (H{h.depth}), {h.num_classes} known classes, {len(h.held_out)} held out"]
     for lvl in range(h.depth):
@@ -165,10 +165,10 @@ def levels_text(h: Hierarchy) -> str:
     return "\n".join(out)
 
 
-def tree_layout(h: Hierarchy) -> dict[int, tuple[float, float]]:
+def tree_layout(h: HierarchyTree) -> dict[int, tuple[float, float]]:
     """Node -> (x, y): leaves evenly spaced in tree order, parents at their children's mean; y: level."""
     children: dict[int, list[int]] = {}
-    for i, p in enumerate(h.parent.tolist()):
+    for i, p in enumerate(h.parent):
         if p >= 0:
             children.setdefault(p, []).append(i)
     pos: dict[int, tuple[float, float]] = {}
@@ -189,7 +189,7 @@ def tree_layout(h: Hierarchy) -> dict[int, tuple[float, float]]:
     return pos
 
 
-def draw_tree(h: Hierarchy, out, title: str = "") -> None:
+def draw_tree(h: HierarchyTree, out, title: str = "") -> None:
     """A picture of the tree (PNG or any format matplotlib writes): one row per level."""
     import matplotlib
 
@@ -199,12 +199,12 @@ def draw_tree(h: Hierarchy, out, title: str = "") -> None:
     pos = tree_layout(h)
     width = max(6.0, 0.45 * len([i for i in pos if int(h.level[i]) == 0]) + 2)
     fig, ax = plt.subplots(figsize=(width, 1.4 * h.depth + 1.5))
-    for i, p in enumerate(h.parent.tolist()):
+    for i, p in enumerate(h.parent):
         if p >= 0:
             (x0, y0), (x1, y1) = pos[i], pos[p]
             ax.plot([x0, x1], [y0, y1], color="0.6", lw=1, zorder=1)
     for i, (x, y) in pos.items():
-        colour = "tab:blue" if h.object_mask[i] else ("tab:green" if h.background_mask[i] else "0.5")
+        colour = "tab:blue" if h.under(i, "object") else ("tab:green" if h.under(i, "background") else "0.5")
         ax.scatter([x], [y], s=90, color=colour, zorder=2, edgecolors="k", linewidths=0.5)
         ax.annotate(h.names[i], (x, y), textcoords="offset points", xytext=(0, -10 if y == 0 else 8),
                     ha="right" if y == 0 else "center", va="top" if y == 0 else "bottom", fontsize=7,
