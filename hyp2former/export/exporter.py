@@ -149,8 +149,7 @@ def _reusable_network(source: Path, fmt: str, net: ExportableNetwork, precision:
     if spec.get("format") != fmt or spec.get("precision", "float32") != precision:
         raise ValueError(f"--network-from {source}: that export is {spec.get('format')} "
                          f"{spec.get('precision', 'float32')}, this one {fmt} {precision}")
-    got = load_backend(source, spec).network(x.numpy())
-    worst = max(float(abs(torch.as_tensor(g).double() - e.double()).max()) for g, e in zip(got, outs))
+    worst = max(_max_abs_diffs(spec["network_outputs"], load_backend(source, spec).network(x.numpy()), outs).values())
     if worst > REUSE_TOLERANCE:
         raise ValueError(f"--network-from {source}: its network is not this model's (largest difference of the "
                          f"outputs {worst:.3g} > {REUSE_TOLERANCE}); export the network again (leave out "
@@ -214,6 +213,12 @@ def export_model(model: nn.Module, cfg, meta, output_dir: str | Path, fmt: str =
     return spec
 
 
+def _max_abs_diffs(names, got, eager: tuple[torch.Tensor, ...]) -> dict[str, float]:
+    """``{name: largest |got - eager|}`` of an exported graph's outputs ``got`` (arrays) beside the
+    eager module's ``eager``, in float64."""
+    return {n: float(abs(torch.as_tensor(g).double() - e.double()).max()) for n, g, e in zip(names, got, eager)}
+
+
 def check_export(out: Path, spec: dict, net: ExportableNetwork, post: ExportablePostprocess,
                  sizes: list[tuple[int, int]]) -> list[dict]:
     """Run the exported graphs at each padded size beside the eager modules (the post-processing
@@ -232,10 +237,8 @@ def check_export(out: Path, spec: dict, net: ExportableNetwork, post: Exportable
             eager_post = post(*_post_args(eager, image_hw, out_hw))
         got = backend.network(x.numpy())
         got_post = backend.postprocess([t.numpy() for t in eager], image_hw, out_hw)
-        diffs = {n: float(abs(torch.as_tensor(g).double() - e.double()).max())
-                 for n, g, e in zip(spec["network_outputs"], got, eager)}
-        post_diffs = {n: float(abs(torch.as_tensor(g).double() - e.double()).max())
-                      for n, g, e in zip(spec["postprocess_outputs"], got_post, eager_post)}
-        report.append({"size": [h, w], "network_max_abs_diff": diffs, "postprocess_max_abs_diff": post_diffs})
+        diffs = _max_abs_diffs(spec["network_outputs"], got, eager)
+        report.append({"size": [h, w], "network_max_abs_diff": diffs,
+                       "postprocess_max_abs_diff": _max_abs_diffs(spec["postprocess_outputs"], got_post, eager_post)})
         logger.info("checked %dx%d: %s", h, w, json.dumps(diffs))
     return report
