@@ -238,6 +238,14 @@ def test_the_structure_checks_find_planted_defects(tmp_path):
     assert upward_imports(pkg) == ["hyp2former.data.tools.cmd -> hyp2former"]
 
 
+def _absolute_imports(tree: ast.Module, tops: tuple[str, ...]) -> list[str]:
+    """The modules under the top-level packages ``tops`` that ``tree`` imports anywhere (function
+    level included; relative imports are the package's own)."""
+    names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and not n.level}
+    return sorted(n for n in names if n.split(".")[0] in tops)
+
+
 def test_the_evaluation_core_imports_neither_torch_nor_detectron2_nor_the_training_code():
     """``hyp2former_eval`` (the file evaluator and its command) runs with NumPy and OpenCV alone."""
     eval_pkg = REPO / "hyp2former_eval"
@@ -246,9 +254,7 @@ def test_the_evaluation_core_imports_neither_torch_nor_detectron2_nor_the_traini
     optional = {"page_draw.py": {"torch", "detectron2.data.catalog", "detectron2.utils.visualizer"}}
     for path in eval_pkg.rglob("*.py"):
         tree = ast.parse(path.read_text())
-        names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and not n.level}
-        heavy = sorted(n for n in names if n.split(".")[0] in ("torch", "detectron2", "hyp2former", "fvcore"))
+        heavy = _absolute_imports(tree, ("torch", "detectron2", "hyp2former", "fvcore"))
         allowed = optional.get(path.name, set())
         assert not [n for n in heavy if n not in allowed], (path.name, heavy)
         top = {a.name for n in tree.body if isinstance(n, ast.Import) for a in n.names}
@@ -272,10 +278,7 @@ def test_the_data_tools_package_and_its_commands_load_no_torch(tmp_path):
     import sys
 
     for path in (REPO / "hyp2former_data").rglob("*.py"):
-        tree = ast.parse(path.read_text())
-        names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and not n.level}
-        heavy = sorted(n for n in names if n.split(".")[0] in ("torch", "detectron2", "hyp2former", "fvcore", "cv2"))
+        heavy = _absolute_imports(ast.parse(path.read_text()), ("torch", "detectron2", "hyp2former", "fvcore", "cv2"))
         assert not heavy, (path.name, heavy)
     cats = [{"id": 1, "name": "apple", "isthing": 1}, {"id": 2, "name": "plum", "isthing": 1},
             {"id": 3, "name": "table", "isthing": 0}]
