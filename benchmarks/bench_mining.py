@@ -65,9 +65,9 @@ from detectron2.modeling import build_model
 
 import hyp2former
 from benchmarks_common import register_coco133, write_json
-from hyp2former.data.datasets.coco_openworld import coco_categories
 from hyp2former.hyperbolic import HierarchicalProxies, load_hierarchy, lorentz
 from hyp2former.modeling.postprocess import ClosedWorld, HierarchyMining
+from hyp2former_data.coco import coco_categories
 
 REPO = Path(__file__).resolve().parent.parent
 

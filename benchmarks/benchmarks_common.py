@@ -20,7 +20,7 @@ def register_coco133() -> str:
     from detectron2.data import DatasetCatalog, MetadataCatalog
 
     from hyp2former.data import panoptic_metadata
-    from hyp2former.data.datasets.coco_openworld import coco_categories
+    from hyp2former_data.coco import coco_categories
 
     name = "bench_coco133_metadata"
     if name not in DatasetCatalog.list():

@@ -1,16 +1,12 @@
 #!/usr/bin/env python
 """Convert Lost&Found ``gtCoarse`` annotations to COCO panoptic format in the Cityscapes label space.
 
-The options: ``--help``; the code: :mod:`hyp2former.data.tools.prepare_lostandfound_cli`.
+The options: ``--help``; the code: :mod:`hyp2former_data.prepare_lostandfound_cli` (no torch).
 """
 
 from __future__ import annotations
 
-import hyp2former_eval.early_help  # noqa: F401  (next: --help answered without loading torch)
-
-import hyp2former.quiet  # noqa: F401  (before detectron2: fvcore's import-time notices)
-
-from hyp2former.data.tools.prepare_lostandfound_cli import main
+from hyp2former_data.prepare_lostandfound_cli import main
 
 if __name__ == "__main__":
     raise SystemExit(main())

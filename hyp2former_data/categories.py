@@ -75,7 +75,7 @@ def is_unknown_category(category: dict, name: str = "unknown") -> bool:
     """Whether a ``categories`` entry is the open-set unknown category: a *thing* named ``name``
     (an open JSON lists it; it is no class of the hierarchy). A stuff category of that name is
     an ordinary class here, refused where the unknown category is declared
-    (:func:`~hyp2former.data.core.openworld.openworld_metadata`)."""
+    (:func:`~.metadata.openworld_metadata`)."""
     return category["name"] == name and bool(category.get("isthing"))
 
 

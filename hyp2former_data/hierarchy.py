@@ -15,7 +15,6 @@ tree are :class:`hyp2former.hyperbolic.Hierarchy` (``load_hierarchy``).
 
 from __future__ import annotations
 
-import importlib.util
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,8 @@ from pathlib import Path
 import yaml
 
 from hyp2former_eval.user_errors import UserInputError
+
+from .packaged import packaged
 
 __all__ = ["HELD_OUT_KEY", "ROOT_CHILDREN", "HierarchyError", "HierarchyTree", "hierarchy_path", "parse_hierarchy"]
 
@@ -34,24 +35,15 @@ class HierarchyError(UserInputError, ValueError):
     """A hierarchy file breaks the schema; the message names the file and the node."""
 
 
-def packaged_hierarchies() -> Path:
-    """``hyp2former/data/hierarchies/`` of the installed ``hyp2former`` (found, not imported:
-    importing it would load torch)."""
-    spec = importlib.util.find_spec("hyp2former")
-    if spec is None or not spec.submodule_search_locations:
-        raise FileNotFoundError("the hyp2former package is not installed: its packaged hierarchies are not found")
-    return Path(list(spec.submodule_search_locations)[0]) / "data" / "hierarchies"
-
-
 def hierarchy_path(name: str | os.PathLike) -> Path:
     """A path as given, or a file name in ``hyp2former/data/hierarchies/``."""
     p = Path(name)
     if p.is_file():
         return p
-    packaged = packaged_hierarchies() / str(name)
-    if packaged.is_file():
-        return packaged
-    raise FileNotFoundError(f"hierarchy file {name!r} not found (as a path, or in {packaged.parent})")
+    packaged_file = packaged("hierarchies", str(name))
+    if packaged_file.is_file():
+        return packaged_file
+    raise FileNotFoundError(f"hierarchy file {name!r} not found (as a path, or in {packaged_file.parent})")
 
 
 @dataclass

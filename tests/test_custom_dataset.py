@@ -29,10 +29,10 @@ from hyp2former.data import (
 )
 from hyp2former.data.core.description import DatasetDescriptionError
 from hyp2former.data.dataset_mappers.dataset_mapper import PanopticDatasetMapper
-from hyp2former.data.datasets.coco_openworld import EOPSN_KS, coco_categories, coco_openworld_unknown
 from hyp2former.evaluation.open_set_panoptic import eopsn_table
 from hyp2former.experiments.tuning import check_split
 from hyp2former.hyperbolic.hierarchy import HierarchyError
+from hyp2former_data.coco import EOPSN_KS, coco_categories, coco_openworld_unknown
 from hyp2former_data.openworld_split import _tune_share, least_frequent, split_train, split_val
 
 REPO = Path(__file__).resolve().parent.parent
@@ -224,7 +224,7 @@ def test_the_split_tool_reproduces_the_coco_split_byte_for_byte(tmp_path):
 
 
 def _tool_prepare(coco: Path) -> int:
-    from hyp2former.data.tools.prepare_coco_cli import main
+    from hyp2former_data.prepare_coco_cli import main
 
     return main(["--coco-root", str(coco)])
 
@@ -586,7 +586,7 @@ def test_eopsn_table_uses_its_three_way_split():
 
 def test_the_eopsn_split_on_a_coco_tree(tmp_path):
     coco = build_coco(tmp_path)
-    from hyp2former.data.tools.prepare_coco_cli import main
+    from hyp2former_data.prepare_coco_cli import main
 
     assert main(["--coco-root", str(coco), "--protocol", "eopsn_k5"]) == 0  # K5 holds out car
     ann = coco / "annotations"

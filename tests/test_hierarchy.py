@@ -101,7 +101,7 @@ def test_packaged_shapes_and_coco_files():
 @pytest.mark.parametrize("name, depth", [("cityscapes_h3.yaml", 3), ("cityscapes_h4.yaml", 4),
                                          ("cityscapes_h5.yaml", 5)])
 def test_packaged_cityscapes_files(name, depth):
-    from hyp2former.data.datasets.cityscapes import CITYSCAPES_CLASSES, CITYSCAPES_THINGS
+    from hyp2former_data.cityscapes import CITYSCAPES_CLASSES, CITYSCAPES_THINGS
 
     h = load_hierarchy(name, CITYSCAPES_CLASSES, CITYSCAPES_THINGS)
     assert h.depth == depth and h.num_classes == 19

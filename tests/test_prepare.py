@@ -11,7 +11,7 @@ from PIL import Image
 from conftest import REPO, TEST_DATA
 from hyp2former.data import DatasetMissingError, register_panoptic_dataset
 from hyp2former.data.datasets.cityscapes import register_lostandfound
-from hyp2former.data.datasets.coco_openworld import coco_openworld_metadata
+from hyp2former_data.coco import coco_openworld_metadata
 from hyp2former_eval.files import read_id_png
 
 SAMPLE = TEST_DATA / "coco_panoptic_sample"
@@ -163,7 +163,7 @@ def test_lostandfound_missing_tree_explains(tmp_path, capsys):
 def test_lostandfound_obstacles_stored_without_instances_stay_apart():
     """Two crates of one class, stored with the plain labelId in instanceIds (cityscapesscripts'
     rule for classes without instances), are two segments; coded instances stay one each."""
-    from hyp2former.data.tools.prepare_lostandfound import convert_frame
+    from hyp2former_data.prepare_lostandfound import convert_frame
 
     lab = np.ones((20, 30), np.int64)
     inst = np.ones((20, 30), np.int64)

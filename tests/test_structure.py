@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import os
 from pathlib import Path
 
 from conftest import REPO
@@ -177,9 +178,10 @@ def test_the_folder_check_finds_a_planted_loop(tmp_path):
 
 # --------------------------------------------------------------------------- the data package by kind
 
-DATA_KINDS = ("core", "datasets", "tools", "dataset_mappers")
-# What each kind of hyp2former.data may import of the others: the core nothing (no family, no tool).
-DATA_ALLOWED = {"core": set(), "dataset_mappers": {"core"}, "datasets": {"core"}, "tools": {"core", "datasets"}}
+DATA_KINDS = ("core", "datasets", "dataset_mappers")
+# What each kind of hyp2former.data may import of the others: the core nothing (no family).
+# The data tools need no torch: they are hyp2former_data's.
+DATA_ALLOWED = {"core": set(), "dataset_mappers": {"core"}, "datasets": {"core"}}
 
 
 def data_edges(root: Path = PKG) -> dict[str, dict[str, list[str]]]:
@@ -211,7 +213,7 @@ def upward_imports(root: Path = PKG) -> list[str]:
     return sorted(found)
 
 
-def test_the_data_kinds_exist_and_the_core_imports_no_family_and_no_tool():
+def test_the_data_kinds_exist_and_the_core_imports_no_family():
     for kind in DATA_KINDS:
         assert (PKG / "data" / kind / "__init__.py").is_file(), kind
     assert not [p.name for p in (PKG / "data").glob("*.py") if p.name != "__init__.py"], "data/ keeps only its kinds"
@@ -225,17 +227,17 @@ def test_no_module_imports_a_package_above_it():
 
 
 def test_the_structure_checks_find_planted_defects(tmp_path):
-    """Negative controls: a core module importing a family, and a tool importing the package."""
+    """Negative controls: a core module importing a family, and a mapper importing the package."""
     pkg = tmp_path / "hyp2former"
     for sub in ("", "data", *(f"data/{k}" for k in DATA_KINDS)):
         (pkg / sub).mkdir(parents=True, exist_ok=True)
         (pkg / sub / "__init__.py").write_text("")
     (pkg / "data" / "datasets" / "family.py").write_text("X = 1\n")
     (pkg / "data" / "core" / "reader.py").write_text("def f():\n    from ..datasets import family\n")
-    (pkg / "data" / "tools" / "cmd.py").write_text("import hyp2former\n")
+    (pkg / "data" / "dataset_mappers" / "mapper.py").write_text("import hyp2former\n")
     edges = data_edges(pkg)
     assert edges == {"core": {"datasets": ["hyp2former.data.core.reader -> hyp2former.data.datasets.family"]}}
-    assert upward_imports(pkg) == ["hyp2former.data.tools.cmd -> hyp2former"]
+    assert upward_imports(pkg) == ["hyp2former.data.dataset_mappers.mapper -> hyp2former"]
 
 
 def _absolute_imports(tree: ast.Module, tops: tuple[str, ...]) -> list[str]:
@@ -269,17 +271,28 @@ def test_the_evaluation_core_imports_neither_torch_nor_detectron2_nor_the_traini
     assert r.stdout.strip() == "[]", r.stdout + r.stderr
 
 
+# Imports of hyp2former_data beyond the rule, each in the one module that needs it: the
+# Lost&Found converter labels obstacles with OpenCV's connected components, and the data check
+# imports `hyp2former` for a name that only its import registers (the generated shapes_ow splits).
+DATA_PACKAGE_ALLOWED = {"prepare_lostandfound.py": ["cv2"], "check.py": ["hyp2former"]}
+
+
 def test_the_data_tools_package_and_its_commands_load_no_torch(tmp_path):
     """``hyp2former_data`` imports neither torch, detectron2 nor ``hyp2former`` (statically, function
-    level included), and ``tools/make_openworld_split.py`` writes a split and
-    ``tools/make_hierarchy.py`` drafts and checks its hierarchy without loading them."""
+    level included; :data:`DATA_PACKAGE_ALLOWED` apart), ``tools/make_openworld_split.py`` writes a
+    split and ``tools/make_hierarchy.py`` drafts and checks its hierarchy without loading them or
+    OpenCV, and ``tools/check_data.py`` checks the split's datasets from their description file and
+    reports a built-in family's missing files without loading torch, detectron2 or ``hyp2former``."""
     import json
     import subprocess
     import sys
 
+    import numpy as np
+    from PIL import Image
+
     for path in (REPO / "hyp2former_data").rglob("*.py"):
         heavy = _absolute_imports(ast.parse(path.read_text()), ("torch", "detectron2", "hyp2former", "fvcore", "cv2"))
-        assert not heavy, (path.name, heavy)
+        assert heavy == DATA_PACKAGE_ALLOWED.get(path.name, []), (path.name, heavy)
     cats = [{"id": 1, "name": "apple", "isthing": 1}, {"id": 2, "name": "plum", "isthing": 1},
             {"id": 3, "name": "table", "isthing": 0}]
 
@@ -292,19 +305,41 @@ def test_the_data_tools_package_and_its_commands_load_no_torch(tmp_path):
 
     (tmp_path / "train.json").write_text(json.dumps(split(range(6))))
     (tmp_path / "val.json").write_text(json.dumps(split(range(6, 12))))
-    runs = [("make_openworld_split.py", ["--train-json", "train.json", "--val-json", "val.json", "--unknown", "plum",
-                                         "--output", "out", "--prefix", "fruit"]),
-            ("make_hierarchy.py", ["--categories", "out/fruit_split.json", "--unknown", "plum", "--levels", "3",
-                                   "--output", "h3.yaml"]),
-            ("make_hierarchy.py", ["--check", "h3.yaml", "--categories", "out/fruit_split.json", "--unknown", "plum"])]
-    code = ("import runpy, sys\nstatus = []\n"
-            f"for tool, args in {[(str(REPO / 'tools' / t), a) for t, a in runs]!r}:\n"
-            "    sys.argv = [tool, *args]\n"
-            "    try:\n        runpy.run_path(tool, run_name='__main__')\n    except SystemExit as e:\n"
-            "        status.append(e.code)\n"
-            "print(status, sorted(m for m in ('torch', 'detectron2', 'hyp2former', 'cv2') if m in sys.modules))")
-    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    (tmp_path / "images").mkdir()
+    (tmp_path / "panoptic").mkdir()
+    ids = np.full((8, 8), 2, np.uint8)
+    ids[:2, :2] = 1  # segment 1: 4 pixels, segment 2: 60 (id = R + 256 G + 256^2 B)
+    for i in range(12):
+        Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(tmp_path / "images" / f"{i}.jpg")
+        Image.fromarray(np.stack([ids, 0 * ids, 0 * ids], -1)).save(tmp_path / "panoptic" / f"{i}.png")
+    (tmp_path / "fruit.yaml").write_text(
+        "categories: out/fruit_split.json\nhierarchy: h3.yaml\nunknown_classes: [plum]\ndatasets:\n"
+        "  fruit_train: {images: images, panoptic: panoptic, json: out/fruit_train.json, role: train}\n"
+        "  fruit_val_open: {images: images, panoptic: panoptic, json: out/fruit_val_open.json, role: report}\n")
+
+    def run(runs: list[tuple[str, list[str]]], modules: tuple[str, ...]) -> subprocess.CompletedProcess:
+        code = ("import runpy, sys\nstatus = []\n"
+                f"for tool, args in {[(str(REPO / 'tools' / t), a) for t, a in runs]!r}:\n"
+                "    sys.argv = [tool, *args]\n"
+                "    try:\n        runpy.run_path(tool, run_name='__main__')\n    except SystemExit as e:\n"
+                "        status.append(e.code)\n"
+                f"print(status, sorted(m for m in {modules!r} if m in sys.modules))")
+        return subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                              env={**os.environ, "DETECTRON2_DATASETS": str(tmp_path / "none")})
+
+    r = run([("make_openworld_split.py", ["--train-json", "train.json", "--val-json", "val.json", "--unknown", "plum",
+                                          "--output", "out", "--prefix", "fruit"]),
+             ("make_hierarchy.py", ["--categories", "out/fruit_split.json", "--unknown", "plum", "--levels", "3",
+                                    "--output", "h3.yaml"]),
+             ("make_hierarchy.py", ["--check", "h3.yaml", "--categories", "out/fruit_split.json",
+                                    "--unknown", "plum"])],
+            ("torch", "detectron2", "hyp2former", "cv2"))
     assert r.stdout.strip().splitlines()[-1] == "[0, 0, 0] []", r.stdout + r.stderr
     train = json.loads((tmp_path / "out" / "fruit_train.json").read_text())
     assert {c["name"] for c in train["categories"]} == {"apple", "table"}
     assert "checked h3.yaml" in r.stdout and "{held_out: plum}" in (tmp_path / "h3.yaml").read_text()
+    r = run([("check_data.py", ["--register", "fruit.yaml"]), ("check_data.py", ["coco"])],
+            ("torch", "detectron2", "hyp2former"))
+    assert r.stdout.strip().splitlines()[-1] == "[0, 2] []", r.stdout + r.stderr
+    assert "ok: fruit_val_open: 3 images, every record read" in r.stdout, r.stdout
+    assert "error: dataset 'coco_2017_train_panoptic_ow': image folder not found" in r.stderr, r.stderr

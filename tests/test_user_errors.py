@@ -19,10 +19,10 @@ from PIL import Image
 from conftest import REPO, TINY_PREFIX, tiny_cfg, tiny_opts
 from hyp2former.data import register_panoptic_dataset
 from hyp2former.data.core.catalog_check import DatasetNotRegisteredError, MetadataMissingError, require_registered
-from hyp2former.data.core.panoptic import DatasetMissingError
 from hyp2former.data.dataset_mappers.dataset_mapper import PanopticDatasetMapper, PanopticSizeError
 from hyp2former.evaluation.open_set_panoptic import OpenSetPanopticEvaluator
 from hyp2former.modeling.postprocess import ImageMasks, PostProcessor
+from hyp2former_data.panoptic_files import DatasetMissingError
 from hyp2former_eval.user_errors import UserInputError, run_tool
 from hyp2former_runtime.predict_cli import draw
 
@@ -281,8 +281,8 @@ def _tiny_copy(tmp_path: Path, split: str, name: str, edit) -> Path:
 
 
 def test_the_check_reads_the_last_record_and_names_each_defect(tiny_root, tmp_path, capsys):
-    from hyp2former.data.tools.check import check_dataset
-    from hyp2former.data.tools.check_cli import main as check_main
+    from hyp2former_data.check import check_dataset
+    from hyp2former_data.check_cli import main as check_main
 
     def plant(data: dict, pngs: Path) -> None:
         last = data["annotations"][-1]

@@ -6,9 +6,9 @@ import os
 from pathlib import Path
 
 from hyp2former_data.metadata import openworld_metadata
+from hyp2former_data.panoptic_files import DatasetFiles, datasets_root
 
 from ...core.openworld import register_openworld_panoptic
-from ...core.panoptic import DatasetFiles, datasets_root
 from .generator import SPLITS, ShapesOWSpec, generate_shapes_ow, load_categories
 
 __all__ = ["FIRST_IMAGES", "register_shapes_ow", "register_shapes_ow_first", "shapes_ow_metadata"]

@@ -37,7 +37,7 @@ from pathlib import Path
 
 from hyp2former_eval.command import command_parser, run_command
 
-from ..datasets.protocols import COCO_PROTOCOLS
+from .protocols import COCO_PROTOCOLS
 
 
 def parser() -> argparse.ArgumentParser:
@@ -52,7 +52,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..datasets.coco_openworld import coco_openworld_unknown
+    from .coco import coco_openworld_unknown
     from .prepare_coco_openworld import EXPECTED, FULL, OUT_NAMES, eopsn_out_names, split_annotations
 
     root = Path(args.coco_root)

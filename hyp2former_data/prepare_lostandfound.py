@@ -13,8 +13,8 @@ from PIL import Image
 
 from hyp2former_runtime.panoptic_codec import id2rgb
 
-from ..core.panoptic import UNKNOWN_CATEGORY as UNKNOWN
-from ..datasets.cityscapes import (
+from .categories import UNKNOWN_CATEGORY as UNKNOWN
+from .cityscapes import (
     cityscapes_categories,
     lostandfound_files,
     lostandfound_protocols,

@@ -43,7 +43,7 @@ from pathlib import Path
 
 from hyp2former_eval.command import command_parser, run_command
 
-from ..datasets.protocols import LOSTANDFOUND_DEFAULT_PROTOCOL, lostandfound_protocols
+from .protocols import LOSTANDFOUND_DEFAULT_PROTOCOL, lostandfound_protocols
 
 
 def parser() -> argparse.ArgumentParser:

@@ -18,6 +18,8 @@ e.g. 1,186; ``--partial`` reports a different count without failing). detectron2
 PNGs, no ``.`` in the path).
 
 Each problem is one line with the command that fixes it; exit 0 when every check passes, 2 otherwise.
+Neither torch nor detectron2 is loaded, but for a name that only ``import hyp2former`` registers
+(the generated ``shapes_ow`` splits).
 """
 
 from __future__ import annotations
@@ -40,18 +42,22 @@ def parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hyp2former_data.categories import OpenWorldSpecError
+    from .categories import OpenWorldSpecError
+    from .check import check_dataset, family_names, record_builtins
+    from .description import read_description
+    from .registration import record
 
-    from ..core.description import register_datasets_from_file
-    from .check import check_dataset, family_names
-
+    record_builtins()  # a description may not take a built-in name
     described: list[str] = []
     for path in args.register:
         try:
-            described += register_datasets_from_file(path)
+            regs = read_description(path)
         except (OpenWorldSpecError, ValueError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
+        for reg in regs:
+            record(reg)
+        described += [reg.name for reg in regs]
     if not args.names and not described:
         parser().error("name the datasets (or families) to check, or give --register FILE to check all of its names")
     failed = False

@@ -5,9 +5,10 @@ paper's and EOPSN's) and Lost&Found's (``splits/lostandfound_protocols.yaml``)."
 from __future__ import annotations
 
 from functools import cache
-from pathlib import Path
 
 import yaml
+
+from .packaged import packaged
 
 __all__ = ["COCO_PROTOCOLS", "EOPSN_KS", "LOSTANDFOUND_DEFAULT_PROTOCOL", "LOSTANDFOUND_PROTOCOLS",
            "lostandfound_protocols"]
@@ -23,7 +24,7 @@ COCO_PROTOCOLS = {"hyp2former": "the Hyp2Former paper's split (16 unknown classe
 def lostandfound_protocols() -> dict[str, dict]:
     """The Lost&Found protocols (``splits/lostandfound_protocols.yaml``): per name its
     ``description``, ``void_label_ids``, ``exclude_prefixes`` (of frame names) and full-release ``frames``."""
-    return yaml.safe_load((Path(__file__).parents[1] / "splits" / "lostandfound_protocols.yaml").read_text())
+    return yaml.safe_load(packaged("splits", "lostandfound_protocols.yaml").read_text())
 
 
 LOSTANDFOUND_PROTOCOLS = tuple(lostandfound_protocols())

@@ -4,9 +4,8 @@ splitting of one official file."""
 
 from __future__ import annotations
 
-from hyp2former_data.openworld_split import split_train, split_val
-
-from ..datasets.coco_openworld import SPLITS, eopsn_splits
+from .coco import SPLITS, eopsn_splits
+from .openworld_split import split_train, split_val
 
 DESCRIPTION = "COCO 2017 panoptic"
 
