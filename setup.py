@@ -42,7 +42,7 @@ setup(
             "data/**/*.txt",
             "model_zoo/checkpoints/*/*",
         ],
-        "hyp2former_eval": ["page_assets/*"],  # the results page's script and style
+        "hyp2former_eval.page": ["assets/*"],  # the results page's script and style
     },
     install_requires=[
         "torch",

@@ -50,7 +50,7 @@ from hyp2former.modeling.postprocess import PostProcessor
 from hyp2former.modeling.postprocess.hooks import AllRemaining
 from hyp2former.modeling.postprocess.mining import UnknownMining
 from hyp2former_eval.anomaly import AnomalyAccumulator
-from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec
+from hyp2former_eval.open_set import OpenSetAccumulator, OpenSetSpec
 
 KINDS = ("", "segment", "dense")
 

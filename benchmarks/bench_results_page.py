@@ -51,7 +51,7 @@ from hyp2former.experiments.zoo_report import BASELINE, HYP2FORMER, OPEN, result
 
 def open_in_browser(page: Path, reps: int) -> list[float] | None:
     """Seconds from navigation until the page says it is rendered (Selenium + Debian's Chromium)."""
-    from hyp2former_eval.page_browser import BrowserMissing, headless_chromium
+    from hyp2former_eval.page.browser import BrowserMissing, headless_chromium
 
     try:
         driver = headless_chromium()

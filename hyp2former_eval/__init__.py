@@ -9,15 +9,23 @@ job runs alone::
     python -m hyp2former_eval --gt-json GT.json --gt-folder GT_PNGS --pred-json PRED.json \\
         --pred-folder PRED_PNGS --min PQ_unk=25
 
-Modules, one responsibility each: :mod:`.pq` (panopticapi's matching of one image),
-:mod:`.report` (the open-set accumulator and its report), :mod:`.ground_truth` (the one check of
-a GT map), :mod:`.bootstrap` (intervals), :mod:`.table` (the one table), :mod:`.files` (scoring
-PNG folders in worker processes), :mod:`.cli` (the command), :mod:`.command` and
-:mod:`.user_errors` (the shape and the error convention of every Hyp2Former command),
-:mod:`.jsonio` (strict JSON), :mod:`.anomaly` (SegmentMeIfYouCan's metrics), :mod:`.drawing`
-(the runtime's OpenCV overlays) and the results page: :mod:`.page` (building it),
-:mod:`.page_data` (its numbers), :mod:`.page_draw` (its pictures; detectron2's Visualizer where
-installed), :mod:`.page_html` (the static file) and :mod:`.page_cli` (``tools/results_page.py``).
+Three kinds of module, each importing only the ones listed before it (``tests/test_structure.py``
+checks the order, function-level imports included):
+
+- the shared base: :mod:`.user_errors` and :mod:`.command` (the error convention and the shape of
+  every Hyp2Former command; :mod:`.early_help`), :mod:`.jsonio` (strict JSON), :mod:`.intervals`,
+  :mod:`.table` (the one list of the PQ totals and the one table), :mod:`.drawing` (the
+  runtime's OpenCV overlays);
+- the scoring core, in the order an evaluation runs: :mod:`.files` (reading the files),
+  :mod:`.pq` (panopticapi's matching of one image), :mod:`.ground_truth` (the one check of a GT
+  map), :mod:`.anomaly` (the road-anomaly metrics: SegmentMeIfYouCan's pixel and component
+  sums), :mod:`.open_set` (each image's open-set PQ sums and the point report), :mod:`.bootstrap`
+  (totals and intervals of resampled images), :mod:`.gates` (``--min``, ``--compare``),
+  :mod:`.score` (prediction files against GT files, in worker processes) and :mod:`.cli` (the
+  command);
+- the results page, :mod:`.page` (its own package: numbers, pictures, the static file).
+
+The deployment runtime imports the base and :mod:`.files` only.
 """
 
 from __future__ import annotations
@@ -29,10 +37,10 @@ import importlib
 # ``--help`` take) loads neither NumPy nor OpenCV.
 _HOME = {
     "Bootstrap": "bootstrap", "BootstrapInputError": "bootstrap", "ImageStats": "bootstrap",
-    "evaluate_files": "files", "read_id_png": "files", "score_files": "files",
+    "evaluate_files": "score", "read_id_png": "files", "score_files": "score",
     "PanopticFilesError": "ground_truth", "check_ground_truth": "ground_truth",
     "PQStat": "pq", "match_image": "pq", "overlaps": "pq", "pq_image": "pq",
-    "OpenSetAccumulator": "report", "OpenSetSpec": "report",
+    "OpenSetAccumulator": "open_set", "OpenSetSpec": "open_set", "interval_report": "bootstrap",
     "EOPSN_ROWS": "table", "OPEN_SET_ROWS": "table", "format_table": "table",
 }
 

@@ -14,7 +14,7 @@ it as the public benchmark code does (``SegmentMeIfYouCan/road-anomaly-benchmark
   first threshold whose TPR reaches 0.95 (1.0 when none does); the best-F1 threshold is the
   argmax of pixel F1. Scores are taken at float16 precision, as the benchmark stores them
   (``Evaluation.save_output``: ``anomaly_p.astype(np.float16)``): the 15,361 float16 values of
-  [0, 1] are the histogram bins (:func:`quantise`, the value's bit pattern, which orders
+  [0, 1] are the histogram bins (:func:`~.score_bins.quantise`, the value's bit pattern, which orders
   non-negative floats). We sweep every distinct score instead of a fixed grid and
   give AUPRC as average precision (``sum (R_n - R_{n-1}) P_n``, scikit-learn's
   ``average_precision_score``) and AUROC as the trapezoidal area with ``(0, 0)`` prepended
@@ -61,19 +61,18 @@ import numpy as np
 
 from .intervals import percentile_interval
 from .pq import segment_positions
+from .score_bins import F16_ONE, bin_value, quantise
 from .user_errors import UserInputError
 
 __all__ = [
     "ANOMALY_TRACK", "OBSTACLE_TRACK", "RULES", "SIOU_THRESHOLDS", "VOID", "AnomalyAccumulator", "AnomalyInputError",
     "ComponentRules", "ComponentScores", "anomaly_labels", "component_sious", "components_from_scores",
-    "components_from_segments", "bin_value", "format_anomaly_table", "ground_truth_components", "pixel_metrics",
+    "components_from_segments", "format_anomaly_table", "ground_truth_components", "pixel_metrics",
     "resampled_pixel_metrics",
-    "quantise",
 ]
 
 VOID = 255
 SIOU_THRESHOLDS = tuple(float(t) for t in np.linspace(0.25, 0.75, 11))  # MetricSegment: np.linspace(.25, .75, 11)
-F16_ONE = 0x3C00  # the bit pattern of float16 1.0: non-negative float16 values order as their bits
 BINS = F16_ONE + 1  # histogram bins: every float16 value of [0, 1]
 
 
@@ -134,18 +133,6 @@ def _check_pair(scores: np.ndarray | None, labels: np.ndarray) -> None:
                                     "pixel")
         if not np.isfinite(scores).all():
             raise AnomalyInputError("the anomaly map has NaN or infinite scores")
-
-
-def quantise(scores: np.ndarray | float) -> np.ndarray:
-    """The bin of each score: the bit pattern of the score as float16 (round to nearest), scores
-    clipped to [0, 1] (``-0.0`` made ``+0.0``); uint16 in ``[0, F16_ONE]``, ordered as the scores."""
-    clipped = np.clip(np.asarray(scores, np.float64), 0.0, 1.0) + 0.0
-    return clipped.astype(np.float16).view(np.uint16)
-
-
-def bin_value(b: int | np.ndarray) -> np.ndarray | float:
-    """The score (a float16 value) of bin ``b``."""
-    return np.asarray(b, np.uint16).view(np.float16).astype(np.float64)
 
 
 # ----------------------------------------------------------------------------- pixels

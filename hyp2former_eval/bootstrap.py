@@ -3,7 +3,7 @@
 Every PQ / SQ / RQ total is a function of per-category sums of TP, FP, FN and IoU over the
 images, so a bootstrap resample (``N`` images drawn with replacement from the ``N`` scored) is a
 *re-weighting* of the per-image sums kept in a report's ``per_image`` block
-(:meth:`~.open_set_report.OpenSetAccumulator.per_image_block`), not a re-evaluation: the
+(:meth:`~.open_set.OpenSetAccumulator.per_image_block`), not a re-evaluation: the
 resampled sums of ``B`` resamples are one product ``W [B, N] @ X [N, C·4]``. A category enters a
 resample's average only when it has a TP, FP or FN there (panopticapi's rule), so a resample
 equals the evaluation of the image list it draws, duplicates included.
@@ -21,7 +21,8 @@ across two passes, a frontier) is paired. Its methods:
 * :meth:`Bootstrap.draw` / :meth:`Bootstrap.interval`: the resampled totals of a report and the
   interval of any array built from them.
 
-:func:`intervals` and :func:`paired` are the one-report and two-report calls in one line.
+:func:`intervals` and :func:`paired` are the one-report and two-report calls in one line;
+:func:`interval_report` is an accumulator's report with its intervals.
 """
 
 from __future__ import annotations
@@ -32,11 +33,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .intervals import percentile_interval
-from .report import KINDS, TOTALS, OpenSetAccumulator
+from .open_set import KINDS, TOTALS, OpenSetAccumulator
 from .user_errors import UserInputError
 
-__all__ = ["Bootstrap", "BootstrapInputError", "ImageStats", "align", "intervals", "paired", "percentile_interval",
-           "resample_weights", "significant_drops", "totals"]
+__all__ = ["Bootstrap", "BootstrapInputError", "ImageStats", "align", "anomaly_block", "interval_report", "intervals",
+           "paired", "percentile_interval", "resample_weights", "totals"]
 
 METRICS = ("PQ", "SQ", "RQ")
 CHUNK = 256  # resamples per matrix product (bounds the memory of large reports)
@@ -307,17 +308,23 @@ def paired(current: ImageStats, other: ImageStats, resamples: int = 1000, seed: 
     return Bootstrap(resamples, seed, ci).paired(current, other, names=names)
 
 
-def significant_drops(paired_result: dict, tolerance: float = 0.0, keys: Sequence[str] | None = None) -> list[str]:
-    """The regressions a paired interval says are real: every PQ total (or ``keys``) whose whole
-    interval of ``current − stored`` lies below ``−tolerance``."""
-    pct = paired_result["percent"]
-    keys = list(keys) if keys is not None else [k for k in pct if k.startswith("PQ_")]
-    failed = []
-    for k in keys:
-        if k not in pct:
-            failed.append(f"{k} missing from the paired comparison")
-        elif pct[k]["high"] < -tolerance:
-            p = pct[k]
-            failed.append(f"{k} dropped by {-p['difference']:.3f} (paired {100 * paired_result['ci']:g} % interval "
-                          f"[{p['low']:.3f}, {p['high']:.3f}], entirely below -{tolerance:g})")
-    return failed
+def interval_report(acc: OpenSetAccumulator, bootstrap: Bootstrap | None = None, anomaly: bool = True) -> dict:
+    """``acc``'s report (:meth:`~.open_set.OpenSetAccumulator.report`) and, with a ``bootstrap``,
+    the intervals of its totals (``intervals``) and of its anomaly metrics (``anomaly.intervals``:
+    drawn from the same resamples of the split, so paired with the PQ intervals)."""
+    report = acc.report(anomaly=False)
+    if bootstrap is not None:
+        report["intervals"] = bootstrap.intervals(acc)
+    if anomaly:
+        report.update(anomaly_block(acc, bootstrap))
+    return report
+
+
+def anomaly_block(acc: OpenSetAccumulator, bootstrap: Bootstrap | None = None) -> dict:
+    """:meth:`~.open_set.OpenSetAccumulator.anomaly_block` with, given a ``bootstrap``, the
+    metrics' intervals from its resamples of the split."""
+    block = acc.anomaly_block()
+    if block and bootstrap is not None:
+        a = acc.anomaly
+        block["anomaly"]["intervals"] = a.intervals(bootstrap.weights(tuple(a.image_ids)), bootstrap.ci)
+    return block

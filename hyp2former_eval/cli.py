@@ -56,12 +56,13 @@ from pathlib import Path
 
 from . import jsonio
 from .anomaly import RULES, format_anomaly_table
-from .bootstrap import Bootstrap, ImageStats, significant_drops
+from .bootstrap import Bootstrap, ImageStats, anomaly_block
 from .command import command_parser, run_command
-from .files import AnomalyFiles, PanopticFilesError, score_files
-from .page import Run, build_page
-from .page_cli import add_page_options, summary_line
-from .report import check_gates, compare_reports
+from .files import PanopticFilesError
+from .gates import check_gates, compare_reports, significant_drops
+from .page.build import Run, build_page
+from .page.cli import add_page_options, summary_line
+from .score import AnomalyFiles, score_files
 from .table import format_table
 
 __all__ = ["main", "table"]
@@ -232,7 +233,7 @@ def run(args: argparse.Namespace) -> int:
     boot = Bootstrap(args.bootstrap, args.seed, args.ci) if args.bootstrap else None
     if boot is not None:
         _add_intervals(report, acc, args, closed_data, stored_data, boot)
-    report.update(acc.anomaly_block(boot))
+    report.update(anomaly_block(acc, boot))
     for k, v in report.get("anomaly", {}).get("values", {}).items():
         report["percent"][f"anomaly/{k}"] = v
     absent = sorted(k for k, _ in args.gates if k not in report["percent"])

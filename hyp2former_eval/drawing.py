@@ -1,5 +1,5 @@
 """Panoptic overlays with OpenCV alone: the runtime's drawing (``python -m hyp2former_runtime
---draw``) and the results page's where detectron2 is not installed (:mod:`.page_draw`).
+--draw``) and the results page's where detectron2 is not installed (:mod:`.page.draw`).
 
 Colours are BGR ``uint8`` triples; masks ``[H, W]`` bool; images ``[H, W, 3]`` BGR ``uint8``.
 """

@@ -11,7 +11,6 @@ from hypothesis import strategies as st
 from sklearn.metrics import average_precision_score, precision_recall_curve, roc_auc_score, roc_curve
 
 from hyp2former_eval.anomaly import (
-    F16_ONE,
     OBSTACLE_TRACK,
     SIOU_THRESHOLDS,
     VOID,
@@ -19,16 +18,15 @@ from hyp2former_eval.anomaly import (
     AnomalyInputError,
     ComponentRules,
     anomaly_labels,
-    bin_value,
     component_sious,
     components_from_scores,
     components_from_segments,
     ground_truth_components,
     pixel_metrics,
-    quantise,
     resampled_pixel_metrics,
 )
 from hyp2former_eval.bootstrap import resample_weights
+from hyp2former_eval.score_bins import F16_ONE, bin_value, quantise
 
 NO_FILTER = ComponentRules("none", 0, 0)
 

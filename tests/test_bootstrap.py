@@ -13,10 +13,10 @@ from hyp2former_eval.bootstrap import (
     intervals,
     paired,
     resample_weights,
-    significant_drops,
     totals,
 )
-from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec
+from hyp2former_eval.gates import significant_drops
+from hyp2former_eval.open_set import OpenSetAccumulator, OpenSetSpec
 
 SPEC = OpenSetSpec.from_categories(CATS, unknown="unknown")
 

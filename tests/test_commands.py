@@ -146,7 +146,7 @@ def test_the_tools_thread_policy_loads_neither_opencv_nor_the_evaluator():
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
     code = ("import os, sys; sys.path.insert(0, 'tools'); import thread_policy; "
             "print(os.environ['OMP_WAIT_POLICY'], sorted(m for m in ('cv2', 'numpy', 'torch', 'hyp2former_eval.files', "
-            "'hyp2former_eval.report') if m in sys.modules))")
+            "'hyp2former_eval.open_set') if m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "PASSIVE []"
 

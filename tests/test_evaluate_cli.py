@@ -13,8 +13,9 @@ from test_open_set_evaluator import CATS, _perturb, _random_image, _write
 
 from conftest import REPO
 from hyp2former_eval.cli import main as evaluate_main
-from hyp2former_eval.files import PanopticFilesError, evaluate_files
-from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc
+from hyp2former_eval.files import PanopticFilesError
+from hyp2former_eval.open_set import OpenSetAccumulator, OpenSetSpec, auroc
+from hyp2former_eval.score import evaluate_files
 
 UNKNOWN = 100
 

@@ -233,7 +233,8 @@ def test_the_documented_deploy_chain_scores_the_runtime_as_the_eager_model(deplo
 def test_predictions_named_by_file_stem_are_refused_with_the_option_that_fixes_them(deploy_doc, tmp_path):
     """The runtime without --gt-json names images by file stem: the evaluator does not pair them
     with the GT's images by name, it says what happened and names --gt-json."""
-    from hyp2former_eval.files import PanopticFilesError, score_files
+    from hyp2former_eval.files import PanopticFilesError
+    from hyp2former_eval.score import score_files
 
     out = deploy_doc / "out" / "val_open"
     data = json.loads((out / "predictions.json").read_text())
@@ -322,7 +323,7 @@ def test_runtime_equals_default_predictor(zoo_exports, name):
 
 def _score(preds: tuple[Path, Path], meta, work: Path, open_world: bool) -> dict:
     """The open-set report (percent) of prediction files (``runtime_predictions``' JSON and PNG folder)."""
-    from hyp2former_eval.files import evaluate_files
+    from hyp2former_eval.score import evaluate_files
 
     gt = open_world_gt(meta, work / "gt.json") if open_world else meta.panoptic_json
     return evaluate_files(gt, meta.panoptic_root, *preds, unknown="unknown" if open_world else None, workers=0,

@@ -11,7 +11,7 @@ import numpy as np
 
 from conftest import REPO
 from hyp2former.experiments.mining_diagnostics import FEATURES, KINDS, classify_candidates
-from hyp2former_eval.report import OpenSetSpec
+from hyp2former_eval.open_set import OpenSetSpec
 
 U = 99  # the unknown category
 

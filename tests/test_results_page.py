@@ -19,12 +19,12 @@ from test_evaluate_cli import UNKNOWN, _case
 from test_open_set_evaluator import CATS, _perturb, _write
 
 from conftest import REPO
-from hyp2former_eval.files import score_files
+from hyp2former_eval.open_set import OpenSetAccumulator, OpenSetSpec
 from hyp2former_eval.page import Run, build_page
-from hyp2former_eval.page_browser import BrowserMissing, headless_chromium
-from hyp2former_eval.page_data import image_pq, page_rows
-from hyp2former_eval.page_draw import CLAIMED_BGR, FALSE_UNKNOWN_BGR, ImagePictures, Palette, draw_pictures
-from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec
+from hyp2former_eval.page.browser import BrowserMissing, headless_chromium
+from hyp2former_eval.page.data import image_pq, page_rows
+from hyp2former_eval.page.draw import CLAIMED_BGR, FALSE_UNKNOWN_BGR, ImagePictures, Palette, draw_pictures
+from hyp2former_eval.score import score_files
 from hyp2former_runtime import id2rgb
 
 SCREENSHOT = REPO / "output" / "tests" / "results_page.png"  # kept after the run (output/ is not tracked)

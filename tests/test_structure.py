@@ -119,6 +119,68 @@ def test_no_import_cycles_between_modules():
     assert "hyp2former_eval.bootstrap" not in graph["hyp2former_eval.anomaly"]
 
 
+# hyp2former_eval's modules in the order an evaluation flows (hyp2former_eval/__init__.py): the
+# shared base, then read files -> per-image sums -> totals / intervals -> gates -> the scoring of
+# files -> the results page -> the command. Each imports only modules listed before it.
+EVAL_ORDER = ("user_errors", "command", "early_help", "jsonio", "intervals", "table", "drawing",
+              "ground_truth", "score_bins", "files", "pq", "anomaly", "open_set", "bootstrap", "gates", "score",
+              "page", "cli", "__main__")
+# What the deployment runtime may load of it: the base and the files (no scoring, report or page code).
+RUNTIME_EVAL = {"user_errors", "command", "drawing", "ground_truth", "score_bins", "files"}
+
+
+def _eval_place(name: str) -> str:
+    """``hyp2former_eval.page.draw`` -> ``page``; ``hyp2former_eval.files`` -> ``files``."""
+    return name.split(".")[1] if name.count(".") else "__init__"
+
+
+def eval_upward_imports(root: Path = REPO / "hyp2former_eval") -> list[str]:
+    """Every import in ``hyp2former_eval`` of a module not listed before the importer in
+    :data:`EVAL_ORDER` (function-level imports included; the results page's modules import each
+    other freely), and every module the order does not place."""
+    files = {_module_name(p, root.parent): p for p in root.rglob("*.py")}
+    found = [f"{n} is not placed in EVAL_ORDER" for n in files
+             if _eval_place(n) not in (*EVAL_ORDER, "__init__")]
+    for name, path in files.items():
+        src = _eval_place(name)
+        if src == "__init__" or src not in EVAL_ORDER:
+            continue
+        for dep in _imports(path, name, set(files)):
+            dst = _eval_place(dep)
+            if dep in files and dst != "__init__" and dst != src and (
+                    dst not in EVAL_ORDER or EVAL_ORDER.index(dst) > EVAL_ORDER.index(src)):
+                found.append(f"{name} -> {dep}")
+    return sorted(found)
+
+
+def test_the_evaluation_flows_one_way_and_the_runtime_loads_no_scoring():
+    assert eval_upward_imports() == []
+    graph = _graph((REPO / "hyp2former_eval", REPO / "hyp2former_runtime"))
+    seen, todo = set(), [n for n in graph if n.startswith("hyp2former_runtime")]
+    while todo:  # everything the runtime's modules import, transitively (function level included)
+        n = todo.pop()
+        if n not in seen:
+            seen.add(n)
+            todo += graph.get(n, ())
+    loaded = {_eval_place(n) for n in seen if n.startswith("hyp2former_eval.")} - {"__init__"}
+    assert loaded <= RUNTIME_EVAL, sorted(loaded - RUNTIME_EVAL)
+    assert "files" in loaded  # the check sees the runtime's imports at all
+
+
+def test_the_evaluation_order_check_finds_a_planted_return(tmp_path):
+    pkg = tmp_path / "hyp2former_eval"
+    (pkg / "page").mkdir(parents=True)
+    for f in ("__init__.py", "page/__init__.py"):
+        (pkg / f).write_text("")
+    (pkg / "files.py").write_text("def read():\n    from .open_set import OpenSetSpec\n")
+    (pkg / "open_set.py").write_text("from .files import read\n")
+    (pkg / "page" / "draw.py").write_text("from ..files import read\nfrom . import build\n")
+    (pkg / "page" / "build.py").write_text("")
+    (pkg / "extra.py").write_text("")
+    assert eval_upward_imports(pkg) == ["hyp2former_eval.extra is not placed in EVAL_ORDER",
+                                        "hyp2former_eval.files -> hyp2former_eval.open_set"]
+
+
 def _private_imports(roots: tuple[Path, ...]) -> list[str]:
     """``file: from X import _name`` for every import of another module's private name."""
     found = []
@@ -253,11 +315,11 @@ def test_the_evaluation_core_imports_neither_torch_nor_detectron2_nor_the_traini
     eval_pkg = REPO / "hyp2former_eval"
     # The results page draws with detectron2's Visualizer where it is installed: those imports,
     # and only those, sit inside the one class that uses them (never at module level).
-    optional = {"page_draw.py": {"torch", "detectron2.data.catalog", "detectron2.utils.visualizer"}}
+    optional = {"page/draw.py": {"torch", "detectron2.data.catalog", "detectron2.utils.visualizer"}}
     for path in eval_pkg.rglob("*.py"):
         tree = ast.parse(path.read_text())
         heavy = _absolute_imports(tree, ("torch", "detectron2", "hyp2former", "fvcore"))
-        allowed = optional.get(path.name, set())
+        allowed = optional.get(path.relative_to(eval_pkg).as_posix(), set())
         assert not [n for n in heavy if n not in allowed], (path.name, heavy)
         top = {a.name for n in tree.body if isinstance(n, ast.Import) for a in n.names}
         top |= {n.module or "" for n in tree.body if isinstance(n, ast.ImportFrom)}
@@ -265,7 +327,7 @@ def test_the_evaluation_core_imports_neither_torch_nor_detectron2_nor_the_traini
     import subprocess
     import sys
 
-    code = ("import sys; import hyp2former_eval.cli, hyp2former_eval.__main__, hyp2former_eval.page_cli; "
+    code = ("import sys; import hyp2former_eval.cli, hyp2former_eval.__main__, hyp2former_eval.page.cli; "
             "print(sorted(m for m in ('torch', 'detectron2', 'hyp2former') if m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]", r.stdout + r.stderr

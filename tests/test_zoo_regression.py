@@ -12,7 +12,7 @@ import pytest
 from conftest import REPO
 from hyp2former import model_zoo
 from hyp2former.model_zoo.regression import TOLERANCE, regression_reports, stored_reports
-from hyp2former_eval.report import compare_reports
+from hyp2former_eval.gates import compare_reports
 
 GATED = ("PQ_known", "PQ_known_th", "PQ_known_st", "PQ_unk")
 

@@ -25,7 +25,7 @@ from hyp2former import add_hyp2former_config, model_zoo
 from hyp2former.evaluation.export import contiguous_to_dataset
 from hyp2former.model_zoo.regression import open_world_gt, stored_reports, subset_dataset
 from hyp2former.model_zoo.zoo import train_info
-from hyp2former_eval.files import evaluate_files
+from hyp2former_eval.score import evaluate_files
 from hyp2former_runtime.panoptic_codec import id2rgb
 
 MODELS = model_zoo.list_models()

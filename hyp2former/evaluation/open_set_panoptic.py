@@ -1,4 +1,4 @@
-"""Open-set panoptic evaluator: the :class:`hyp2former_eval.report.OpenSetAccumulator` report inside
+"""Open-set panoptic evaluator: the :class:`hyp2former_eval.open_set.OpenSetAccumulator` report inside
 a detectron2 run, plus the ranking diagnostics of unknown mining.
 
 Chosen through metadata (``evaluator_type``), see ``build.py``. GT is read from the dataset's
@@ -46,9 +46,9 @@ from detectron2.utils import comm
 
 from hyp2former_eval import jsonio
 from hyp2former_eval.anomaly import RULES, AnomalyAccumulator, format_anomaly_table
-from hyp2former_eval.bootstrap import Bootstrap
+from hyp2former_eval.bootstrap import Bootstrap, interval_report
 from hyp2former_eval.files import read_id_png
-from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
+from hyp2former_eval.open_set import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
 from hyp2former_eval.table import EOPSN_ROWS, MODEL_ROWS, format_table, select_rows
 from hyp2former_runtime.predictions import PredictionWriter
 
@@ -231,7 +231,8 @@ class OpenSetPanopticEvaluator(DatasetEvaluator):
         total = self._accumulator()
         for a in accs:
             total += a
-        report = total.report(Bootstrap(self.bootstrap, self.bootstrap_seed, self.ci) if self.bootstrap else None)
+        boot = Bootstrap(self.bootstrap, self.bootstrap_seed, self.ci) if self.bootstrap else None
+        report = interval_report(total, boot)
         pct = report["percent"]
         res: dict[str, float] = {}
         for flat, key in _RESULT_KEYS.items():

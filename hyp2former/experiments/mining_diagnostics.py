@@ -37,7 +37,7 @@ import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
 from hyp2former_eval.files import read_id_png
-from hyp2former_eval.report import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
+from hyp2former_eval.open_set import OpenSetAccumulator, OpenSetSpec, auroc, mask_overlaps
 
 from ..evaluation.export import contiguous_to_dataset
 from ..evaluation.open_set_panoptic import spec_from_metadata

@@ -72,7 +72,7 @@ def _main(args: argparse.Namespace) -> int:
     from detectron2.data import DatasetCatalog
     from detectron2.utils.logger import setup_logger
 
-    from hyp2former_eval.page_cli import summary_line
+    from hyp2former_eval.page.cli import summary_line
     from hyp2former_eval.user_errors import CommandError
 
     from .. import jsonio, model_zoo

@@ -9,7 +9,7 @@ from pathlib import Path
 import torch
 from detectron2.data import DatasetCatalog, MetadataCatalog
 
-from hyp2former_eval.files import evaluate_files
+from hyp2former_eval.score import evaluate_files
 
 from ..evaluation.export import write_predictions
 from ..model_zoo.regression import open_world_gt

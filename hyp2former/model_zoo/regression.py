@@ -47,7 +47,7 @@ def regression_reports(name: str, work: str | Path, full: bool = False) -> dict[
     from detectron2.data import MetadataCatalog
     from detectron2.modeling import build_model
 
-    from hyp2former_eval.files import evaluate_files
+    from hyp2former_eval.score import evaluate_files
 
     from ..evaluation.export import write_predictions
 

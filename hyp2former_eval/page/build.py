@@ -1,11 +1,11 @@
 """A static results page comparing one or two runs image by image (``tools/results_page.py``,
 ``python -m hyp2former_eval ... --page DIR``).
 
-Writes ``OUT/index.html`` (opens from disk, no server; :mod:`.page_html`), ``OUT/pictures/``
-(per image the input, the ground truth and each run's overlay, :mod:`.page_draw`) and
+Writes ``OUT/index.html`` (opens from disk, no server; :mod:`.render`), ``OUT/pictures/``
+(per image the input, the ground truth and each run's overlay, :mod:`.draw`) and
 ``OUT/page.json`` (the same data for scripts): the run-level table with intervals at the top,
 then a row per image with its known and unknown PQ in each run and their paired difference
-(:mod:`.page_data`), sortable and filterable (held-out class, false unknowns, claimed unknowns,
+(:mod:`.data`), sortable and filterable (held-out class, false unknowns, claimed unknowns,
 runs that differ, image name).
 """
 
@@ -20,13 +20,14 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import jsonio
-from .bootstrap import Bootstrap
-from .files import PanopticFilesError, load_json, read_annotations, score_files
-from .page_data import page_rows, run_table
-from .page_draw import PICTURE_SIZE, D2Drawer, ImagePictures, Palette, draw_pictures, resolve_drawer
-from .page_html import render_page
-from .report import OpenSetAccumulator
+from .. import jsonio
+from ..bootstrap import Bootstrap
+from ..files import PanopticFilesError, load_json, read_annotations
+from ..open_set import OpenSetAccumulator
+from ..score import score_files
+from .data import page_rows, run_table
+from .draw import PICTURE_SIZE, D2Drawer, ImagePictures, Palette, draw_pictures, resolve_drawer
+from .render import render_page
 
 __all__ = ["Run", "build_page"]
 
@@ -104,7 +105,7 @@ def build_page(gt_json: str, gt_folder: str, runs: Sequence[Run], output: str, i
         bootstrap, seed, ci: resamples of the run-level intervals (0: none).
         size: each picture's longer side, pixels (default: the size the page shows).
         page_size: rows per page of the table.
-        drawer: ``opencv`` / ``detectron2`` / ``auto`` (:func:`~.page_draw.resolve_drawer`).
+        drawer: ``opencv`` / ``detectron2`` / ``auto`` (:func:`~.draw.resolve_drawer`).
         workers: processes for scoring and drawing (default: all cores).
         scored: accumulators already made for some runs, by name (the evaluator's own run).
         subset: score only the GT images that have a prediction (every run must then predict the

@@ -15,11 +15,11 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from . import jsonio
+from .. import jsonio
 
 __all__ = ["ASSETS", "render_page"]
 
-ASSETS = Path(__file__).with_name("page_assets")  # page.css and page.js, inlined into every page
+ASSETS = Path(__file__).with_name("assets")  # page.css and page.js, inlined into every page
 
 _TEMPLATE = r"""<!doctype html>
 <html lang="en">
@@ -57,7 +57,7 @@ __JS__</script>
 
 
 def render_page(data: dict) -> str:
-    """The page's HTML for ``data`` (:func:`hyp2former_eval.page.page_data`'s): ``title``,
+    """The page's HTML for ``data`` (:func:`.data.page_rows` and :func:`.data.run_table`'s): ``title``,
     ``about``, ``runs`` (names), ``table``, ``rows`` (each with ``pictures``), ``classes``,
     ``has_input``, ``pictures_dir`` and ``page_size``; a row's ``size`` is its pictures' ``[h, w]``."""
     blob = jsonio.dumps(data, sort_keys=True).replace("</", "<\\/")

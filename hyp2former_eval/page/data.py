@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from .bootstrap import Bootstrap, ImageStats
-from .report import FALSE_UNKNOWN_PLACES, OpenSetAccumulator
-from .table import ALL_TOTALS
+from ..bootstrap import Bootstrap, ImageStats, interval_report
+from ..open_set import FALSE_UNKNOWN_PLACES, OpenSetAccumulator
+from ..table import ALL_TOTALS
 
 __all__ = ["TABLE_KEYS", "image_pq", "page_rows", "run_table"]
 
@@ -92,7 +92,7 @@ def run_table(accs: Sequence[OpenSetAccumulator], names: Sequence[str], bootstra
     "intervals": {key: [low, high]}, "recall": {class: [matched, total]}, "false_unknowns",
     "claimed": [n, total]}], "paired": {key: {"difference", "low", "high", "sign_changes"}} or
     None, "bootstrap": {...} or None}`` (percent; paired: the second prediction set − the first, same resamples)."""
-    reports = [a.report(bootstrap, anomaly=False) for a in accs]
+    reports = [interval_report(a, bootstrap, anomaly=False) for a in accs]
     keys = {k: v for k, v in TABLE_KEYS.items() if k in reports[0]["percent"]}
     if accs[0].spec.unknown is None or not sum(reports[0]["images_with_unknowns_of_kind"].values()):
         keys = {k: v for k, v in keys.items() if not k.endswith(("_within", "_outside"))}

@@ -1,4 +1,4 @@
-// The results page's script (hyp2former_eval.page_html inlines it): renders the rows of the
+// The results page's script (hyp2former_eval.page.render inlines it): renders the rows of the
 // inline data a page at a time, sorts and filters them, keeps the view in the address's fragment.
 "use strict";
 const D = JSON.parse(document.getElementById("data").textContent);

@@ -17,9 +17,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .drawing import UNKNOWN_BGR, category_color, draw_segments, label, outline
-from .files import read_id_png
-from .ground_truth import PanopticFilesError
+from ..drawing import UNKNOWN_BGR, category_color, draw_segments, label, outline
+from ..files import read_id_png
+from ..ground_truth import PanopticFilesError
 
 __all__ = ["CLAIMED_BGR", "DRAWERS", "FALSE_UNKNOWN_BGR", "PICTURE_SIZE", "UNKNOWN_BGR", "ImagePictures", "Palette",
            "draw_pictures", "resolve_drawer"]
@@ -28,7 +28,7 @@ DRAWERS = ("auto", "detectron2", "opencv")
 FALSE_UNKNOWN_BGR = (0, 230, 255)  # yellow
 CLAIMED_BGR = (255, 0, 255)  # magenta
 JPEG_QUALITY = 70  # make demo's page (300 images x 4 pictures at 256 px): 13 MB; at 88, 22 MB
-# The pictures' longer side: the page shows them at most this wide (page_assets/page.css, `#rows img`).
+# The pictures' longer side: the page shows them at most this wide (assets/page.css, `#rows img`).
 PICTURE_SIZE = 256
 
 

@@ -1,8 +1,10 @@
 """Open-set panoptic quality from segment maps alone: no model, no catalog, no torch.
 
 :class:`OpenSetAccumulator` takes one image at a time (GT and predicted segment-id maps with
-their ``segments_info``, dataset category ids) and builds one report. Its totals, named once
-here and in the README:
+their ``segments_info``, dataset category ids), keeps every image's sums and builds the report of
+the point values; the intervals drawn from those sums are :mod:`.bootstrap`'s
+(:func:`~.bootstrap.interval_report`), the gates :mod:`.gates`'. Its totals, named once here and
+in the README:
 
 ======================  =====================================  ==============================
 report total            classes averaged                       panopticapi ``pq_compute``
@@ -44,8 +46,8 @@ from .ground_truth import check_ground_truth
 from .pq import VOID, PQStat, match_image, overlaps
 from .table import ALL_TOTALS
 
-__all__ = ["FLAT_NAMES", "KINDS", "TOTALS", "OpenSetAccumulator", "OpenSetSpec", "auroc", "check_gates",
-           "compare_reports", "mask_overlaps"]
+__all__ = ["FALSE_UNKNOWN_PLACES", "FLAT_NAMES", "KINDS", "TOTALS", "OpenSetAccumulator", "OpenSetSpec", "auroc",
+           "mask_overlaps"]
 
 TOTALS = {t.name: t.suffix for t in ALL_TOTALS}  # report total -> flat suffix
 FLAT_NAMES = tuple(f"{m}_{s}" for s in TOTALS.values() for m in ("PQ", "SQ", "RQ"))
@@ -275,10 +277,10 @@ class OpenSetAccumulator:
                 groups[f"unknown_{k}"] = (self.kind_stat[k], unk)
         return groups
 
-    def report(self, bootstrap=None, anomaly: bool = True) -> dict:
-        """The report (a JSON-able dict); see the module docstring for the names. With a
-        :class:`~.bootstrap.Bootstrap`, its ``intervals`` too, drawn from this accumulator's
-        per-image sums. ``anomaly``: with the anomaly metrics' block (:meth:`anomaly_block`)."""
+    def report(self, anomaly: bool = True) -> dict:
+        """The report of the point values (a JSON-able dict); see the module docstring for the
+        names. ``anomaly``: with the anomaly metrics' block (:meth:`anomaly_block`). Intervals:
+        :func:`~.bootstrap.interval_report`."""
         spec = self.spec
         fraction: dict[str, float] = {}
         totals: dict[str, dict] = {}
@@ -313,21 +315,16 @@ class OpenSetAccumulator:
                                  if spec.unknown is not None else {}),
             "images_with_unknowns_of_kind": dict(self.kind_seen),
             "per_image": self.per_image_block(),
-        } | ({"intervals": bootstrap.intervals(self)} if bootstrap is not None else {}) | (
-            self.anomaly_block(bootstrap) if anomaly else {})
+        } | (self.anomaly_block() if anomaly else {})
 
-    def anomaly_block(self, bootstrap) -> dict:
-        """``{"anomaly": {"rules", "values", "intervals"}}`` on a split with ground-truth unknowns
-        (``{}`` otherwise): the anomaly metrics (percent), their intervals from the bootstrap's
-        resamples of this split (the PQ intervals' draws: paired with them)."""
+    def anomaly_block(self) -> dict:
+        """``{"anomaly": {"rules", "values"}}`` on a split with ground-truth unknowns (``{}``
+        otherwise): the anomaly metrics (percent)."""
         if self.anomaly is None or not self.claimed[1]:
             return {}
         a = self.anomaly
-        block: dict = {"rules": {"name": a.rules.name, "min_pred": a.rules.min_pred, "min_gt": a.rules.min_gt},
-                       "values": a.report()}
-        if bootstrap is not None:
-            block["intervals"] = a.intervals(bootstrap.weights(tuple(a.image_ids)), bootstrap.ci)
-        return {"anomaly": block}
+        return {"anomaly": {"rules": {"name": a.rules.name, "min_pred": a.rules.min_pred, "min_gt": a.rules.min_gt},
+                            "values": a.report()}}
 
     def per_image_block(self) -> dict:
         """Every image's PQ sums, for confidence intervals (:mod:`.bootstrap`): ``image_ids``,
@@ -398,28 +395,3 @@ def auroc(scores: Sequence[float], labels: Sequence[bool]) -> float:
         i = j + 1
     u = ranks[y].sum() - n_pos * (n_pos + 1) / 2
     return float(u / (n_pos * n_neg))
-
-
-def check_gates(percent: dict[str, float], gates: dict[str, float]) -> list[str]:
-    """Failed ``--min`` gates: ``"KEY = value < min"`` (or ``"KEY missing"``) for each."""
-    failed = []
-    for key, minimum in gates.items():
-        if key not in percent:
-            failed.append(f"{key} missing from the report (known: {', '.join(sorted(percent))})")
-        elif not percent[key] >= minimum:
-            failed.append(f"{key} = {percent[key]:.3f} < {minimum:g}")
-    return failed
-
-
-def compare_reports(current: dict[str, float], stored: dict[str, float], tolerance: float,
-                    keys: Iterable[str] | None = None) -> list[str]:
-    """Regressions of ``current`` against ``stored`` (percent metrics): every key of ``keys``
-    (default: the PQ totals both have) that dropped by more than ``tolerance`` points."""
-    keys = list(keys) if keys is not None else [k for k in stored if k.startswith("PQ_") and k in current]
-    failed = []
-    for k in keys:
-        if k not in current or k not in stored:
-            failed.append(f"{k} missing from {'the report' if k not in current else 'the stored report'}")
-        elif current[k] < stored[k] - tolerance:
-            failed.append(f"{k} = {current[k]:.3f} dropped below stored {stored[k]:.3f} - {tolerance:g}")
-    return failed

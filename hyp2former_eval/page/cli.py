@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import argparse
 
-from .command import command_parser, run_command
-from .page import Run, build_page
-from .page_draw import DRAWERS, PICTURE_SIZE
+from ..command import command_parser, run_command
+from .build import Run, build_page
+from .draw import DRAWERS, PICTURE_SIZE
 
 __all__ = ["add_page_options", "main", "parser", "run", "summary_line"]
 
