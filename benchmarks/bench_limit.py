@@ -3,8 +3,8 @@
 multiply-adds per stage, each stage's time and efficiency, and the forward's time ÷ its floor.
 
     python benchmarks/bench_limit.py [--reps 3] [--matmul 4096] [--precision float32 bfloat16]
-        [--models r50_512x1024 r50_1024x2048 zoo_128] [--compile] [--profile] [--slow-bfloat16]
-        [--json PATH]
+        [--models r50_512x1024 r50_1024x2048 zoo_128] [--compile] [--rewrites fold channels_last ...]
+        [--profile] [--slow-bfloat16] [--json PATH]
 
 * **Machine**: the median rate of an ``N × N`` matrix product (``--matmul``, 4096) with torch's
   default kernels and threads, in multiply-adds per second, for each ``--precision`` (a precision
@@ -25,6 +25,13 @@ multiply-adds per stage, each stage's time and efficiency, and the forward's tim
   route; the first call's time, a cold compile into an empty inductor cache unless
   ``TORCHINDUCTOR_CACHE_DIR`` is set, printed apart); ``--profile``: each float32
   stage's operators by their own CPU time, where the gap to the floor goes.
+* ``--rewrites``: float32 again with each inference rewrite of the eager model, alone and
+  combined with ``+``, in the same process: ``fold`` (``MODEL.FOLD_NORMS``: the backbone's batch
+  norms folded into its convolutions, :mod:`hyp2former.modeling.inference_copy`) and
+  ``channels_last`` (the backbone's weights and input in channels-last memory format, which
+  oneDNN's convolutions may prefer); float32 and the rewrites take turns within every repetition
+  (a drift of the machine's speed reaches them alike), and each variant's largest difference of
+  the backbone's outputs from float32's is printed beside its times.
 
 A bfloat16 matrix product far slower than float32's (a CPU without bfloat16 units, AVX2 only)
 skips the R50 models' bfloat16 timing and says so; ``--slow-bfloat16`` times them anyway, one
@@ -50,6 +57,7 @@ if "--compile" in sys.argv and "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
 from benchmarks_common import help_first
 
 MODELS = {"r50_512x1024": (512, 1024), "r50_1024x2048": (1024, 2048), "zoo_128": (128, 128)}
+REWRITES = ("fold", "channels_last", "fold+channels_last")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -61,6 +69,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
     ap.add_argument("--compile", action="store_true",
                     help="also float32 with each stage through torch.compile (MODEL.COMPILE's route), compile time")
+    ap.add_argument("--rewrites", nargs="+", default=[], choices=REWRITES,
+                    help="also float32 with each inference rewrite (module docstring), e.g. fold channels_last "
+                         "fold+channels_last")
     ap.add_argument("--profile", action="store_true", help="also each float32 stage's top operators by CPU time")
     ap.add_argument("--slow-bfloat16", action="store_true",
                     help="time the R50 stages in bfloat16 even where its products take a slow path (one call "
@@ -234,6 +245,34 @@ def time_stages(model: nn.Module, inputs: dict[str, tuple], reps: int, dtype: to
     return out
 
 
+def time_interleaved(variants: dict[str, tuple[nn.Module, dict[str, tuple]]], reps: int) -> dict[str, dict]:
+    """Best-of-``reps`` float32 seconds of each stage of each variant (``name -> (model, stage
+    inputs)``), the variants taking turns within every repetition after one warm-up call each, so
+    that a drift of the machine's speed reaches them all alike."""
+    calls = {}
+    for name, (model, inputs) in variants.items():
+        for stage in STAGES:
+            if stage == "hyperbolic":
+                if model.hyperbolic is not None:
+                    calls[name, stage] = lambda m=model, i=inputs: m.hyperbolic(dict(i["hyperbolic"]))
+            else:
+                calls[name, stage] = lambda mod=_Stage(model, stage), a=inputs[stage]: mod(*a)
+    best: dict[tuple[str, str], float] = {}
+    with torch.inference_mode():
+        for stage in STAGES:
+            for rep in range(reps + 1):  # repetition 0: the warm-up
+                for name in variants:
+                    fn = calls.get((name, stage))
+                    if fn is None:
+                        best[name, stage] = 0.0
+                        continue
+                    t0 = time.perf_counter()
+                    fn()
+                    if rep:
+                        best[name, stage] = min(best.get((name, stage), float("inf")), time.perf_counter() - t0)
+    return {name: {stage: best[name, stage] for stage in STAGES} for name in variants}
+
+
 def profile_stages(model: nn.Module, inputs: dict[str, tuple], top: int = 6) -> dict[str, list]:
     """Each float32 stage's ``top`` operators by their own CPU time (torch.profiler, one call after
     a warm-up): ``{stage: [[op, seconds, share of the stage], ...]}``."""
@@ -250,6 +289,30 @@ def profile_stages(model: nn.Module, inputs: dict[str, tuple], top: int = 6) -> 
         total = sum(e.self_cpu_time_total for e in events) or 1
         out[stage] = [[e.key, e.self_cpu_time_total / 1e6, e.self_cpu_time_total / total] for e in events[:top]]
     return out
+
+
+def rewritten(model: nn.Module, inputs: dict[str, tuple], rewrite: str) -> tuple[nn.Module, dict[str, tuple], float]:
+    """A copy of ``model`` with ``rewrite``'s parts (``fold``, ``channels_last``, joined by ``+``)
+    applied to its backbone, the stage inputs it takes, and the largest difference of its
+    backbone's outputs from ``model``'s (float32), relative to each feature map's largest value."""
+    import copy
+
+    from hyp2former.modeling.inference_copy import fold_batchnorm
+
+    out = copy.copy(model)  # the other stages' modules shared; the backbone replaced below
+    backbone = model.backbone
+    x = inputs["backbone"][0]
+    for part in rewrite.split("+"):
+        if part == "fold":
+            backbone, _ = fold_batchnorm(backbone)
+        elif part == "channels_last":
+            backbone = copy.deepcopy(backbone).to(memory_format=torch.channels_last)
+            x = x.contiguous(memory_format=torch.channels_last)
+    out.__dict__["_modules"] = dict(model._modules, backbone=backbone)
+    with torch.inference_mode():
+        want, got = model.backbone(inputs["backbone"][0]), backbone(x)
+    diff = max(float((want[k] - got[k]).abs().max() / want[k].abs().max().clamp_min(1e-12)) for k in want)
+    return out, {**inputs, "backbone": (x,)}, diff
 
 
 def _against_rate(t: dict[str, float], macs: dict[str, float], rate: float) -> dict:
@@ -282,8 +345,19 @@ def main() -> int:
         total = sum(macs.values())
         res = {"macs_g": macs, "total_macs_g": total, "precision": {}}
         variants = list(args.precision) + (["float32+compile"] if args.compile else [])
+        turns: dict[str, dict] = {}
+        if args.rewrites:  # float32 and each rewrite, timed in turns (time_interleaved)
+            others = {f"float32+{r}": rewritten(model, inputs, r) for r in args.rewrites}
+            turns = time_interleaved({"float32": (model, inputs), **{k: v[:2] for k, v in others.items()}},
+                                     args.reps)
+            variants += list(others)
         for p in variants:
             compile_s: dict[str, float] = {}
+            if p in turns:
+                res["precision"][p] = _against_rate(turns[p], macs, rates["float32"])
+                if p != "float32":
+                    res["precision"][p]["max_rel_diff_backbone"] = others[p][2]
+                continue
             if p == "float32+compile":
                 t = time_stages(model, inputs, args.reps, torch.float32, compiled=True, compile_s=compile_s)
                 res["precision"][p] = _against_rate(t, macs, rates["float32"]) | {"compile_s": compile_s}
@@ -304,14 +378,17 @@ def main() -> int:
         results[name] = res
         print(f"\n{name} ({h}×{w}): {total:.1f} G multiply-adds "
               + " / ".join(f"{s} {macs[s]:.1f}" for s in STAGES), flush=True)
-        print(f"{'variant':16s} {'stage':20s} {'G MACs':>8s} {'seconds':>8s} {'efficiency':>10s}")
+        print(f"{'variant':26s} {'stage':20s} {'G MACs':>8s} {'seconds':>8s} {'efficiency':>10s}")
         for p, r in res["precision"].items():
             for s in STAGES:
                 e = r["efficiency"][s]
-                print(f"{p:16s} {s:20s} {macs[s]:8.2f} {r['seconds'][s]:8.3f} "
+                print(f"{p:26s} {s:20s} {macs[s]:8.2f} {r['seconds'][s]:8.3f} "
                       f"{'' if e is None else f'{100 * e:9.1f}%'}")
-            print(f"{p:16s} {'forward':20s} {total:8.2f} {r['total_s']:8.3f}   floor {r['floor_s']:.3f} s, "
+            print(f"{p:26s} {'forward':20s} {total:8.2f} {r['total_s']:8.3f}   floor {r['floor_s']:.3f} s, "
                   f"{r['x_floor']:.2f}× floor")
+            if "max_rel_diff_backbone" in r:
+                print(f"{'':26s} backbone outputs against float32's: largest difference "
+                      f"{r['max_rel_diff_backbone']:.1e} of the largest value")
             if r.get("compile_s"):
                 print(f"{'':16s} compile (first call) s: "
                       + ", ".join(f"{k} {v:.1f}" for k, v in r["compile_s"].items()))

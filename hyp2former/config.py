@@ -64,6 +64,12 @@ def add_hyp2former_config(cfg: CN) -> CN:
     d(cfg.MODEL, "COMPILE", False, "inference: torch.compile the backbone and the head (pixel decoder + decoder) on "
       "first use (CPU inductor: minutes to compile, again for each new input size until torch turns to dynamic "
       "shapes; outputs equal to eager within float round-off; docs/BENCHMARKS.md says when it pays)")
+    d(cfg.MODEL, "FOLD_NORMS", False, "inference: run a copy of the backbone with its batch norms (frozen, or BN's "
+      "running statistics) folded into the convolutions before them (one pass over each activation less; outputs "
+      "equal within float round-off; the weights, state dict and training untouched; docs/BENCHMARKS.md: the gain)")
+    d(cfg.MODEL, "CHANNELS_LAST", False, "inference: run a copy of the backbone (the same as FOLD_NORMS') in "
+      "channels-last memory format, its outputs made contiguous for the pixel decoder (outputs equal within float "
+      "round-off; docs/BENCHMARKS.md: the gain)")
 
     # ---------------------------------------------------------------- INPUT
     inp = cfg.INPUT

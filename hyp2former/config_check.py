@@ -90,6 +90,8 @@ RULES: dict[str, Rule] = {
     "TEST.PREDICTIONS_DIR": _str(),
     "MODEL.PRECISION": _choice("float32", "bfloat16"),
     "MODEL.COMPILE": _bool(),
+    "MODEL.FOLD_NORMS": _bool(),
+    "MODEL.CHANNELS_LAST": _bool(),
     "INPUT.AUGMENTATION": _choice("lsj", "multiscale_crop"),
     "INPUT.IMAGE_SIZE": _int(1),
     "INPUT.MIN_SCALE": _num(0.0, lo_open=True),

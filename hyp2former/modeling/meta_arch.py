@@ -18,6 +18,7 @@ from ..config_check import ConfigValueError, check_num_classes, validate_config
 from ..data.core.catalog_check import require_metadata
 from ..hyperbolic import HyperbolicBranch, build_hyperbolic_branch
 from .criterion import SetCriterion
+from .inference_copy import InferenceCopy
 from .matcher import HungarianMatcher
 from .postprocess import PostProcessor
 
@@ -101,6 +102,11 @@ class Hyp2Former(nn.Module):
             training is left to ``SOLVER.AMP``.
         compile_network: at inference, ``torch.compile`` the backbone and the head on first use
             (the modules themselves and their state dicts are unchanged).
+        fold_norms: at inference, run a copy of the backbone whose batch norms are folded
+            into the convolutions before them (:mod:`.inference_copy`; rebuilt when the weights
+            change).
+        channels_last: at inference, run a copy of the backbone in channels-last memory format
+            (the same copy; its outputs contiguous again).
     """
 
     @configurable
@@ -119,14 +125,18 @@ class Hyp2Former(nn.Module):
         hyperbolic: HyperbolicBranch | None = None,
         precision: str = "float32",
         compile_network: bool = False,
+        fold_norms: bool = False,
+        channels_last: bool = False,
     ) -> None:
         super().__init__()
         if precision not in PRECISIONS:
             raise ValueError(f"precision {precision!r}: one of {', '.join(PRECISIONS)}")
         self.precision = precision
         self.compile_network = compile_network
-        # the compiled forwards, kept outside the module tree (state_dict keys stay the modules')
+        # the compiled forwards and the backbone's inference copy, kept outside the module tree
+        # (state_dict keys stay the modules')
         self.__dict__["_compiled"] = None
+        self.__dict__["_inference_backbone"] = InferenceCopy(fold_norms, channels_last)
         self.backbone = backbone
         self.sem_seg_head = sem_seg_head
         self.criterion = criterion
@@ -190,6 +200,8 @@ class Hyp2Former(nn.Module):
             "deep_supervision": mf.DEEP_SUPERVISION,
             "precision": cfg.MODEL.PRECISION,
             "compile_network": cfg.MODEL.COMPILE,
+            "fold_norms": cfg.MODEL.FOLD_NORMS,
+            "channels_last": cfg.MODEL.CHANNELS_LAST,
         }
 
     @property
@@ -253,10 +265,12 @@ class Hyp2Former(nn.Module):
         ``pred_masks [B, Q, h, w]``, ``aux_outputs``, and with the hyperbolic branch ``hyp_embed
         [B, Q, D]`` and ``hyp_proxies [P, D]``)."""
         backbone, head = self.backbone, self.sem_seg_head
+        if not self.training:
+            backbone = self._inference_backbone.get(backbone)
         if self.compile_network and not self.training:
-            if self._compiled is None:
-                self.__dict__["_compiled"] = (torch.compile(backbone), torch.compile(head))
-            backbone, head = self._compiled
+            if self._compiled is None or self._compiled[2] is not backbone:  # a new folded copy: compiled again
+                self.__dict__["_compiled"] = (torch.compile(backbone), torch.compile(head), backbone)
+            backbone, head, _ = self._compiled
         outputs = run_network(backbone, head, images.tensor, "float32" if self.training else self.precision)
         return outputs if self.hyperbolic is None else self.hyperbolic(outputs)
 

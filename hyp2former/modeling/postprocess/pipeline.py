@@ -14,8 +14,9 @@ time them one by one):
 4. :meth:`PostProcessor.panoptic` — the mask competition and merge at output resolution
    (:mod:`.merge`, :mod:`.competition`).
 5. :meth:`PostProcessor.forward` — per image, the panoptic output and, when on, the semantic and
-   instance outputs (:mod:`.outputs`), the query-proxy distances, the mining diagnostics and the
-   anomaly map (:mod:`.anomaly`).
+   instance outputs (:mod:`.outputs`) of the queries that won a segment;
+6. the after-pass (:func:`~.after.optional_outputs`), once the panoptic result is decided: the
+   anomaly map (:mod:`.anomaly`), the query-proxy distances and the mining candidates.
 
 :meth:`PostProcessor.dense` is the same computation at fixed shapes for one image (the exported
 post-processing graph). Nothing here calls back into the meta-architecture: the network's
@@ -28,7 +29,8 @@ import torch
 from detectron2.config import configurable
 from torch import Tensor, nn
 
-from .anomaly import ANOMALY_MAPS, DENSE_MAPS, NEEDS_UNKNOWNS, dense_map, segment_map
+from .after import optional_outputs
+from .anomaly import ANOMALY_MAPS, DENSE_MAPS, NEEDS_UNKNOWNS, dense_map
 from .cap import cap_unknowns
 from .hooks import HierarchyMining
 from .masks import ROUTES, ImageMasks
@@ -197,7 +199,8 @@ class PostProcessor(nn.Module):
             Per image a dict with ``panoptic_seg`` ``(Tensor[H, W] int32, segments_info)`` and,
             when on, ``sem_seg`` ``[K(+2), H, W]``, ``instances``, ``proxy_distances [Q, P]``
             (``segments_info``'s ``query`` indexes it) and ``mining_candidates``
-            (:meth:`candidates`). Masks are upsampled for all queries only when the semantic or
+            (:func:`~.after.mining_candidates`), the optional ones from the after-pass
+            (:func:`~.after.optional_outputs`). Masks are upsampled for all queries only when the semantic or
             instance output is on; the panoptic output alone upsamples the competing queries.
         """
         known, unknown = self.select(pred_logits, pred_masks, distances)
@@ -210,44 +213,26 @@ class PostProcessor(nn.Module):
             known_b = known.image(b)
             unknown_b = None if unknown is None else unknown.image(b)
             res: dict = {}
-            if self.anomaly_map_kind in DENSE_MAPS:
-                res["anomaly_map"] = dense_map(self.anomaly_map_kind, pred_logits[b], pred_masks[b], unknown_b,
-                                               masks.padded_hw, masks.image_hw, masks.out_hw)
+            panoptic = winners = None
             if self.panoptic_on:
-                res["panoptic_seg"] = self.panoptic(masks, known_b, unknown_b)
-                if self.anomaly_map_kind == "segment":
-                    res["anomaly_map"] = segment_map(masks, unknown_b, res["panoptic_seg"])
+                panoptic = res["panoptic_seg"] = self.panoptic(masks, known_b, unknown_b)
                 if unknown_b is not None:
                     # Semantic and instance outputs show the unknown queries that won a segment.
-                    segs = torch.tensor([s["query"] for s in res["panoptic_seg"][1]], dtype=torch.long,
+                    segs = torch.tensor([s["query"] for s in panoptic[1]], dtype=torch.long,
                                         device=unknown_b.keep.device)
-                    unknown_b = unknown_b.only(segs[unknown_b.keep[segs]])
+                    winners = unknown_b.only(segs[unknown_b.keep[segs]])
+            shown = unknown_b if winners is None else winners
             if self.semantic_on:
-                res["sem_seg"] = semantic_output(pred_logits[b], masks.full, unknown_b)
+                res["sem_seg"] = semantic_output(pred_logits[b], masks.full, shown)
             if self.instance_on:
                 res["instances"] = instance_output(pred_logits[b], masks.full, self.is_thing,
-                                                   self.test_topk_per_image, unknown_b)
-            if distances is not None:
-                res["proxy_distances"] = distances[b]  # [Q, P]; segments_info's "query" indexes it
-            if self.mining_diagnostics:
-                res["mining_candidates"] = self.candidates(masks, known_b, None if distances is None else distances[b])
+                                                   self.test_topk_per_image, shown)
+            res.update(optional_outputs(
+                anomaly_map=self.anomaly_map_kind, candidates=self.mining_diagnostics, scorer=self.diagnostics_scorer,
+                mask_cls=pred_logits[b], mask_logits=pred_masks[b], masks=masks, known=known_b, unknown=unknown_b,
+                panoptic=panoptic, distances=None if distances is None else distances[b]))
             results.append(res)
         return results
-
-    def candidates(self, masks: ImageMasks, known: QuerySelection, distances: Tensor | None) -> dict:
-        """The queries not kept as known (every mining mode's candidates) of one image:
-        ``queries [N]``, binary ``masks [N, H, W]`` (output resolution), ``s [N]`` and
-        ``consistent [N]`` from the diagnostics scorer (``None`` without one)."""
-        q = (~known.keep).nonzero().squeeze(1)
-        if q.numel():
-            binary = masks.at_output(q) > 0
-        else:
-            binary = torch.zeros((0, 1, 1), dtype=torch.bool, device=masks.low.device)
-        s = consistent = None
-        if self.diagnostics_scorer is not None and distances is not None:
-            s_all, cons_all, _, _ = self.diagnostics_scorer.scores(distances)
-            s, consistent = s_all[q], cons_all[q]
-        return {"queries": q, "masks": binary, "s": s, "consistent": consistent}
 
     # -- the exported post-processing ----------------------------------------------------------
 
