@@ -78,9 +78,9 @@ sys.path[:0] = [str(REPO)]
 
 import hyp2former
 from benchmarks_common import register_coco133, write_json
-from hyp2former.modeling.postprocess import ClosedWorld
+from hyp2former.modeling.postprocess import ClosedWorld, competition, segment_cap
 
-PARTS = ("distances", "scores", "selection", "cap", "merge")
+PARTS = ("distances", "scores", "selection", "cap", "merge")  # merge: the competition and the merge
 OTHER_SCOPE = {"segments": "queries", "queries": "segments"}
 
 
@@ -103,6 +103,23 @@ def peak_rss(out: list[float]):
     start = _status("VmRSS")
     yield
     out.append((_status("VmHWM") - start) / 1024 if ok else math.nan)
+
+
+# ------------------------------------------------------------------ the other ways, forced
+@contextmanager
+def other_ways(cap_by_competition: bool = False, whole_masks: bool = False):
+    """The stages' other ways to the same answer, forced as the tests force them: the cap left to
+    the competition at output resolution on every candidate's mask (an unreachable size minimum
+    of the low-resolution route), and the competition on whole upsampled masks (not by bands)."""
+    saved = segment_cap.MIN_ELEMENTS, competition.plain_upsampling
+    if cap_by_competition:
+        segment_cap.MIN_ELEMENTS = math.inf
+    if whole_masks:
+        competition.plain_upsampling = lambda *a: False
+    try:
+        yield
+    finally:
+        segment_cap.MIN_ELEMENTS, competition.plain_upsampling = saved
 
 
 # ------------------------------------------------------------------ the parts, stage by stage
@@ -128,13 +145,13 @@ def staged(model, inputs: list[dict], images, outputs: dict) -> tuple[dict, list
     for b, (inp, size) in enumerate(zip(inputs, images.image_sizes)):
         masks = pp.image_masks(outputs["pred_masks"][b], padded, tuple(size),
                                (inp.get("height", size[0]), inp.get("width", size[1])))
-        known_b, unknown_b, competition = known.image(b), None if unknown is None else unknown.image(b), None
+        known_b, unknown_b = known.image(b), None if unknown is None else unknown.image(b)
         if unknown_b is not None and unknown_b.max_segments is not None:
             t0 = time.perf_counter()
-            unknown_b, competition = pp.cap(masks, known_b, unknown_b)
+            unknown_b = pp.cap(masks, known_b, unknown_b)
             t["cap"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        results.append(pp.merge(masks, known_b, unknown_b, competition))
+        results.append(pp.merge(pp.compete(masks, known_b, unknown_b)[0]))
         t["merge"] += time.perf_counter() - t0
     return t, results
 
@@ -241,15 +258,15 @@ def measure(case: str, queries: int, hw: tuple[int, int], reps: int) -> dict:
                     ("post_other_scope", hier, False, OTHER_SCOPE[scope]), ("post_hierarchy_full", hier, True, scope)):
                 pp.mining.hook = hook
                 hier.top_k_scope = this_scope
-                pp.low_resolution_cap = not full  # full: the cap on every candidate's full-resolution mask
-                t0 = time.perf_counter()
-                if name in mem:
-                    with peak_rss(mem[name]):
+                with other_ways(cap_by_competition=full):  # full: the cap on every candidate's full-resolution mask
+                    t0 = time.perf_counter()
+                    if name in mem:
+                        with peak_rss(mem[name]):
+                            model.inference([image], images, outputs)
+                    else:
                         model.inference([image], images, outputs)
-                else:
-                    model.inference([image], images, outputs)
-                t[name] = time.perf_counter() - t0
-            pp.mining.hook, hier.top_k_scope, pp.low_resolution_cap = hier, scope, True
+                    t[name] = time.perf_counter() - t0
+            pp.mining.hook, hier.top_k_scope = hier, scope
             parts, _ = staged(model, [image], images, outputs)  # the shipped route's parts
             t.update(parts)
             if i > 0:

@@ -18,10 +18,9 @@
    pipeline: selections, hook, cap, merge) of each variant, interleaved 5 times;
    ``ratio_parts = (forward + post_hierarchy) / (forward + post_closed)``, medians, for the
    config's ``MINING.TOP_K_SCOPE`` and K; beside it the other scope at the same K, the
-   ``segments`` cap decided on every candidate's full-resolution mask
-   (``PostProcessor.low_resolution_cap = False``), and the competition's other route
-   (``PostProcessor.competition_route whole``: whole masks upsampled at once; closed mode and the
-   config's scope): the same answers by other routes.
+   ``segments`` cap left to the competition on every candidate's full-resolution mask, and the
+   competition's other way (whole masks upsampled at once; closed mode and the config's scope):
+   the same answers by the stages' other ways, forced (``bench_cost_curves.other_ways``).
 """
 
 from __future__ import annotations
@@ -60,7 +59,7 @@ def parser() -> argparse.ArgumentParser:
 help_first(parser)  # --help answers here, before the heavy imports below
 
 import torch
-from bench_cost_curves import PARTS, staged
+from bench_cost_curves import PARTS, other_ways, staged
 from detectron2.modeling import build_model
 
 import hyp2former
@@ -153,10 +152,10 @@ def bench_e2e(name: str, reps: int) -> dict:
         # (interleaved, 5 each) on its outputs.
         images = model.preprocess([image])
         fwd = []
-        # name -> (hook, K scope, low-resolution cap, competition route)
-        variants = {"closed": (closed, scope, True, "bands"), "hierarchy": (hier, scope, True, "bands"),
-                    "other_scope": (hier, other, True, "bands"), "full_cap": (hier, "segments", False, "bands"),
-                    "closed_whole": (closed, scope, True, "whole"), "hierarchy_whole": (hier, scope, True, "whole")}
+        # name -> (hook, K scope, the cap left to the competition, the competition on whole masks)
+        variants = {"closed": (closed, scope, False, False), "hierarchy": (hier, scope, False, False),
+                    "other_scope": (hier, other, False, False), "full_cap": (hier, "segments", True, False),
+                    "closed_whole": (closed, scope, False, True), "hierarchy_whole": (hier, scope, False, True)}
         post: dict[str, list[float]] = {k: [] for k in variants}
         parts_closed: list[dict] = []
         parts_hier: list[dict] = []
@@ -166,20 +165,19 @@ def bench_e2e(name: str, reps: int) -> dict:
             if i >= 2:
                 fwd.append(time.perf_counter() - t0)
             for _ in range(5):
-                for variant, (hook, this_scope, lowres, route) in variants.items():
+                for variant, (hook, this_scope, by_competition, whole) in variants.items():
                     pp.mining.hook, hier.top_k_scope = hook, this_scope
-                    pp.low_resolution_cap, pp.competition_route = lowres, route
-                    t0 = time.perf_counter()
-                    model.inference([image], images, outputs)
-                    if i >= 2:
-                        post[variant].append(time.perf_counter() - t0)
-                pp.low_resolution_cap, pp.competition_route = True, "bands"
+                    with other_ways(cap_by_competition=by_competition, whole_masks=whole):
+                        t0 = time.perf_counter()
+                        model.inference([image], images, outputs)
+                        if i >= 2:
+                            post[variant].append(time.perf_counter() - t0)
                 for hook, store in ((closed, parts_closed), (hier, parts_hier)):  # the shipped route by stages
                     pp.mining.hook, hier.top_k_scope = hook, scope
                     t, _ = staged(model, [image], images, outputs)
                     if i >= 2:
                         store.append(t)
-        pp.mining.hook, hier.top_k_scope, pp.low_resolution_cap, pp.competition_route = hier, scope, True, "bands"
+        pp.mining.hook, hier.top_k_scope = hier, scope
     mc, mh = statistics.median(tc), statistics.median(th)
     f = statistics.median(fwd)
     ms = {k: statistics.median(v) for k, v in post.items()}

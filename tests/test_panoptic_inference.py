@@ -33,7 +33,10 @@ class _Merge:
         return self.pp.panoptic(ImageMasks.at_output_resolution(masks), self.pp.select_known(cls), extra)
 
     def cap_extra(self, masks, extra, known):
-        return self.pp.cap(ImageMasks.at_output_resolution(masks), known, extra)[0]
+        """The unknown selection that enters the competition, its cap applied (by the cap
+        stage or, on masks at output resolution, by the competition)."""
+        m = ImageMasks.at_output_resolution(masks)
+        return self.pp.compete(m, known, self.pp.cap(m, known, extra))[1]
 
 
 def _mask(h, w, box):
@@ -186,8 +189,15 @@ def test_masks_of_the_competing_queries_only():
     assert torch.equal(full[0], part[0]) and full[1] == part[1] and [s["query"] for s in part[1]] == [1, 3]
     extra = QuerySelection(torch.tensor([True, False, False, False]), torch.full((4,), K), torch.ones(4),
                            max_segments=1)
-    with pytest.raises(ValueError, match="cap"):  # the merge takes a selection whose cap is applied
-        inf.pp.merge(ImageMasks.at_output_resolution(masks), inf.select_known(cls), extra)
+    # a cap the cap stage leaves (masks at output resolution) is applied by the competition
+    m = ImageMasks.at_output_resolution(masks)
+    assert inf.pp.cap(m, inf.select_known(cls), extra) is extra
+    competition, entered = inf.pp.compete(m, inf.select_known(cls), extra)
+    assert entered.max_segments is None and int(entered.keep.sum()) <= 1
+    assert not bool((entered.keep & ~extra.keep).any())
+    pan, info = inf.pp.merge(competition)
+    ref = inf(cls, masks, extra)
+    assert torch.equal(pan, ref[0]) and info == ref[1]
 
 
 def test_bad_arguments():

@@ -1,5 +1,5 @@
-"""The post-processing pipeline: its routes to output resolution give one answer, its stages
-compose to its forward, and it stands alone (nothing in it reaches back into the model)."""
+"""The post-processing pipeline: the ways its stages choose inside themselves give one answer, its
+stages compose to its forward, and it stands alone (nothing in it reaches back into the model)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,10 @@ from hypothesis import strategies as st
 
 from conftest import REPO
 from hyp2former.modeling.postprocess import ImageMasks, PostProcessor, QuerySelection, segment_cap
+from hyp2former.modeling.postprocess import competition as comp
 from hyp2former.modeling.postprocess.anomaly import dense_map
-from hyp2former.modeling.postprocess.competition import _first_max, compete, compete_at_output
+from hyp2former.modeling.postprocess.competition import _first_max, compete, compete_at_output, compete_banded
+from hyp2former.modeling.postprocess.resize import masks_at_output, plain_upsampling
 
 K = 5  # classes 0-2 things, 3-4 stuff; no-object 5; unknown 6
 
@@ -31,23 +33,23 @@ def _blobs(g: torch.Generator, n: int, h: int, w: int) -> torch.Tensor:
 @given(seed=st.integers(0, 10_000), n=st.integers(1, 20), hb=st.integers(1, 6), wb=st.integers(1, 6),
        crop_h=st.integers(0, 40), crop_w=st.integers(0, 40), band=st.sampled_from([2**10, 2**14, 2**20]))
 def test_the_banded_competition_equals_the_whole_masks_bit_for_bit(seed, n, hb, wb, crop_h, crop_w, band):
-    import hyp2former.modeling.postprocess.competition as comp
-
     g = torch.Generator().manual_seed(seed)
     h, w = 8 * hb, 8 * wb
     low = torch.randn(n, h, w, generator=g) * 4 if seed % 3 == 0 else _blobs(g, n, h, w)
     scores = torch.rand(n, generator=g)
     padded = (4 * h, 4 * w)
     image = (max(padded[0] - crop_h, 1), max(padded[1] - crop_w, 1))
-    whole = compete_at_output(low, scores, 0.8, padded, image, image, banded=False)
+    assert plain_upsampling((h, w), padded, image, image)  # the stage takes the bands here
+    whole = compete(masks_at_output(low, padded, image, image).float(), scores, 0.8, overwrite=True)
     saved = comp.BAND_ELEMENTS
     comp.BAND_ELEMENTS = band  # a few rows per band, or the whole image in one
     try:
-        banded = compete_at_output(low, scores, 0.8, padded, image, image)
+        banded = compete_banded(low, scores, 0.8, image)
+        chosen = compete_at_output(low, scores, 0.8, padded, image, image)
     finally:
         comp.BAND_ELEMENTS = saved
-    for a, b in zip(whole, banded):
-        assert torch.equal(a, b)
+    for a, b, c in zip(whole, banded, chosen):
+        assert torch.equal(a, b) and torch.equal(a, c)
 
 
 def test_the_first_row_wins_a_tie_as_max_does():
@@ -64,23 +66,29 @@ def _selections(g: torch.Generator, q: int, capped: bool) -> tuple[torch.Tensor,
 
 
 @pytest.mark.parametrize("capped", [False, True])
-def test_every_route_of_the_cap_and_the_competition_gives_one_answer(monkeypatch, capped):
-    """Bands and whole masks, with the cap decided on the low-resolution masks' tiles (forced
-    from any size) or at output resolution: the same panoptic map and segments."""
-    monkeypatch.setattr(segment_cap, "MIN_ELEMENTS", 0)
-    monkeypatch.setattr(segment_cap, "FULL_PATH_SHARE", float("inf"))  # the cap's tiles never decline
+def test_every_way_of_the_cap_and_the_competition_gives_one_answer(monkeypatch, capped):
+    """The competition by bands and on whole masks, with the cap decided on the low-resolution
+    masks' tiles (forced from any size) or left to the competition at output resolution (forced
+    by an unreachable size minimum): the same panoptic map and segments."""
     g = torch.Generator().manual_seed(4)
     q, h, w = 14, 24, 40
     low = _blobs(g, q, h, w)
     logits, unknown = _selections(g, q, capped)
     pp = PostProcessor(num_classes=K, thing_ids=[0, 1, 2], object_mask_threshold=0.4, unknown_id=K + 1)
     known = pp.select_known(logits)
-    answers = []
-    for route in ("bands", "whole"):
+    answers, tiles_ran = [], []
+    real = segment_cap.surviving_queries
+    monkeypatch.setattr(segment_cap, "surviving_queries", lambda *a, **k: tiles_ran.append(1) or real(*a, **k))
+    for whole in (False, True):
         for low_resolution in (True, False):
-            pp.competition_route, pp.low_resolution_cap = route, low_resolution
-            m = pp.image_masks(low, (4 * h, 4 * w), (4 * h - 5, 4 * w - 3), (4 * h - 5, 4 * w - 3))
-            answers.append(pp.panoptic(m, known, unknown))
+            with monkeypatch.context() as m:
+                if whole:  # the competition's other way: every mask upsampled at once
+                    m.setattr(comp, "plain_upsampling", lambda *a: False)
+                m.setattr(segment_cap, "MIN_ELEMENTS", 0 if low_resolution else float("inf"))
+                m.setattr(segment_cap, "FULL_PATH_SHARE", float("inf"))  # the cap's tiles never decline
+                masks = pp.image_masks(low, (4 * h, 4 * w), (4 * h - 5, 4 * w - 3), (4 * h - 5, 4 * w - 3))
+                answers.append(pp.panoptic(masks, known, unknown))
+    assert len(tiles_ran) == (2 if capped else 0)  # the tiles decided the cap where forced, and only there
     full = F.interpolate(low[None], size=(4 * h, 4 * w), mode="bilinear", align_corners=False)[0][:, :-5, :-3]
     answers.append(pp.panoptic(ImageMasks.at_output_resolution(full.contiguous()), known, unknown))
     assert answers[0][1], "the case makes segments"
@@ -89,7 +97,8 @@ def test_every_route_of_the_cap_and_the_competition_gives_one_answer(monkeypatch
 
 
 def test_the_stages_compose_to_the_forward():
-    """select -> image_masks -> cap -> merge, called one by one, give forward's panoptic output."""
+    """select -> image_masks -> cap -> compete -> merge, called one by one, give forward's
+    panoptic output."""
     g = torch.Generator().manual_seed(2)
     b, q, h, w = 2, 10, 16, 16
     pred_masks = torch.stack([_blobs(g, q, h, w) for _ in range(b)])
@@ -100,15 +109,20 @@ def test_the_stages_compose_to_the_forward():
     assert unknown is None
     for i, size in enumerate([(64, 64), (60, 50)]):
         m = pp.image_masks(pred_masks[i], (64, 64), size, size)
-        pan, info = pp.merge(m, known.image(i), None)
+        competition, entered = pp.compete(m, known.image(i), pp.cap(m, known.image(i), None))
+        assert entered is None
+        pan, info = pp.merge(competition)
         assert torch.equal(pan, outs[i]["panoptic_seg"][0]) and info == outs[i]["panoptic_seg"][1]
 
 
-def test_bad_routes_are_refused():
-    with pytest.raises(ValueError, match="competition_route"):
-        PostProcessor(num_classes=K, thing_ids=[0], competition_route="auto")
-    with pytest.raises(ValueError, match="route"):
-        ImageMasks(torch.zeros(1, 4, 4), (16, 16), (16, 16), (16, 16), route="fast")
+def test_the_stages_choose_their_way_inside_no_route_argument_is_left():
+    """The competition and the cap choose by geometry and measured cost inside their stage:
+    neither the pipeline nor the image's masks take a route."""
+    for option in ({"competition_route": "bands"}, {"low_resolution_cap": True}):
+        with pytest.raises(TypeError):
+            PostProcessor(num_classes=K, thing_ids=[0], **option)
+    with pytest.raises(TypeError):
+        ImageMasks(torch.zeros(1, 4, 4), (16, 16), (16, 16), (16, 16), route="whole")
 
 
 def test_nothing_in_the_pipeline_imports_the_meta_architecture_or_the_package():

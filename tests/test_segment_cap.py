@@ -59,8 +59,11 @@ def test_low_resolution_cap_equals_the_full_competition(kind, seed, n, hb, wb, c
     low, scores = _case(kind, seed, n, h, w)
     hw = (max(4 * h - crop_h, 1), max(4 * w - crop_w, 1))
     ref = _full(low, scores, hw)
-    for share in (math.inf, 0.5):  # tiles always verified, and the default (full path when cheaper)
-        assert torch.equal(surviving_queries(low, scores, hw, THR, max_share=share), ref), (kind, share)
+    assert torch.equal(surviving_queries(low, scores, hw, THR, max_share=math.inf), ref), kind  # tiles always
+    stats: dict = {}
+    got = surviving_queries(low, scores, hw, THR, stats, max_share=0.5)  # the competition where it is cheaper
+    assert (got is None) == stats["full"], kind
+    assert got is None or torch.equal(got, ref), kind
 
 
 def test_ties_and_zeros_are_recomputed_exactly_and_confident_masks_cost_less():
@@ -80,13 +83,12 @@ def test_ties_and_zeros_are_recomputed_exactly_and_confident_masks_cost_less():
 
 def test_undecided_masks_choose_the_full_route_and_lose_nothing():
     """Noise masks leave most (query, tile) pairs undecided: the cost rule hands the work to the
-    caller's full route (``None``), or runs the full competition itself; the answer is the same."""
+    competition at output resolution (``None``); verifying every tile gives its answer."""
     low, scores = _case("noise", 4, 16, 32, 64)
     ref = _full(low, scores, (128, 256))
     stats: dict = {}
-    assert surviving_queries(low, scores, (128, 256), THR, stats, fallback=False) is None and stats["full"]
+    assert surviving_queries(low, scores, (128, 256), THR, stats) is None and stats["full"]
     assert stats["pairs"] > 0.1 * 16 * 8 * 16  # above the measured break-even share
-    assert torch.equal(surviving_queries(low, scores, (128, 256), THR), ref)
     assert torch.equal(surviving_queries(low, scores, (128, 256), THR, max_share=math.inf), ref)
 
 
@@ -114,8 +116,8 @@ def test_the_low_resolution_route_applies_only_to_a_x4_upsampling_without_resize
 
 def test_the_model_gives_the_same_panoptic_result_by_both_routes_and_without_candidates(monkeypatch):
     """The zoo model on a val_open image, the low-resolution route forced (no size minimum): the
-    same segments as with the cap on full-resolution masks; a hook that mines nothing gives the
-    closed result."""
+    same segments as with the cap left to the competition at output resolution; a hook that mines
+    nothing gives the closed result."""
     from detectron2.data import DatasetCatalog
     from detectron2.modeling import build_model
 
@@ -145,12 +147,12 @@ def test_the_model_gives_the_same_panoptic_result_by_both_routes_and_without_can
         outputs = model.network_outputs(images)
         low_route = model.inference([image], images, outputs)[0]["panoptic_seg"]
         assert calls  # the low-resolution route ran
-        pp.low_resolution_cap = False
+        monkeypatch.setattr(segment_cap, "MIN_ELEMENTS", math.inf)  # the cap left to the competition
         full_route = model.inference([image], images, outputs)[0]["panoptic_seg"]
         assert len(calls) == 1
         assert torch.equal(low_route[0], full_route[0]) and low_route[1] == full_route[1]
         # the bounds call the full route cheaper: the model takes it, with the same result
-        pp.low_resolution_cap = True
+        monkeypatch.setattr(segment_cap, "MIN_ELEMENTS", 0)
         monkeypatch.setattr(segment_cap, "FULL_PATH_SHARE", 0.0)
         by_cost = model.inference([image], images, outputs)[0]["panoptic_seg"]
         assert len(calls) == 2

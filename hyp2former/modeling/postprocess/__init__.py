@@ -2,7 +2,7 @@
 unknown-mining inference hook with its options, the segment cap, the mask competition and merge,
 and the panoptic / semantic / instance outputs. See :mod:`.pipeline` for the stages."""
 
-from .competition import compete, compete_at_output
+from .competition import Competition, compete, compete_at_output, compete_banded
 from .extensions import KnownRejection, MaskQualityTerm, mask_quality
 from .hooks import (
     HYP2FORMER_INFERENCE_HOOK_REGISTRY,
@@ -23,6 +23,7 @@ __all__ = [
     "MODES",
     "AllRemaining",
     "ClosedWorld",
+    "Competition",
     "HierarchyMining",
     "ImageMasks",
     "KnownRejection",
@@ -33,6 +34,7 @@ __all__ = [
     "build_inference_hook",
     "compete",
     "compete_at_output",
+    "compete_banded",
     "mask_quality",
     "masks_at_output",
 ]

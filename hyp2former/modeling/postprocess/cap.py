@@ -1,16 +1,17 @@
 """The cap stage: ``max_segments`` of an unknown selection (``TOP_K_SCOPE segments``) — of the
 unknown queries that would win a segment in the mask competition with the known ones, keep the
-``max_segments`` of highest rank.
+``max_segments`` of highest rank — decided before the competition, from the low-resolution
+masks (:mod:`.segment_cap`), wherever that is exact and measured cheaper.
 
-Which queries would win a segment is decided from the low-resolution masks where that is exact
-and cheaper (:mod:`.segment_cap`), else by the competition itself at output resolution, whose
-result the merge reuses when every candidate survives.
+Elsewhere (small images, a second resize to the original size, masks too undecided for their
+bounds, or masks already at output resolution) the selection goes on with its cap, and the
+competition stage applies it by the rule's definition (:func:`~.competition.compete_selection`):
+the same answer, chosen here by size and cost, never by a flag.
 """
 
 from __future__ import annotations
 
 import torch
-from torch import Tensor
 
 from . import segment_cap
 from .masks import ImageMasks
@@ -19,40 +20,34 @@ from .selection import QuerySelection, merged
 __all__ = ["cap_unknowns"]
 
 
-def cap_unknowns(masks: ImageMasks, known: QuerySelection, unknown: QuerySelection, overlap_threshold: float,
-                 low_resolution: bool = True) -> tuple[QuerySelection, tuple[Tensor, Tensor, Tensor] | None]:
-    """Apply ``unknown.max_segments`` on one image.
+def cap_unknowns(masks: ImageMasks, known: QuerySelection, unknown: QuerySelection | None,
+                 overlap_threshold: float) -> QuerySelection | None:
+    """Apply ``unknown.max_segments`` on one image where the low-resolution masks decide it.
 
     Args:
-        masks: the image's masks; known, unknown: its ``[Q]`` selections.
-        low_resolution: allow the low-resolution route (``False``: always the competition at
-            output resolution; the same answer).
+        masks: the image's masks; known, unknown: its ``[Q]`` selections (``unknown``: ``None``
+            without unknowns).
 
     Returns:
-        The unknown selection without a cap, and the output-resolution competition of the kept
-        known and unknown queries when it is also the merge's (every candidate survived), else
-        ``None``.
+        The unknown selection without a cap where it was decided here (or there was nothing to
+        cap), else the selection unchanged, its cap left to the competition.
     """
-    if unknown.max_segments is None:
-        return unknown, None
+    if unknown is None or unknown.max_segments is None:
+        return unknown
     if not bool(unknown.keep.any()):  # no candidate: nothing to cap
-        return unknown.uncapped(), None
+        return unknown.uncapped()
     keep, _, scores = merged(known, unknown)
     idx = keep.nonzero().squeeze(1)
     h, w = masks.out_hw
-    if (low_resolution and masks.full is None and idx.numel() * h * w >= segment_cap.MIN_ELEMENTS
-            and segment_cap.applies(masks.low.shape[-2:], masks.padded_hw, masks.image_hw, masks.out_hw)):
-        # K counts segments: which candidates would win one at output resolution, decided from
-        # the low-resolution masks (the same answer, segment_cap.py). None: the masks' bounds
-        # show the output-resolution competition below to be cheaper.
-        survivors = segment_cap.surviving_queries(masks.low[idx], scores[idx], masks.out_hw, overlap_threshold,
-                                                  fallback=False)
-        if survivors is not None:
-            valid = torch.zeros_like(keep)
-            valid[idx] = survivors
-            return unknown.survivors(valid), None
-    first = masks.compete(idx, scores[idx], overlap_threshold)
+    if (masks.full is not None or idx.numel() * h * w < segment_cap.MIN_ELEMENTS
+            or not segment_cap.applies(masks.low.shape[-2:], masks.padded_hw, masks.image_hw, masks.out_hw)):
+        return unknown
+    # K counts segments: which candidates would win one at output resolution, decided from the
+    # low-resolution masks (the same answer, segment_cap.py). None: the masks' bounds show the
+    # competition at output resolution to be cheaper.
+    survivors = segment_cap.surviving_queries(masks.low[idx], scores[idx], masks.out_hw, overlap_threshold)
+    if survivors is None:
+        return unknown
     valid = torch.zeros_like(keep)
-    valid[idx] = first[2]
-    capped = unknown.survivors(valid)
-    return capped, first if torch.equal(capped.keep, unknown.keep) else None
+    valid[idx] = survivors
+    return unknown.survivors(valid)

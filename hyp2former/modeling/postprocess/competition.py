@@ -1,28 +1,35 @@
-"""The mask competition and the numbering of its segments: the merge stage's computation.
+"""The mask competition stage: which query wins each output pixel, and which queries make a
+segment, with an unknown selection's cap (``TOP_K_SCOPE segments``) applied when the cap stage
+left it to the competition.
 
 Every pixel goes to the competing query with the largest ``score · sigmoid(mask logit)`` (the
 first on ties); a query makes a segment when its won area where its own mask is ≥ 0.5 is
 non-empty and its won area is at least ``overlap_threshold`` of its own mask's area
 (Mask2Former's rule). :func:`compete` runs it on masks at output resolution;
-:func:`compete_at_output` runs it from the decoder's low-resolution masks, upsampling them band
-by band where the output is the ×4 upsampling itself (no second resize): the same values as
-upsampling every mask at once (each output row is interpolated from the same two source rows
-with the same weights), while only a band of ``N`` masks is in memory
-(:class:`~.masks.ImageMasks` picks the route). :func:`number_segments` turns a
-competition's result into panoptic ids (things one per query, stuff one per class).
+:func:`compete_at_output` runs it from the decoder's low-resolution masks, and chooses its way
+by the geometry alone: band by band where the output is the plain ×4 upsampling
+(:func:`~.resize.plain_upsampling`; :func:`compete_banded`, the same values as upsampling every
+mask at once, while only a band of ``N`` masks is in memory: faster at every measured size,
+``benchmarks/bench_mining.py``), else on whole masks (a second resize to the original image).
+:func:`compete_selection` is the stage: one image's selections in, a :class:`Competition` out,
+for the merge (:mod:`.merge`) to number.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from .resize import masks_at_output
+from .masks import ImageMasks
+from .resize import STRIDE, masks_at_output, plain_upsampling
+from .selection import QuerySelection, merged
 
-__all__ = ["BAND_ELEMENTS", "STRIDE", "banded_applies", "compete", "compete_at_output", "number_segments"]
+__all__ = ["BAND_ELEMENTS", "Competition", "compete", "compete_at_output", "compete_banded", "compete_masks",
+           "compete_selection"]
 
-STRIDE = 4  # padded input pixels per low-resolution mask pixel
 # Upsampled values per band (N masks x band rows x width): the band's logits, foreground and
 # weighted values stay in the cache (4 MiB of float32); measured in benchmarks/bench_mining.py.
 BAND_ELEMENTS = 2**20
@@ -87,14 +94,6 @@ def _valid(winner: Tensor, won_fg: Tensor, orig_area: Tensor, overlap_threshold:
     return (final_area > 0) & (won_area >= orig_area * overlap_threshold)
 
 
-def banded_applies(low_hw: tuple[int, int], padded_hw: tuple[int, int], image_hw: tuple[int, int],
-                   out_hw: tuple[int, int]) -> bool:
-    """Whether :func:`compete_at_output` can upsample band by band: the masks are at
-    1 / :data:`STRIDE` of the padded input and the output is the image inside it (no resize)."""
-    h, w = low_hw
-    return tuple(padded_hw) == (STRIDE * h, STRIDE * w) and tuple(image_hw) == tuple(out_hw)
-
-
 def _first_max(values: Tensor) -> Tensor:
     """``values.max(0).indices`` of ``[N, R, W]`` (the first row on ties), one row at a time: on a
     band that fits in the cache, ``N`` element-wise passes are cheaper than the reduction over
@@ -111,7 +110,7 @@ def _first_max(values: Tensor) -> Tensor:
     return index.long()
 
 
-def _compete_banded(low: Tensor, scores: Tensor, overlap_threshold: float,
+def compete_banded(low: Tensor, scores: Tensor, overlap_threshold: float,
                     image_hw: tuple[int, int]) -> tuple[Tensor, Tensor, Tensor]:
     """:func:`compete` of ``masks_at_output(low, 4 · low size, image_hw, image_hw)``, computed
     in bands of output rows. Output rows ``[4a, 4b)`` interpolate from low rows ``[a - 1, b + 1)``
@@ -144,49 +143,85 @@ def _compete_banded(low: Tensor, scores: Tensor, overlap_threshold: float,
 
 
 def compete_at_output(low: Tensor, scores: Tensor, overlap_threshold: float, padded_hw: tuple[int, int],
-                      image_hw: tuple[int, int], out_hw: tuple[int, int],
-                      banded: bool = True) -> tuple[Tensor, Tensor, Tensor]:
+                      image_hw: tuple[int, int], out_hw: tuple[int, int]) -> tuple[Tensor, Tensor, Tensor]:
     """:func:`compete` of ``N`` queries on their masks at output resolution, from their
     low-resolution logits ``low [N, h, w]`` (upsampled to ``padded_hw``, cropped to
-    ``image_hw``, resized to ``out_hw``: :func:`~.resize.masks_at_output`). Band by band where
-    :func:`banded_applies` (``banded=False``: never), else on every mask at once; the same result."""
-    if banded and banded_applies(low.shape[-2:], padded_hw, image_hw, out_hw):
-        return _compete_banded(low, scores, overlap_threshold, image_hw)
+    ``image_hw``, resized to ``out_hw``: :func:`~.resize.masks_at_output`): band by band
+    (:func:`compete_banded`) where that is the plain ×4 upsampling, else on every mask at once;
+    the same result."""
+    if plain_upsampling(low.shape[-2:], padded_hw, image_hw, out_hw):
+        return compete_banded(low, scores, overlap_threshold, image_hw)
     return compete(masks_at_output(low, padded_hw, image_hw, out_hw).float(), scores, overlap_threshold,
                    overwrite=True)
 
 
-def number_segments(is_thing: Tensor, winner: Tensor, won_fg: Tensor, valid: Tensor, labels: Tensor,
-                    onehot: bool = False) -> tuple[Tensor, Tensor, Tensor]:
-    """Segments from a competition's result (:func:`compete`) of ``N`` rows: things one per row,
-    stuff one per class, numbered ``1..`` in the order of their first row. Fixed shapes, no
-    data-dependent control flow (the exported post-processing runs it).
+def compete_masks(masks: ImageMasks, queries: Tensor, scores: Tensor,
+                  overlap_threshold: float) -> tuple[Tensor, Tensor, Tensor]:
+    """The competition of one image's sorted ``queries [N]`` with competition ``scores [N]`` at
+    output resolution: ``winner [H, W]`` (row of ``queries``), ``won_fg [H, W]``, ``valid [N]``;
+    on the masks already at output resolution when the image has them, else from the
+    low-resolution ones (:func:`compete_at_output`)."""
+    if masks.full is not None:
+        return compete(masks.full[queries], scores, overlap_threshold, overwrite=True)
+    return compete_at_output(masks.low[queries], scores, overlap_threshold, masks.padded_hw, masks.image_hw,
+                             masks.out_hw)
 
-    Args:
-        is_thing: ``[C]`` bool by contiguous class id.
-        winner: ``[H, W]`` long, the winning row of each pixel.
-        won_fg: ``[H, W]`` bool, the winner's mask covers the pixel.
+
+@dataclass
+class Competition:
+    """One image's mask competition, what the merge numbers into segments.
+
+    Attributes:
+        queries: ``[N]`` long, the competing queries (sorted); labels: ``[N]`` their contiguous
+            class ids; scores: ``[N]`` their competition scores.
+        winner: ``[H, W]`` long, the row of ``queries`` that wins each output pixel.
+        won_fg: ``[H, W]`` bool, the winner's own mask covers the pixel.
         valid: ``[N]`` bool, the rows that make a segment.
-        labels: ``[N]`` long, contiguous class ids.
-        onehot: count areas without a scatter-add (:func:`compete`).
+    """
+
+    queries: Tensor
+    labels: Tensor
+    scores: Tensor
+    winner: Tensor
+    won_fg: Tensor
+    valid: Tensor
+
+
+def compete_selection(masks: ImageMasks, known: QuerySelection, unknown: QuerySelection | None,
+                      overlap_threshold: float) -> tuple[Competition, QuerySelection | None]:
+    """The competition stage of one image: the kept known and unknown queries (``[Q]``
+    selections; the unknown one overrides the known one where both keep a query) compete.
+
+    An unknown selection that still carries ``max_segments`` (the cap stage left the decision
+    to this competition) is capped here by the rule's definition: the candidates compete, the
+    ``max_segments`` unknown queries of highest rank among those that win a segment stay, and
+    the competition is run again on them when the cap removed any.
 
     Returns:
-        ``panoptic [H, W]`` int32 (0 = void), ``first [N]`` int32 (the id of the segment each
-        row opens, 0 for the others) and ``area [N]`` long (the area of each row's segment).
+        The :class:`Competition` and the unknown selection that entered it (``max_segments``
+        applied; ``None`` without one).
     """
-    n = valid.shape[0]
-    rows = torch.arange(n, device=valid.device)
-    thing = is_thing[labels]
-    same = ((labels[:, None] == labels[None, :]) & ~thing[:, None]) | (rows[:, None] == rows[None, :])
-    same = same & valid[:, None] & valid[None, :]  # [N, N]: row j belongs to row i's segment
-    opens = valid & ~(same & (rows[:, None] < rows[None, :])).any(0)
-    first = opens.to(torch.int32).cumsum(0).to(torch.int32) * opens
-    segment = torch.where(same & opens[:, None], first[:, None], 0).amax(0)  # [N]: each row's segment id
-    panoptic = torch.where(won_fg, segment[winner], 0).to(torch.int32)
-    if onehot:  # [N, H, W] comparisons; rows outside a segment get 0
-        area = (panoptic[None] == segment[:, None, None]).flatten(1).sum(1) * (segment > 0)
-        return panoptic, first, area
-    flat = panoptic.flatten().long()
-    areas = torch.zeros(n + 1, dtype=torch.long, device=flat.device).index_add_(
-        0, flat, torch.ones((), dtype=torch.long, device=flat.device).expand(flat.numel()))
-    return panoptic, first, areas[segment.long()]
+    if unknown is not None and unknown.max_segments is not None and not bool(unknown.keep.any()):
+        unknown = unknown.uncapped()  # no candidate: nothing to cap
+    if unknown is not None and unknown.max_segments is not None:
+        keep, labels, scores = merged(known, unknown)
+        queries = keep.nonzero().squeeze(1)
+        first = compete_masks(masks, queries, scores[queries], overlap_threshold)
+        valid = torch.zeros_like(keep)
+        valid[queries] = first[2]
+        capped = unknown.survivors(valid)
+        if torch.equal(capped.keep, unknown.keep):  # every candidate survived: this is the final competition
+            return Competition(queries, labels[queries], scores[queries], *first), capped
+        unknown = capped
+    keep, labels, scores = merged(known, unknown)
+    queries = keep.nonzero().squeeze(1)
+    if queries.numel() == 0:
+        out_hw = tuple(masks.out_hw)
+        device = masks.low.device
+        nothing = Competition(queries, labels[queries], scores[queries],
+                              torch.zeros(out_hw, dtype=torch.long, device=device),
+                              torch.zeros(out_hw, dtype=torch.bool, device=device),
+                              torch.zeros(0, dtype=torch.bool, device=device))
+        return nothing, unknown
+    return Competition(queries, labels[queries], scores[queries],
+                       *compete_masks(masks, queries, scores[queries], overlap_threshold)), unknown

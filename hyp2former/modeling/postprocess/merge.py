@@ -1,6 +1,16 @@
-"""The merge stage: the known and unknown selections' queries compete for pixels and become the
-panoptic map with its ``segments_info`` (Mask2Former's rule, :mod:`.competition`); and the same
-at fixed shapes for the exported post-processing."""
+"""The merge stage: a mask competition's result (:class:`~.competition.Competition`) becomes the
+panoptic map with its ``segments_info`` (things one segment per query, stuff one per class); and
+the competition and merge of one image at fixed shapes for the exported graph
+(:func:`merge_dense`), with the same competition (:func:`~.competition.compete`) and numbering
+(:func:`number_segments`).
+
+The two forms share every computation but the choice of rows: the eager stages compete only the
+kept queries (``nonzero``, a data-dependent shape) and upsample them band by band (a loop whose
+length depends on the sizes), and count areas by scatter-adds; an exported graph can hold none
+of these, so :func:`merge_dense` competes every query with the dropped ones held below any
+value (``keep``) and counts areas by comparisons (``onehot``), at ``Q`` masks' cost instead of the
+kept ones'. The eager form is the one inference runs; the export's outputs are tested equal to it.
+"""
 
 from __future__ import annotations
 
@@ -9,25 +19,20 @@ from torch import Tensor
 
 from hyp2former_runtime.segments import segments_info
 
-from .competition import compete, number_segments
-from .masks import ImageMasks
+from .competition import Competition, compete
 from .selection import QuerySelection, merged
 
-__all__ = ["merge_dense", "merge_segments"]
+__all__ = ["merge_dense", "merge_segments", "number_segments"]
 
 
-def merge_segments(masks: ImageMasks, known: QuerySelection, unknown: QuerySelection | None, is_thing: Tensor,
-                   overlap_threshold: float, unknown_id: int | None,
-                   competition: tuple[Tensor, Tensor, Tensor] | None = None) -> tuple[Tensor, list[dict]]:
-    """One image's panoptic segments.
+def merge_segments(competition: Competition, is_thing: Tensor,
+                   unknown_id: int | None) -> tuple[Tensor, list[dict]]:
+    """One image's panoptic segments from its competition (:func:`~.competition.compete_selection`).
 
     Args:
-        masks: the image's masks (:class:`~.masks.ImageMasks`).
-        known, unknown: ``[Q]`` selections; the unknown one (without a cap left to apply)
-            overrides the known one where both keep a query.
+        competition: the competing queries, their labels and scores, and who won each pixel.
         is_thing: ``[C]`` bool by contiguous class id (``unknown`` a thing).
-        competition: the :meth:`~.masks.ImageMasks.compete` result of exactly the kept
-            queries (in query order) with their scores, when the cap stage already has it.
+        unknown_id: contiguous id of the ``unknown`` class, ``None`` in closed mode.
 
     Returns:
         ``panoptic_seg [H, W]`` int32 (0 = void) and ``segments_info``: per segment
@@ -35,28 +40,20 @@ def merge_segments(masks: ImageMasks, known: QuerySelection, unknown: QuerySelec
         ``query``: index of the segment's first query), and ``"unknown"`` (``True`` for the
         unknown segments) when the model has an ``unknown`` class.
     """
-    if unknown is not None and unknown.max_segments is not None:
-        raise ValueError("apply the unknown selection's cap (PostProcessor.cap) before the merge")
-    keep, labels, scores = merged(known, unknown)
-    panoptic = torch.zeros(tuple(masks.out_hw), dtype=torch.int32, device=masks.low.device)
-    idx = keep.nonzero().squeeze(1)
-    if idx.numel() == 0:
-        return panoptic, []
-    cur_scores, cur_labels = scores[idx], labels[idx]
-    winner, won_fg, valid = competition if competition is not None else masks.compete(idx, cur_scores,
-                                                                                      overlap_threshold)
-    if not bool(valid.any()):
-        return panoptic, []
-    panoptic, first, area = number_segments(is_thing, winner, won_fg, valid, cur_labels)
-    return panoptic, segments_info(first, cur_labels, is_thing[cur_labels], cur_scores.float(), area, idx,
+    c = competition
+    if not bool(c.valid.any()):
+        return torch.zeros(c.winner.shape, dtype=torch.int32, device=c.winner.device), []
+    panoptic, first, area = number_segments(is_thing, c.winner, c.won_fg, c.valid, c.labels)
+    return panoptic, segments_info(first, c.labels, is_thing[c.labels], c.scores.float(), area, c.queries,
                                    unknown_id=unknown_id)
 
 
 def merge_dense(mask_pred: Tensor, known: QuerySelection, unknown: QuerySelection | None, is_thing: Tensor,
                 overlap_threshold: float) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
-    """:func:`merge_segments` at fixed shapes, on every query's mask, with per-query outputs: the
-    exported post-processing (no data-dependent shapes or branches). The same segments as
-    :func:`merge_segments`, the unknown selection's cap included.
+    """The competition and :func:`merge_segments` at fixed shapes, on every query's mask, with
+    per-query outputs: the exported post-processing (no data-dependent shapes or branches). The
+    same segments as the eager stages, the unknown selection's cap included (applied as
+    :func:`~.competition.compete_selection` applies it: the candidates compete, then the kept ones).
 
     Args:
         mask_pred: ``[Q, H, W]`` mask logits at output resolution.
@@ -78,3 +75,39 @@ def merge_dense(mask_pred: Tensor, known: QuerySelection, unknown: QuerySelectio
     winner, won_fg, valid = compete(mask_pred, scores, overlap_threshold, keep=keep, onehot=True)
     panoptic, first, area = number_segments(is_thing, winner, won_fg, valid, labels, onehot=True)
     return panoptic, first, labels, is_thing[labels], scores.float(), area
+
+
+def number_segments(is_thing: Tensor, winner: Tensor, won_fg: Tensor, valid: Tensor, labels: Tensor,
+                    onehot: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+    """Segments from a competition's result (:func:`~.competition.compete`) of ``N`` rows: things one per row,
+    stuff one per class, numbered ``1..`` in the order of their first row. Fixed shapes, no
+    data-dependent control flow (the exported post-processing runs it).
+
+    Args:
+        is_thing: ``[C]`` bool by contiguous class id.
+        winner: ``[H, W]`` long, the winning row of each pixel.
+        won_fg: ``[H, W]`` bool, the winner's mask covers the pixel.
+        valid: ``[N]`` bool, the rows that make a segment.
+        labels: ``[N]`` long, contiguous class ids.
+        onehot: count areas without a scatter-add (:func:`~.competition.compete`).
+
+    Returns:
+        ``panoptic [H, W]`` int32 (0 = void), ``first [N]`` int32 (the id of the segment each
+        row opens, 0 for the others) and ``area [N]`` long (the area of each row's segment).
+    """
+    n = valid.shape[0]
+    rows = torch.arange(n, device=valid.device)
+    thing = is_thing[labels]
+    same = ((labels[:, None] == labels[None, :]) & ~thing[:, None]) | (rows[:, None] == rows[None, :])
+    same = same & valid[:, None] & valid[None, :]  # [N, N]: row j belongs to row i's segment
+    opens = valid & ~(same & (rows[:, None] < rows[None, :])).any(0)
+    first = opens.to(torch.int32).cumsum(0).to(torch.int32) * opens
+    segment = torch.where(same & opens[:, None], first[:, None], 0).amax(0)  # [N]: each row's segment id
+    panoptic = torch.where(won_fg, segment[winner], 0).to(torch.int32)
+    if onehot:  # [N, H, W] comparisons; rows outside a segment get 0
+        area = (panoptic[None] == segment[:, None, None]).flatten(1).sum(1) * (segment > 0)
+        return panoptic, first, area
+    flat = panoptic.flatten().long()
+    areas = torch.zeros(n + 1, dtype=torch.long, device=flat.device).index_add_(
+        0, flat, torch.ones((), dtype=torch.long, device=flat.device).expand(flat.numel()))
+    return panoptic, first, areas[segment.long()]

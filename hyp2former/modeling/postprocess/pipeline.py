@@ -1,26 +1,31 @@
 """The post-processing pipeline: one object from the decoder's outputs to the panoptic,
 semantic and instance outputs, with the unknown-mining hook at its centre.
 
-Stages, in order (each a public method, so that experiments, diagnostics and benchmarks run or
-time them one by one):
+:meth:`PostProcessor.forward` runs the stages in this order, each once, each a function of its
+own module that takes the values the earlier ones made and never calls back:
 
-1. :meth:`PostProcessor.select_known` — the known selection: queries whose best class is not
-   no-object and whose score exceeds ``object_mask_threshold`` (Mask2Former).
-2. :meth:`PostProcessor.select` — the unknown-mining stage (:class:`~.mining.UnknownMining`):
-   the registered inference hook (``closed``, ``all_remaining``, ``hierarchy``) with its two
-   opt-in options (known-side rejection before it, the mask-quality term after it), on the batch.
-3. :meth:`PostProcessor.cap` — ``TOP_K_SCOPE segments`` only: of the unknown queries that would
-   win a segment, the ``K`` of highest ``s`` (:mod:`.cap`).
-4. :meth:`PostProcessor.panoptic` — the mask competition and merge at output resolution
-   (:mod:`.merge`, :mod:`.competition`).
-5. :meth:`PostProcessor.forward` — per image, the panoptic output and, when on, the semantic and
-   instance outputs (:mod:`.outputs`) of the queries that won a segment;
-6. the after-pass (:func:`~.after.optional_outputs`), once the panoptic result is decided: the
-   anomaly map (:mod:`.anomaly`), the query-proxy distances and the mining candidates.
+1. known selection (:meth:`PostProcessor.select_known`, here): queries whose best class is not
+   no-object and whose score exceeds ``object_mask_threshold`` (Mask2Former);
+2. unknown mining (:class:`~.mining.UnknownMining`, ``mining.py``): the registered inference
+   hook (``closed``, ``all_remaining``, ``hierarchy``) with its two opt-in options (known-side
+   rejection before it, the mask-quality term after it), on the batch;
+3. then per image: its masks and sizes (:class:`~.masks.ImageMasks`, ``masks.py``);
+4. the cap (:func:`~.cap.cap_unknowns`, ``cap.py``): ``TOP_K_SCOPE segments`` only, of the
+   unknown queries that would win a segment, the ``K`` of highest ``s``, decided from the
+   low-resolution masks where that is exact and cheaper (else left to the competition);
+5. the mask competition (:func:`~.competition.compete_selection`, ``competition.py``): who wins
+   each output pixel, which queries make a segment (a cap left to it applied);
+6. the merge (:func:`~.merge.merge_segments`, ``merge.py``): the panoptic map and its segments;
+7. the semantic and instance outputs, when on (``outputs.py``), of the queries that won;
+8. the after-pass (:func:`~.after.optional_outputs`, ``after.py``), once the panoptic result is
+   decided: the anomaly map (:mod:`.anomaly`), the query-proxy distances and the mining
+   candidates.
 
-:meth:`PostProcessor.dense` is the same computation at fixed shapes for one image (the exported
-post-processing graph). Nothing here calls back into the meta-architecture: the network's
-outputs and the query-proxy distances come in as tensors.
+Stages 1-2 (:meth:`PostProcessor.select`), 4, 5 and 6 are also public methods (and
+:meth:`PostProcessor.panoptic` runs 4-6 for one image), so that experiments, diagnostics and
+benchmarks run or time them one by one. :meth:`PostProcessor.dense` is the same computation at
+fixed shapes for one image (the exported post-processing graph). Nothing here calls back into
+the meta-architecture: the network's outputs and the query-proxy distances come in as tensors.
 """
 
 from __future__ import annotations
@@ -32,8 +37,9 @@ from torch import Tensor, nn
 from .after import optional_outputs
 from .anomaly import ANOMALY_MAPS, DENSE_MAPS, NEEDS_UNKNOWNS, dense_map
 from .cap import cap_unknowns
+from .competition import Competition, compete_selection
 from .hooks import HierarchyMining
-from .masks import ROUTES, ImageMasks
+from .masks import ImageMasks
 from .merge import merge_dense, merge_segments
 from .mining import UnknownMining
 from .outputs import instance_output, semantic_output
@@ -58,10 +64,6 @@ class PostProcessor(nn.Module):
         mining_diagnostics: :meth:`forward` also returns ``mining_candidates`` per image.
         semantic_on, panoptic_on, instance_on: which outputs :meth:`forward` returns.
         test_topk_per_image: instances kept per image by the instance output.
-        low_resolution_cap: let the cap stage decide from the low-resolution masks where that
-            is exact and cheaper (``False``: always at output resolution; the same answer).
-        competition_route: how the mask competition reaches output resolution
-            (:class:`~.masks.ImageMasks`: ``bands`` or ``whole``; the same answer).
         anomaly_map: one of :data:`~.anomaly.ANOMALY_MAPS`: :meth:`forward` also returns
             ``anomaly_map`` ``[H, W]`` float32 in ``[0, 1]`` (:mod:`.anomaly`); ``""``: not computed.
     """
@@ -71,8 +73,7 @@ class PostProcessor(nn.Module):
                  overlap_threshold: float = 0.8, unknown_id: int | None = None, mining: UnknownMining | None = None,
                  diagnostics_scorer: HierarchyMining | None = None, mining_diagnostics: bool = False,
                  semantic_on: bool = False, panoptic_on: bool = True, instance_on: bool = False,
-                 test_topk_per_image: int = 100, low_resolution_cap: bool = True,
-                 competition_route: str = "bands", anomaly_map: str = "") -> None:
+                 test_topk_per_image: int = 100, anomaly_map: str = "") -> None:
         super().__init__()
         if not 0.0 <= object_mask_threshold <= 1.0:
             raise ValueError(f"object_mask_threshold must be in [0, 1], got {object_mask_threshold}")
@@ -98,10 +99,6 @@ class PostProcessor(nn.Module):
         self.mining_diagnostics = mining_diagnostics
         self.semantic_on, self.panoptic_on, self.instance_on = semantic_on, panoptic_on, instance_on
         self.test_topk_per_image = test_topk_per_image
-        self.low_resolution_cap = low_resolution_cap
-        if competition_route not in ROUTES:
-            raise ValueError(f"competition_route must be one of {ROUTES}, got {competition_route!r}")
-        self.competition_route = competition_route
         if anomaly_map not in ANOMALY_MAPS:
             raise ValueError(f"MODEL.HYP2FORMER.MINING.ANOMALY_MAP must be one of {ANOMALY_MAPS}, got {anomaly_map!r}")
         if anomaly_map in NEEDS_UNKNOWNS and unknown_id is None:
@@ -136,7 +133,7 @@ class PostProcessor(nn.Module):
             "anomaly_map": mi.ANOMALY_MAP,
         }
 
-    # -- stage 1 and 2: selections, on a batch ---------------------------------------------------
+    # -- stages 1 and 2: selections, on a batch ---------------------------------------------------
 
     def select_known(self, mask_cls: Tensor) -> QuerySelection:
         """``mask_cls`` ``[..., Q, K+1]`` logits -> the known queries kept by the threshold."""
@@ -155,39 +152,42 @@ class PostProcessor(nn.Module):
         """
         return self.mining(pred_logits, self.select_known(pred_logits), pred_masks, distances)
 
-    # -- stage 3 and 4: one image ------------------------------------------------------------------
+    # -- stages 3 to 6: one image ------------------------------------------------------------------
 
     def image_masks(self, low: Tensor, padded_hw: tuple[int, int], image_hw: tuple[int, int],
                     out_hw: tuple[int, int]) -> ImageMasks:
-        """One image's masks ``low [Q, h, w]`` with the sizes that take them to the output."""
-        return ImageMasks(low, tuple(padded_hw), tuple(image_hw), tuple(out_hw), route=self.competition_route)
+        """Stage 3: one image's masks ``low [Q, h, w]`` with the sizes that take them to the output."""
+        return ImageMasks(low, tuple(padded_hw), tuple(image_hw), tuple(out_hw))
 
-    def cap(self, masks: ImageMasks, known: QuerySelection, unknown: QuerySelection
-            ) -> tuple[QuerySelection, tuple[Tensor, Tensor, Tensor] | None]:
-        """Stage 3: the unknown selection with its ``max_segments`` applied (:func:`~.cap.cap_unknowns`)."""
-        return cap_unknowns(masks, known, unknown, self.overlap_threshold, self.low_resolution_cap)
+    def cap(self, masks: ImageMasks, known: QuerySelection,
+            unknown: QuerySelection | None) -> QuerySelection | None:
+        """Stage 4: the unknown selection with its ``max_segments`` applied where the
+        low-resolution masks decide it, else unchanged (:func:`~.cap.cap_unknowns`)."""
+        return cap_unknowns(masks, known, unknown, self.overlap_threshold)
 
-    def merge(self, masks: ImageMasks, known: QuerySelection, unknown: QuerySelection | None,
-              competition: tuple[Tensor, Tensor, Tensor] | None = None) -> tuple[Tensor, list[dict]]:
-        """Stage 4: the mask competition and merge (:func:`~.merge.merge_segments`)."""
-        return merge_segments(masks, known, unknown, self.is_thing, self.overlap_threshold, self.unknown_id,
-                              competition)
+    def compete(self, masks: ImageMasks, known: QuerySelection,
+                unknown: QuerySelection | None) -> tuple[Competition, QuerySelection | None]:
+        """Stage 5: the mask competition and the unknown selection that entered it
+        (:func:`~.competition.compete_selection`)."""
+        return compete_selection(masks, known, unknown, self.overlap_threshold)
+
+    def merge(self, competition: Competition) -> tuple[Tensor, list[dict]]:
+        """Stage 6: ``panoptic_seg [H, W]`` int32 and ``segments_info`` (:func:`~.merge.merge_segments`)."""
+        return merge_segments(competition, self.is_thing, self.unknown_id)
 
     def panoptic(self, masks: ImageMasks, known: QuerySelection,
                  unknown: QuerySelection | None) -> tuple[Tensor, list[dict]]:
-        """Stages 3 and 4 of one image: ``panoptic_seg [H, W]`` int32 and ``segments_info``
-        (:func:`~.merge.merge_segments`)."""
-        competition = None
-        if unknown is not None and unknown.max_segments is not None:
-            unknown, competition = self.cap(masks, known, unknown)
-        return self.merge(masks, known, unknown, competition)
+        """Stages 4 to 6 of one image: ``panoptic_seg [H, W]`` int32 and ``segments_info``."""
+        capped = self.cap(masks, known, unknown)
+        competition, _ = self.compete(masks, known, capped)
+        return self.merge(competition)
 
-    # -- stage 5: the outputs ------------------------------------------------------------------
+    # -- the outputs of a batch ------------------------------------------------------------------
 
     def forward(self, pred_logits: Tensor, pred_masks: Tensor, distances: Tensor | None,
                 padded_hw: tuple[int, int], image_sizes: list[tuple[int, int]],
                 out_sizes: list[tuple[int, int]]) -> list[dict]:
-        """Per-image outputs of a batch.
+        """Per-image outputs of a batch: the stages of the module docstring, in order.
 
         Args:
             pred_logits: ``[B, Q, K+1]`` class logits; pred_masks: ``[B, Q, h, w]`` mask logits.
@@ -203,11 +203,11 @@ class PostProcessor(nn.Module):
             (:func:`~.after.optional_outputs`). Masks are upsampled for all queries only when the semantic or
             instance output is on; the panoptic output alone upsamples the competing queries.
         """
-        known, unknown = self.select(pred_logits, pred_masks, distances)
+        known, unknown = self.mining(pred_logits, self.select_known(pred_logits), pred_masks, distances)  # 1, 2
         all_masks = self.semantic_on or self.instance_on
         results = []
         for b, (image_hw, out_hw) in enumerate(zip(image_sizes, out_sizes)):
-            masks = self.image_masks(pred_masks[b], padded_hw, image_hw, out_hw)
+            masks = ImageMasks(pred_masks[b], tuple(padded_hw), tuple(image_hw), tuple(out_hw))  # 3
             if all_masks:
                 masks.full = masks.at_output()
             known_b = known.image(b)
@@ -215,19 +215,21 @@ class PostProcessor(nn.Module):
             res: dict = {}
             panoptic = winners = None
             if self.panoptic_on:
-                panoptic = res["panoptic_seg"] = self.panoptic(masks, known_b, unknown_b)
+                capped = cap_unknowns(masks, known_b, unknown_b, self.overlap_threshold)  # 4
+                competition, _ = compete_selection(masks, known_b, capped, self.overlap_threshold)  # 5
+                panoptic = res["panoptic_seg"] = merge_segments(competition, self.is_thing, self.unknown_id)  # 6
                 if unknown_b is not None:
                     # Semantic and instance outputs show the unknown queries that won a segment.
                     segs = torch.tensor([s["query"] for s in panoptic[1]], dtype=torch.long,
                                         device=unknown_b.keep.device)
                     winners = unknown_b.only(segs[unknown_b.keep[segs]])
             shown = unknown_b if winners is None else winners
-            if self.semantic_on:
+            if self.semantic_on:  # 7
                 res["sem_seg"] = semantic_output(pred_logits[b], masks.full, shown)
             if self.instance_on:
                 res["instances"] = instance_output(pred_logits[b], masks.full, self.is_thing,
                                                    self.test_topk_per_image, shown)
-            res.update(optional_outputs(
+            res.update(optional_outputs(  # 8
                 anomaly_map=self.anomaly_map_kind, candidates=self.mining_diagnostics, scorer=self.diagnostics_scorer,
                 mask_cls=pred_logits[b], mask_logits=pred_masks[b], masks=masks, known=known_b, unknown=unknown_b,
                 panoptic=panoptic, distances=None if distances is None else distances[b]))

@@ -1,12 +1,25 @@
 """Mask logits from the decoder's resolution to the output image: the one resize rule of
-inference (eager and exported alike)."""
+inference (eager and exported alike), and the case where it is a plain ×4 upsampling, which the
+cap's bounds and the competition's bands rely on."""
 
 from __future__ import annotations
 
 import torch.nn.functional as F
 from torch import Tensor
 
-__all__ = ["masks_at_output"]
+__all__ = ["STRIDE", "masks_at_output", "plain_upsampling"]
+
+STRIDE = 4  # padded input pixels per low-resolution mask pixel
+
+
+def plain_upsampling(low_hw: tuple[int, int], padded_hw: tuple[int, int], image_hw: tuple[int, int],
+                     out_hw: tuple[int, int]) -> bool:
+    """Whether :func:`masks_at_output` of masks ``low_hw`` is their ×:data:`STRIDE` upsampling,
+    cropped: the masks are at 1 / :data:`STRIDE` of the padded input and the output is the image
+    inside it (no second resize). Each output row then interpolates from two known source rows
+    with weights that are multiples of 1/8 (exact), so the upsampling can be made by parts."""
+    h, w = low_hw
+    return tuple(padded_hw) == (STRIDE * h, STRIDE * w) and tuple(image_hw) == tuple(out_hw)
 
 
 def masks_at_output(low: Tensor, padded_hw: tuple[int, int], image_hw: tuple[int, int],

@@ -23,10 +23,11 @@ the undecided boundary, not with pixels × candidates:
    path uses), so the answer is the full path's in every case, ties included.
 
 Its preconditions (else the caller takes the full path): masks at 1/4 of the padded input, and
-an output size equal to the input size (no second resize to the original image size). The route
-is chosen by cost: when the bounds leave more (query, tile) pairs to verify than the measured
-break-even share (:data:`FULL_PATH_SHARE`), the caller's full-resolution route is the cheaper one
-and is taken instead (the same answer).
+an output size equal to the input size (no second resize to the original image size:
+:func:`~.resize.plain_upsampling`). The route is chosen by cost: when the bounds leave more
+(query, tile) pairs to verify than the measured break-even share (:data:`FULL_PATH_SHARE`), the
+competition at output resolution is the cheaper one: :func:`surviving_queries` answers ``None``
+and the caller competes (the same answer).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from .competition import STRIDE, banded_applies, compete
+from .resize import STRIDE, plain_upsampling
 
 __all__ = ["FULL_PATH_SHARE", "MIN_ELEMENTS", "TILE", "applies", "surviving_queries"]
 
@@ -57,9 +58,9 @@ REL_MARGIN = 1e-6  # |tile upsampling - full upsampling| <= a few ulps << this x
 def applies(low_hw: tuple[int, int], padded_hw: tuple[int, int], image_hw: tuple[int, int],
             out_hw: tuple[int, int]) -> bool:
     """Whether :func:`surviving_queries` answers for masks ``low_hw`` upsampled to ``padded_hw``,
-    cropped to ``image_hw`` and shown at ``out_hw``: where the competition's bands apply
-    (:func:`~.competition.banded_applies`) and the masks cover a tile's window."""
-    return banded_applies(low_hw, padded_hw, image_hw, out_hw) and min(low_hw) >= WINDOW
+    cropped to ``image_hw`` and shown at ``out_hw``: where that is the plain ×4 upsampling
+    (:func:`~.resize.plain_upsampling`) and the masks cover a tile's window."""
+    return plain_upsampling(low_hw, padded_hw, image_hw, out_hw) and min(low_hw) >= WINDOW
 
 
 def _tile_bounds(lp: Tensor, nty: int, ntx: int) -> tuple[Tensor, Tensor]:
@@ -151,7 +152,7 @@ class _Tiles:
         return rows[:, :, None] & (TILE * tx[:, None] + self.ar < self.ow)[:, None, :]
 
     def weighted(self, v: Tensor, q: Tensor) -> Tensor:
-        """Competition values, as :func:`compete` makes them: sigmoid, then times the score."""
+        """Competition values, as :func:`~.competition.compete` makes them: sigmoid, then times the score."""
         return v.sigmoid().mul_(self.scores[q][:, None, None])
 
     def wins(self, vals: Tensor, q: Tensor, ty: Tensor, tx: Tensor) -> Tensor:
@@ -169,11 +170,11 @@ class _Tiles:
 
 
 def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_threshold: float,
-                      stats: dict | None = None, max_share: float | None = None,
-                      fallback: bool = True) -> Tensor | None:
-    """``valid [N]``: the queries that win a segment in the mask competition of :func:`compete`
-    on their masks upsampled ×4 (bilinear) and cropped to ``out_hw`` — the same answer, without
-    upsampling every mask (module docstring).
+                      stats: dict | None = None, max_share: float | None = None) -> Tensor | None:
+    """``valid [N]``: the queries that win a segment in the mask competition of
+    :func:`~.competition.compete` on their masks upsampled ×4 (bilinear) and cropped to
+    ``out_hw`` — the same answer, without upsampling every mask (module docstring); ``None``
+    where the bounds leave so many pairs to verify that the competition itself is cheaper.
 
     Args:
         low: ``[N, h, w]`` mask logits of the competing queries (1/4 of the padded input).
@@ -181,27 +182,12 @@ def surviving_queries(low: Tensor, scores: Tensor, out_hw: tuple[int, int], over
         out_hw: ``(H, W)`` output size, ``<= (4h, 4w)``.
         overlap_threshold: min won area / own mask area of a segment.
         stats: if given, filled with the work done (tiles, verified pairs, exact tiles, whether
-            the full competition ran).
+            the full competition is the cheaper route).
         max_share: the share of (query, tile) pairs that need verifying above which the full
             competition is the cheaper route (``None``: :data:`FULL_PATH_SHARE`, measured;
             ``inf``: always verify tiles).
-        fallback: where the full competition is cheaper, run it here (``True``) or return
-            ``None`` so that the caller takes its own full-resolution route.
     """
-    valid = _decide(low, scores, out_hw, overlap_threshold, stats, max_share)
-    if valid is not None:
-        return valid
-    if not fallback:
-        return None
-    h, w = low.shape[-2:]
-    up = F.interpolate(low.float()[None], size=(STRIDE * h, STRIDE * w), mode="bilinear", align_corners=False)[0]
-    return compete(up[:, : out_hw[0], : out_hw[1]], scores, overlap_threshold, overwrite=True)[2]
-
-
-def _decide(low: Tensor, scores: Tensor, out_hw: tuple[int, int], overlap_threshold: float, stats: dict | None,
-            max_share: float | None) -> Tensor | None:
-    """``valid [N]``, or ``None`` where the bounds leave too many pairs to verify."""
-    n, h, w = low.shape
+    n = low.shape[0]
     if n == 0:
         return torch.zeros(0, dtype=torch.bool, device=low.device)
     low = low.float()
