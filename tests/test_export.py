@@ -120,6 +120,36 @@ def test_torchscript_network_equals_eager_at_two_sizes(tiny_torchscript):
     _check_network(folder, spec, model, perturbed, [(64, 64), (96, 64)], (64, 128))
 
 
+def test_the_inference_rewrites_reach_the_torchscript_export(tiny_root, tmp_path):
+    """MODEL.FOLD_NORMS and MODEL.CHANNELS_LAST: the export traces the backbone inference runs, so
+    its graph has no batch norm left (the plain model's has), and its network equals the plain
+    model's within round-off (random norm statistics, so the folding is not the identity)."""
+    from detectron2.layers import FrozenBatchNorm2d
+
+    base = "configs/shapes_ow/hyp2former_mnv2.yaml"
+    opts = ["MODEL.HYP2FORMER.MINING.MODE", "hierarchy", "MODEL.MASK_FORMER.TEST.OBJECT_MASK_THRESHOLD", "0.3"]
+    torch.manual_seed(0)
+    plain = build_model(tiny_cfg(opts, base=base)).eval()
+    g = torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        for m in plain.backbone.modules():
+            if isinstance(m, (FrozenBatchNorm2d, torch.nn.BatchNorm2d)):
+                m.running_mean.copy_(torch.randn(m.num_features, generator=g))
+                m.running_var.copy_(torch.rand(m.num_features, generator=g) + 0.1)
+    cfg = tiny_cfg(opts + ["MODEL.FOLD_NORMS", "True", "MODEL.CHANNELS_LAST", "True"], base=base)
+    rewritten = build_model(cfg).eval()
+    rewritten.load_state_dict(plain.state_dict())
+    meta = MetadataCatalog.get(cfg.DATASETS.TEST[0])
+    graphs = {}
+    for name, model in (("plain", plain), ("rewritten", rewritten)):
+        spec = export_model(model, cfg, meta, tmp_path / name, "torchscript", sizes=[(64, 64)])
+        graphs[name] = str(torch.jit.load(str(tmp_path / name / spec["files"]["network"])).inlined_graph)
+        if name == "rewritten":
+            assert _network_diff(load_backend(tmp_path / name, spec), ExportableNetwork(plain).eval(), (64, 96)) < TOL
+    assert "batch_norm" in graphs["plain"] and "batch_norm" not in graphs["rewritten"]
+    assert rewritten._inference_backbone.folded > 0
+
+
 def test_export_rejects_sizes_that_are_not_multiples(tiny_root, tmp_path):
     cfg, model = _tiny_model("configs/shapes_ow/mask2former_mnv2.yaml")
     with pytest.raises(ValueError, match="multiples of the size divisibility 32"):

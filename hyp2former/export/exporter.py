@@ -189,7 +189,7 @@ def export_model(model: nn.Module, cfg, meta, output_dir: str | Path, fmt: str =
     sizes = [tuple(int(v) for v in s) for s in sizes]
     _check_sizes(sizes, div)
     out = Path(output_dir)
-    net = ExportableNetwork(model).eval()
+    net = ExportableNetwork(model, memory_format=fmt == "torchscript").eval()
     x = example_inputs(sizes[0])
     with torch.no_grad():
         outs = net(x)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from ..modeling.inference_copy import ChannelsLast
 from ..modeling.meta_arch import run_network
 from ..modeling.postprocess.anomaly import DENSE_MAPS
 
@@ -57,11 +58,16 @@ class ExportableNetwork(nn.Module):
     ``hyp_embed [1, Q, D]`` (Lorentz space components) and ``hyp_proxies [P, D]``, all float32.
     With the model's ``MODEL.PRECISION bfloat16`` the backbone and head run in bfloat16 as in the
     model (:func:`~hyp2former.modeling.meta_arch.run_network`); a traced graph keeps the casts.
+    The backbone is the one the model's inference runs (``Hyp2Former.inference_backbone``): with
+    ``MODEL.FOLD_NORMS`` the graph holds the folded convolutions; with ``MODEL.CHANNELS_LAST`` and
+    ``memory_format`` its layout conversions too (an ONNX graph has no memory format: the exporter
+    passes ``memory_format=False`` there, and the runtime picks its own layout).
     """
 
-    def __init__(self, model: nn.Module) -> None:
+    def __init__(self, model: nn.Module, memory_format: bool = True) -> None:
         super().__init__()
-        self.backbone = model.backbone
+        backbone = model.inference_backbone()
+        self.backbone = backbone.module if isinstance(backbone, ChannelsLast) and not memory_format else backbone
         self.sem_seg_head = model.sem_seg_head
         self.hyperbolic = model.hyperbolic
         self.precision = str(model.precision)

@@ -260,13 +260,19 @@ class Hyp2Former(nn.Module):
             return {k: v * weights[k] for k, v in losses.items()}
         return self.inference(batched_inputs, images, outputs)
 
+    def inference_backbone(self) -> nn.Module:
+        """The backbone inference runs: its copy rewritten by ``MODEL.FOLD_NORMS`` /
+        ``MODEL.CHANNELS_LAST`` (:class:`~.inference_copy.InferenceCopy`, rebuilt when the weights
+        change), or the backbone itself with neither; the export traces the same."""
+        return self._inference_backbone.get(self.backbone)
+
     def network_outputs(self, images: ImageList) -> dict:
         """The decoder's outputs for a preprocessed batch (``pred_logits [B, Q, K+1]``,
         ``pred_masks [B, Q, h, w]``, ``aux_outputs``, and with the hyperbolic branch ``hyp_embed
         [B, Q, D]`` and ``hyp_proxies [P, D]``)."""
         backbone, head = self.backbone, self.sem_seg_head
         if not self.training:
-            backbone = self._inference_backbone.get(backbone)
+            backbone = self.inference_backbone()
         if self.compile_network and not self.training:
             if self._compiled is None or self._compiled[2] is not backbone:  # a new folded copy: compiled again
                 self.__dict__["_compiled"] = (torch.compile(backbone), torch.compile(head), backbone)
